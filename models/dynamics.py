@@ -1,0 +1,247 @@
+"""Symbolic kinematics and dynamics of a serial chain of the paper's transition matrices.
+
+Two independent evaluations of the same equations of motion are built:
+
+* the paper's **matrix Lagrange equations of the second kind** (the documented reference):
+  kinetic energy ``T_i = 1/2 tr(dA_0i/dt H_i dA_0i/dt^T)`` with the 4x4 pseudo-inertia ``H_i``,
+  potential energy ``P_i = -m_i G^T A_0i C_i``, and
+  ``tau = d/dt(dT/dqd) - dT/dq + dP/dq``;
+* a **recursive Newton-Euler** form in CasADi (the fast one, used in optimisation), tested equal
+  to the Lagrange form in ``tests/models``.
+
+Dimension symbols: ``n`` joints. The dynamic parameter vector ``theta`` (length ``11 n + 3``) is
+ordered
+
+    theta = [pi_1, ..., pi_n, armature_1..n, g_x, g_y, g_z]
+    pi_i  = [m, h_x, h_y, h_z, I_xx, I_yy, I_zz, I_xy, I_xz, I_yz]   (link frame i)
+
+with ``h = m c`` the first mass moment and ``I`` the inertia tensor about the *frame origin*
+(tensor convention: ``I_xy = -sum m x y``). The equations of motion are linear in ``theta``'s
+first ``11 n`` entries, so payload and inertia sweeps change numbers, not expressions.
+
+The joint's unit twist is constant in the child frame for all four joint types (revolute_z:
+axis = parent z through the parent origin, ``omega = Rx(beta0)^T e_z``,
+``v = omega x Rx(beta0)^T [b0, 0, a0]``; revolute_x: child x through the child origin;
+prismatic_z: parent z; prismatic_x: child x), which the recursion relies on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .transition import joint_matrix, motion_subspace
+
+N_LINK_PARAMS = 10
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What the symbolic model depends on: joint types, fixed A parameters, tool offset."""
+
+    joint_types: tuple[str, ...]
+    alpha: tuple[float, ...]
+    beta: tuple[float, ...]
+    a: tuple[float, ...]
+    b: tuple[float, ...]
+    tool_offset: tuple[float, float, float]
+
+    @property
+    def n_dof(self) -> int:
+        return len(self.joint_types)
+
+
+def theta_size(n: int) -> int:
+    return N_LINK_PARAMS * n + n + 3
+
+
+def link_params(mass: float, com, inertia_com) -> np.ndarray:
+    """pi_i (10,) from mass, COM (3,) and the inertia [ixx, iyy, izz, ixy, ixz, iyz] about the COM."""
+    c = np.asarray(com, dtype=float)
+    ixx, iyy, izz, ixy, ixz, iyz = (float(v) for v in inertia_com)
+    ic = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    io = ic + mass * (c @ c * np.eye(3) - np.outer(c, c))  # parallel axis theorem
+    return np.array(
+        [mass, *(mass * c), io[0, 0], io[1, 1], io[2, 2], io[0, 1], io[0, 2], io[1, 2]]
+    )
+
+
+def _unpack(theta, n):
+    pis = [theta[N_LINK_PARAMS * i : N_LINK_PARAMS * (i + 1)] for i in range(n)]
+    armature = theta[N_LINK_PARAMS * n : N_LINK_PARAMS * n + n]
+    g = theta[N_LINK_PARAMS * n + n : N_LINK_PARAMS * n + n + 3]
+    return pis, armature, g
+
+
+def _inertia_origin(pi):
+    return ca.vertcat(
+        ca.horzcat(pi[4], pi[7], pi[8]),
+        ca.horzcat(pi[7], pi[5], pi[9]),
+        ca.horzcat(pi[8], pi[9], pi[6]),
+    )
+
+
+def pseudo_inertia(pi):
+    """The paper's 4x4 H_i = [[sum r r^T dm, m c], [m c^T, m]] from pi_i."""
+    io = _inertia_origin(pi)
+    sigma = 0.5 * ca.trace(io) * ca.DM.eye(3) - io
+    h = pi[1:4]
+    return ca.vertcat(ca.horzcat(sigma, h), ca.horzcat(h.T, pi[0]))
+
+
+def local_matrices(geom: Geometry, q):
+    return [
+        joint_matrix(t, geom.alpha[i], geom.beta[i], geom.a[i], geom.b[i], q[i])
+        for i, t in enumerate(geom.joint_types)
+    ]
+
+
+def chain_frames(geom: Geometry, q):
+    """[A_01, A_02, ..., A_0n] as CasADi expressions."""
+    frames, acc = [], None
+    for a_local in local_matrices(geom, q):
+        acc = a_local if acc is None else ca.mtimes(acc, a_local)
+        frames.append(acc)
+    return frames
+
+
+def tool_pose(geom: Geometry, q):
+    tool = ca.DM.eye(4)
+    tool[0:3, 3] = ca.DM(geom.tool_offset)
+    return ca.mtimes(chain_frames(geom, q)[-1], tool)
+
+
+def energies(geom: Geometry, q, qd, theta):
+    """(T, P): the paper's kinetic and potential energies."""
+    n = geom.n_dof
+    pis, armature, g = _unpack(theta, n)
+    g4 = ca.vertcat(g, 0)
+    kinetic, potential = 0, 0
+    for i, a0i in enumerate(chain_frames(geom, q)):
+        a_dot = ca.reshape(ca.jtimes(ca.vec(a0i), q, qd), 4, 4)
+        kinetic += 0.5 * ca.trace(ca.mtimes([a_dot, pseudo_inertia(pis[i]), a_dot.T]))
+        # P_i = -m_i G^T A_0i C_i = -G^T A_0i [h_i; m_i]
+        potential += -ca.mtimes([g4.T, a0i, ca.vertcat(pis[i][1:4], pis[i][0])])
+    kinetic += 0.5 * ca.dot(armature, qd * qd)
+    return kinetic, potential
+
+
+def lagrange_inverse_dynamics(geom: Geometry, q, qd, qdd, theta):
+    """tau = d/dt(dT/dqd) - dT/dq + dP/dq (the paper's matrix Lagrange equations)."""
+    kinetic, potential = energies(geom, q, qd, theta)
+    dt_dqd = ca.gradient(kinetic, qd)
+    ddt = ca.jtimes(dt_dqd, q, qd) + ca.jtimes(dt_dqd, qd, qdd)
+    return ddt - ca.gradient(kinetic, q) + ca.gradient(potential, q)
+
+
+def _cross_motion(v, m):
+    w, vl = v[0:3], v[3:6]
+    return ca.vertcat(ca.cross(w, m[0:3]), ca.cross(w, m[3:6]) + ca.cross(vl, m[0:3]))
+
+
+def _cross_force(v, f):
+    w, vl = v[0:3], v[3:6]
+    return ca.vertcat(ca.cross(w, f[0:3]) + ca.cross(vl, f[3:6]), ca.cross(w, f[3:6]))
+
+
+def _spatial_inertia_times(pi, v):
+    w, vl = v[0:3], v[3:6]
+    h = pi[1:4]
+    return ca.vertcat(
+        ca.mtimes(_inertia_origin(pi), w) + ca.cross(h, vl), pi[0] * vl - ca.cross(h, w)
+    )
+
+
+def rnea(geom: Geometry, q, qd, qdd, theta):
+    """Recursive Newton-Euler inverse dynamics in link coordinates (spatial vectors (omega, v))."""
+    n = geom.n_dof
+    pis, armature, g = _unpack(theta, n)
+    locs = local_matrices(geom, q)
+    subspaces = [
+        ca.DM(np.concatenate(motion_subspace(t, geom.alpha[i], geom.beta[i], geom.a[i], geom.b[i])))
+        for i, t in enumerate(geom.joint_types)
+    ]
+    vel = ca.DM.zeros(6)
+    acc = ca.vertcat(ca.DM.zeros(3), -g)  # base acceleration -g: gravity as a fictitious force
+    rots, poss, forces = [], [], []
+    for i in range(n):
+        r, p = locs[i][0:3, 0:3], locs[i][0:3, 3]
+        rots.append(r)
+        poss.append(p)
+        s = subspaces[i]
+
+        def to_child(m, r=r, p=p):
+            return ca.vertcat(
+                ca.mtimes(r.T, m[0:3]), ca.mtimes(r.T, m[3:6] + ca.cross(m[0:3], p))
+            )
+
+        vj = s * qd[i]
+        vel = to_child(vel) + vj
+        acc = to_child(acc) + s * qdd[i] + _cross_motion(vel, vj)
+        forces.append(
+            _spatial_inertia_times(pis[i], acc)
+            + _cross_force(vel, _spatial_inertia_times(pis[i], vel))
+        )
+    tau = [None] * n
+    for i in reversed(range(n)):
+        f = forces[i]
+        tau[i] = ca.dot(subspaces[i], f) + armature[i] * qdd[i]
+        if i > 0:
+            r, p = rots[i], poss[i]
+            lin = ca.mtimes(r, f[3:6])
+            forces[i - 1] = forces[i - 1] + ca.vertcat(ca.mtimes(r, f[0:3]) + ca.cross(p, lin), lin)
+    return ca.vertcat(*tau)
+
+
+def build_functions(geom: Geometry) -> dict[str, ca.Function]:
+    """The parametric CasADi Functions of one geometry (theta is the last input where used)."""
+    n = geom.n_dof
+    q, qd, qdd, tau = (ca.SX.sym(s, n) for s in ("q", "qd", "qdd", "tau"))
+    theta = ca.SX.sym("theta", theta_size(n))
+    pose = tool_pose(geom, q)
+    pos = pose[0:3, 3]
+    jac = ca.jacobian(pos, q)
+    tau_rnea = rnea(geom, q, qd, qdd, theta)
+    mass = ca.jacobian(tau_rnea, qdd)
+    mass = ca.substitute(mass, qdd, ca.DM.zeros(n))  # exact: tau is affine in qdd
+    bias = ca.substitute(tau_rnea, qdd, ca.DM.zeros(n))
+    grav = ca.substitute(bias, qd, ca.DM.zeros(n))
+    qdd_fd = ca.solve(mass, tau - bias)  # linear solve, no explicit inverse
+    kin, pot = energies(geom, q, qd, theta)
+    frames = chain_frames(geom, q)
+    fns = {
+        "forward_kinematics": ca.Function("forward_kinematics", [q], [pose], ["q"], ["pose"]),
+        "tool_position": ca.Function("tool_position", [q], [pos], ["q"], ["p"]),
+        "tool_jacobian": ca.Function("tool_jacobian", [q], [jac], ["q"], ["J"]),
+        "tool_velocity": ca.Function(
+            "tool_velocity", [q, qd], [ca.mtimes(jac, qd)], ["q", "qd"], ["v"]
+        ),
+        "tool_acceleration": ca.Function(
+            "tool_acceleration",
+            [q, qd, qdd],
+            [ca.mtimes(jac, qdd) + ca.jtimes(ca.mtimes(jac, qd), q, qd)],
+            ["q", "qd", "qdd"],
+            ["a"],
+        ),
+        "frames": ca.Function("frames", [q], frames),
+        "inverse_dynamics": ca.Function(
+            "inverse_dynamics", [q, qd, qdd, theta], [tau_rnea], ["q", "qd", "qdd", "theta"], ["tau"]
+        ),
+        "inverse_dynamics_lagrange": ca.Function(
+            "inverse_dynamics_lagrange",
+            [q, qd, qdd, theta],
+            [lagrange_inverse_dynamics(geom, q, qd, qdd, theta)],
+            ["q", "qd", "qdd", "theta"],
+            ["tau"],
+        ),
+        "mass_matrix": ca.Function("mass_matrix", [q, theta], [mass], ["q", "theta"], ["M"]),
+        "bias": ca.Function("bias", [q, qd, theta], [bias], ["q", "qd", "theta"], ["h"]),
+        "gravity": ca.Function("gravity", [q, theta], [grav], ["q", "theta"], ["g"]),
+        "forward_dynamics": ca.Function(
+            "forward_dynamics", [q, qd, tau, theta], [qdd_fd], ["q", "qd", "tau", "theta"], ["qdd"]
+        ),
+        "energy": ca.Function("energy", [q, qd, theta], [kin, pot], ["q", "qd", "theta"], ["T", "P"]),
+    }
+    return fns

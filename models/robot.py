@@ -1,0 +1,190 @@
+"""The ``Robot``: a validated robot description plus its CasADi Functions and numpy wrappers."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from .dynamics import Geometry, build_functions, link_params, theta_size
+from .transition import REVOLUTE
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class JointLimits:
+    """Per-joint limits, arrays of shape (n_dof,), SI. ``acceleration``/``jerk`` are inf if unset."""
+
+    position_lower: np.ndarray
+    position_upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    effort: np.ndarray
+    effort_at_max_velocity: np.ndarray  # NaN where unset (no torque-speed limit)
+
+
+@dataclass
+class Link:
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray  # [ixx, iyy, izz, ixy, ixz, iyz] about the COM, link-frame axes
+
+
+@lru_cache(maxsize=32)
+def _functions_for(geom: Geometry) -> dict[str, ca.Function]:
+    log.debug("building symbolic model for %d joints", geom.n_dof)
+    return build_functions(geom)
+
+
+@dataclass
+class Robot:
+    """A serial manipulator of the paper's transition matrices.
+
+    Numeric methods take ``q``, ``qd``, ``qdd``, ``tau`` of shape (n_dof,) and return (n_dof,) (or
+    (3,), (4, 4), (n, n)); a batch of shape (N, n_dof) returns (N, ...). Units SI.
+    """
+
+    name: str
+    joint_names: list[str]
+    joint_types: list[str]
+    alpha: np.ndarray
+    beta: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    links: list[Link]
+    armature: np.ndarray
+    limits: JointLimits
+    gravity: np.ndarray
+    tool_offset: np.ndarray
+    source: str = "<dict>"
+    _wrapped: dict = field(default_factory=dict, repr=False)
+
+    # ----- structure -------------------------------------------------------------------------
+    @property
+    def n_dof(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def is_revolute(self) -> np.ndarray:
+        return np.array([t in REVOLUTE for t in self.joint_types])
+
+    @property
+    def geometry(self) -> Geometry:
+        return Geometry(
+            tuple(self.joint_types),
+            tuple(float(v) for v in self.alpha),
+            tuple(float(v) for v in self.beta),
+            tuple(float(v) for v in self.a),
+            tuple(float(v) for v in self.b),
+            tuple(float(v) for v in self.tool_offset),
+        )
+
+    @property
+    def theta(self) -> np.ndarray:
+        """The dynamic parameter vector (see ``models.dynamics``), length 11 n + 3."""
+        pis = [link_params(lk.mass, lk.com, lk.inertia) for lk in self.links]
+        out = np.concatenate([*pis, self.armature, self.gravity])
+        assert out.size == theta_size(self.n_dof)
+        return out
+
+    @property
+    def parametric_functions(self) -> dict[str, ca.Function]:
+        """Functions of the geometry with ``theta`` as an input (shared by robots of one geometry)."""
+        return _functions_for(self.geometry)
+
+    @property
+    def functions(self) -> dict[str, ca.Function]:
+        """Functions with this robot's numbers embedded: inputs (q[, qd[, qdd|tau]])."""
+        if "functions" not in self._wrapped:
+            theta = ca.DM(self.theta)
+            out = {}
+            for key, f in self.parametric_functions.items():
+                names = f.name_in()
+                if names and names[-1] == "theta":
+                    syms = [ca.SX.sym(nm, f.size_in(i)) for i, nm in enumerate(names[:-1])]
+                    out[key] = ca.Function(
+                        key, syms, f.call([*syms, theta]), names[:-1], f.name_out()
+                    )
+                else:
+                    out[key] = f
+            self._wrapped["functions"] = out
+        return self._wrapped["functions"]
+
+    # ----- numeric wrappers ------------------------------------------------------------------
+    def _eval(self, key: str, *args):
+        f = self.functions[key]
+        arrs = [np.asarray(x, dtype=float) for x in args]
+        if arrs[0].ndim == 1:
+            out = f(*arrs)
+            if isinstance(out, (tuple, list)):
+                return [np.array(o) for o in out]
+            res = np.array(out)
+            return res.ravel() if res.shape[1] == 1 else res
+        n_batch = arrs[0].shape[0]
+        fm = self._wrapped.get(("map", key, n_batch))
+        if fm is None:
+            fm = f.map(n_batch)
+            self._wrapped[("map", key, n_batch)] = fm
+        out = np.array(fm(*[x.T for x in arrs]))
+        rows = f.size1_out(0)
+        cols = f.size2_out(0)
+        if cols == 1:
+            return out.T  # (N, rows)
+        return out.reshape(rows, n_batch, cols).transpose(1, 0, 2)
+
+    def forward_kinematics(self, q) -> np.ndarray:
+        """4x4 tool pose in the base frame."""
+        return self._eval("forward_kinematics", q)
+
+    def tool_position(self, q) -> np.ndarray:
+        """Gripper point (3,) [m] in the base frame."""
+        return self._eval("tool_position", q)
+
+    def tool_jacobian(self, q) -> np.ndarray:
+        """d tool_position / dq, (3, n_dof)."""
+        return self._eval("tool_jacobian", q)
+
+    def mass_matrix(self, q) -> np.ndarray:
+        return self._eval("mass_matrix", q)
+
+    def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
+        """tau = M(q) qdd + h(q, qd) [N m or N]."""
+        return self._eval("inverse_dynamics", q, qd, qdd)
+
+    def gravity_torque(self, q) -> np.ndarray:
+        return self._eval("gravity", q)
+
+    def forward_dynamics(self, q, qd, tau) -> np.ndarray:
+        """qdd from M qdd = tau - h (linear solve)."""
+        return self._eval("forward_dynamics", q, qd, tau)
+
+    def energy(self, q, qd) -> tuple[float, float]:
+        t, p = self.functions["energy"](np.asarray(q, float), np.asarray(qd, float))
+        return float(t), float(p)
+
+    # ----- helpers ---------------------------------------------------------------------------
+    def random_configurations(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """Uniform samples inside the position limits, shape (count, n_dof)."""
+        lo, hi = self.limits.position_lower, self.limits.position_upper
+        return lo + (hi - lo) * rng.random((count, self.n_dof))
+
+    def reach(self, samples: int = 20000, seed: int = 0) -> float:
+        """Largest distance of the gripper from the base origin over the joint range (sampled)."""
+        q = self.random_configurations(samples, np.random.default_rng(seed))
+        return float(np.max(np.linalg.norm(self.tool_position(q), axis=1)))
+
+    @property
+    def total_mass(self) -> float:
+        return float(sum(lk.mass for lk in self.links))
+
+    def unit(self, i: int) -> str:
+        """'rad' or 'm' for joint i's position."""
+        return "rad" if self.is_revolute[i] else "m"
+
+    def effort_unit(self, i: int) -> str:
+        return "N m" if self.is_revolute[i] else "N"

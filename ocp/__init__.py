@@ -1,0 +1,1 @@
+"""cycleopt jobs and studies: configuration, the minimum-time OCP, post-processing, export, CLI."""
