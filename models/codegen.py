@@ -1,0 +1,262 @@
+"""Compile CasADi Functions to C shared libraries, cached on disk.
+
+``compile_function(f)`` generates C for ``f`` with ``casadi.CodeGenerator``, compiles it with the
+system C compiler into a shared library and returns ``casadi.external(...)`` of that library: a
+Function with the same name, inputs, outputs and values as ``f``, evaluated by machine code instead
+of CasADi's virtual machine. Mapped functions (``f.map(N)``) compile to one loop in C.
+
+The cache (default ``~/.cache/cycleopt/codegen``, or ``$CYCLEOPT_CACHE``, or ``cache_dir``) holds
+``cg_<key>.so`` (and the ``cg_<key>.c`` it came from), where ``key`` hashes ``f.serialize()``, the
+CasADi version, the compiler flags and the platform. A second call with an equal Function loads the
+library without running the compiler. Files are written under a temporary name and moved into
+place with ``os.replace``, so a process never loads a half-written library, even while another
+process compiles the same Function.
+
+``BufferedFunction(f)`` evaluates any dense Function (compiled or not) on numpy arrays through
+casadi's ``Function.buffer()``: no numpy-to-DM conversion, which otherwise costs more than the
+compiled evaluation itself (see ``results/bench/model.md``).
+
+``STATS`` counts compiler runs and cache hits of this process (tests use it to prove a cache hit).
+The compiler is ``$CC`` if set, else the first of ``cc``, ``gcc``, ``clang`` on ``PATH``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import platform
+import shlex
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .errors import ModelError
+
+log = logging.getLogger(__name__)
+
+#: Per-process counters: ``compilations`` (compiler runs), ``cache_hits`` (libraries reused).
+STATS = {"compilations": 0, "cache_hits": 0}
+
+_BASE_FLAGS = ("-shared", "-fPIC")
+_COMPILERS = ("cc", "gcc", "clang")
+_CACHE_ENV = "CYCLEOPT_CACHE"
+_KEY_VERSION = "1"  # bump when the way a library is produced changes
+
+
+def default_cache_dir() -> Path:
+    """``$CYCLEOPT_CACHE`` if set, else ``~/.cache/cycleopt/codegen``."""
+    env = os.environ.get(_CACHE_ENV)
+    if env:
+        return Path(env).expanduser()
+    return Path.home() / ".cache" / "cycleopt" / "codegen"
+
+
+def find_compiler() -> list[str]:
+    """The C compiler command (``$CC`` split like a shell would, else cc/gcc/clang on PATH).
+
+    Raises ``ModelError`` if there is none.
+    """
+    env = os.environ.get("CC")
+    if env:
+        cmd = shlex.split(env)
+        if cmd and shutil.which(cmd[0]):
+            return [shutil.which(cmd[0]), *cmd[1:]]
+        raise ModelError(
+            f"codegen: the C compiler in $CC ({env!r}) was not found; install a C compiler "
+            "(e.g. 'apt-get install gcc') or unset CC"
+        )
+    for name in _COMPILERS:
+        path = shutil.which(name)
+        if path:
+            return [path]
+    raise ModelError(
+        "codegen: no C compiler found (looked for $CC, then "
+        + ", ".join(_COMPILERS)
+        + " on PATH); install one (e.g. 'apt-get install gcc') or use the interpreted Function"
+    )
+
+
+def cache_key(f: ca.Function, flags=("-O2",)) -> str:
+    """Hex digest naming the library of ``f`` compiled with ``flags``."""
+    try:
+        serial = f.serialize()
+    except RuntimeError as err:  # casadi raises RuntimeError for non-serializable Functions
+        raise ModelError(f"codegen: Function {f.name()!r} cannot be serialized: {err}") from err
+    h = hashlib.sha256()
+    for part in (
+        _KEY_VERSION,
+        ca.__version__,
+        platform.system(),
+        platform.machine(),
+        "\0".join(flags),
+        f.name(),
+        serial,
+    ):
+        h.update(part.encode())
+        h.update(b"\0\1")
+    return h.hexdigest()[:32]
+
+
+def compile_function(
+    f: ca.Function, cache_dir: Path | None = None, flags=("-O2",)
+) -> ca.Function:
+    """``f`` compiled to C and loaded with ``casadi.external`` (same name, inputs and outputs).
+
+    Parameters
+    ----------
+    f : casadi.Function
+        Any code-generatable Function (SX or MX, several inputs/outputs, ``f.map(N)``).
+    cache_dir : Path, optional
+        Where the libraries live; default ``default_cache_dir()``.
+    flags : sequence of str
+        Extra compiler flags (``-shared -fPIC`` are always added). Part of the cache key.
+
+    Raises
+    ------
+    ModelError
+        No C compiler, the compiler failed, or ``f`` cannot be serialized/generated.
+    """
+    flags = tuple(str(x) for x in flags)
+    cache = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
+    key = cache_key(f, flags)
+    lib = cache / f"cg_{key}.so"
+    name = f.name()
+    if lib.is_file():
+        STATS["cache_hits"] += 1
+        log.debug("codegen: cache hit %s for %s", lib.name, name)
+        return _load(name, lib)
+
+    compiler = find_compiler()
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ModelError(f"codegen: cannot create the cache directory {cache}: {err}") from err
+    work = Path(tempfile.mkdtemp(prefix=f".{key}.", dir=cache))
+    try:
+        c_name = f"cg_{key}.c"  # the stem must be a C identifier
+        try:
+            gen = ca.CodeGenerator(c_name, {"with_header": False})
+            gen.add(f)
+            gen.generate(str(work) + os.sep)
+        except RuntimeError as err:
+            raise ModelError(f"codegen: cannot generate C for {name!r}: {err}") from err
+        src = work / c_name
+        tmp_lib = work / f"cg_{key}.so"
+        cmd = [*compiler, *flags, *_BASE_FLAGS, "-o", str(tmp_lib), str(src), "-lm"]
+        log.info("codegen: compiling %s (%d instructions)", name, _n_instructions(f))
+        t0 = time.perf_counter()
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        except OSError as err:
+            raise ModelError(f"codegen: cannot run the C compiler {compiler[0]}: {err}") from err
+        STATS["compilations"] += 1
+        if proc.returncode != 0 or not tmp_lib.is_file():
+            raise ModelError(
+                f"codegen: compiling {name!r} failed (exit {proc.returncode}): "
+                f"{shlex.join(cmd)}\n{proc.stderr.strip()[-2000:]}"
+            )
+        log.info("codegen: compiled %s in %.2f s", name, time.perf_counter() - t0)
+        os.replace(src, cache / c_name)  # kept next to the library for inspection
+        os.replace(tmp_lib, lib)  # atomic: readers see no library or a whole one
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return _load(name, lib)
+
+
+def compile_or_none(
+    f: ca.Function, cache_dir: Path | None = None, flags=("-O2",)
+) -> ca.Function | None:
+    """Like ``compile_function``, but logs a warning and returns None instead of raising."""
+    try:
+        return compile_function(f, cache_dir=cache_dir, flags=flags)
+    except ModelError as err:
+        log.warning("%s; using the interpreted Function", err)
+        return None
+
+
+def _load(name: str, lib: Path) -> ca.Function:
+    try:
+        return ca.external(name, str(lib))
+    except RuntimeError as err:
+        raise ModelError(f"codegen: cannot load {lib} for {name!r}: {err}") from err
+
+
+def _n_instructions(f: ca.Function) -> int:
+    try:
+        return int(f.n_instructions())
+    except RuntimeError:  # MX/map Functions without an instruction list
+        return -1
+
+
+class BufferedFunction:
+    """Call a dense ``casadi.Function`` on numpy arrays with ``Function.buffer()`` (no DM copies).
+
+    ``bf(*args)`` takes one array per input, shaped like the input (``(rows, cols)``; a column
+    ``(rows,)`` is accepted), copies each into a bound buffer, evaluates, and returns copies of
+    the outputs: ``(rows,)`` for a column output, else ``(rows, cols)``; one array for one output,
+    a tuple for several. For ``f.map(N)`` of a column-input function, pass ``x.T`` of an
+    ``(N, n)`` array (a contiguous copy). Not thread-safe: one instance per thread.
+
+    Raises ``ModelError`` for a sparse input/output, a wrong input shape or a failed evaluation.
+    """
+
+    def __init__(self, f: ca.Function):
+        self.function = f
+        self._buffer, self._evaluate = f.buffer()
+        ins = [self._bind(f, i, True) for i in range(f.n_in())]
+        outs = [self._bind(f, i, False) for i in range(f.n_out())]
+        # column vectors are written/read through the flat buffer (fast path), matrices as
+        # Fortran-ordered (rows, cols) views of it
+        self._in = [flat if shape[1] == 1 else view
+                    for flat, view, shape in ins]
+        self._in_shapes = [shape for _, _, shape in ins]
+        self._out = [flat if shape[1] == 1 else view for flat, view, shape in outs]
+        self._single = len(outs) == 1
+
+    def _bind(self, f: ca.Function, i: int, is_input: bool):
+        sp = f.sparsity_in(i) if is_input else f.sparsity_out(i)
+        label = f"input {f.name_in(i)!r}" if is_input else f"output {f.name_out(i)!r}"
+        if not sp.is_dense():
+            raise ModelError(f"BufferedFunction: {label} of {f.name()!r} is sparse; need dense")
+        shape = (sp.size1(), sp.size2())
+        flat = np.zeros(sp.nnz())
+        if flat.size:
+            if is_input:
+                self._buffer.set_arg(i, memoryview(flat))
+            else:
+                self._buffer.set_res(i, memoryview(flat))
+        return flat, flat.reshape(shape, order="F"), shape  # the view shares the bound memory
+
+    def __call__(self, *args):
+        if len(args) != len(self._in):
+            f = self.function
+            raise ModelError(f"{f.name()}: expected {len(self._in)} inputs, got {len(args)}")
+        for i, (dst, x) in enumerate(zip(self._in, args)):
+            try:
+                dst[...] = x
+            except (ValueError, TypeError):
+                self._set_slow(i, x)
+        self._evaluate()
+        if self._buffer.ret() != 0:
+            f = self.function
+            raise ModelError(f"{f.name()}: evaluation failed (return code {self._buffer.ret()})")
+        if self._single:
+            return self._out[0].copy()
+        return tuple(o.copy() for o in self._out)
+
+    def _set_slow(self, i: int, x) -> None:
+        shape = self._in_shapes[i]
+        arr = np.asarray(x, dtype=float)
+        if arr.shape != shape and not (arr.size == shape[0] * shape[1] and arr.ndim <= 1):
+            f = self.function
+            raise ModelError(
+                f"{f.name()}: input {f.name_in(i)!r} has shape {arr.shape}, expected {shape}"
+                + (f" or ({shape[0]},)" if shape[1] == 1 else "")
+            )
+        self._in[i][...] = arr.reshape(self._in[i].shape, order="F")
