@@ -52,7 +52,9 @@ def robot_from_dict(data: dict, src: str) -> Robot:
         chk.raise_if()
     name = chk.string(data.get("name"), "name")
     gravity = chk.vector(data.get("gravity"), "gravity", 3, default=[0.0, 0.0, -9.81])
-    tool = data.get("tool", {}) or {}
+    tool = data.get("tool")
+    if tool is None:  # absent or null; any other non-mapping (0, [], "") is an error below
+        tool = {}
     offset = [0.0, 0.0, 0.0]
     if chk.mapping(tool, "tool", TOOL_KEYS) is not None:
         offset = chk.vector(tool.get("offset"), "tool.offset", 3, default=[0.0, 0.0, 0.0])

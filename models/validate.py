@@ -25,9 +25,13 @@ class Checker:
     def __init__(self, source: str):
         self.source = source
         self.problems: list[str] = []
+        self._missing: set[str] = set()
 
     def fail(self, path: str, value, expected: str) -> None:
         if value is _MISSING:
+            if path in self._missing:  # one missing key is one problem, however often checked
+                return
+            self._missing.add(path)
             self.problems.append(f"{self.source}: {path} is missing, {expected}")
         else:
             self.problems.append(f"{self.source}: {path} = {short(value)}, {expected}")
