@@ -1,0 +1,75 @@
+"""Inverse kinematics of the gripper point (and optionally the tool orientation).
+
+A small bound-constrained least-squares NLP (IPOPT) per geometry, built once and reused:
+
+    min_q  |p(q) - p*|^2 + w_R |R(q) - R*|_F^2 + eps |q - q_seed|^2,   q in the joint limits
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from .dynamics import Geometry, tool_pose
+
+
+@lru_cache(maxsize=16)
+def _ik_solver(geom: Geometry, with_rotation: bool):
+    n = geom.n_dof
+    q = ca.SX.sym("q", n)
+    target = ca.SX.sym("p", 3)
+    seed = ca.SX.sym("seed", n)
+    rot = ca.SX.sym("R", 9)
+    pose = tool_pose(geom, q)
+    err = pose[0:3, 3] - target
+    cost = ca.sumsqr(err) + 1e-8 * ca.sumsqr(q - seed)
+    if with_rotation:
+        cost += 0.1 * ca.sumsqr(ca.vec(pose[0:3, 0:3]) - rot)
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-14,
+            "ipopt.acceptable_tol": 1e-12, "ipopt.max_iter": 300, "ipopt.sb": "yes"}
+    ls = ca.nlpsol("ik_ls", "ipopt", {"x": q, "p": ca.vertcat(target, seed, rot), "f": cost}, opts)
+    g = err
+    if with_rotation:
+        g = ca.vertcat(g, ca.vec(pose[0:3, 0:3]) - rot)
+    eq = ca.nlpsol("ik_eq", "ipopt", {"x": q, "p": ca.vertcat(target, seed, rot),
+                                      "f": ca.sumsqr(q - seed), "g": g}, opts)
+    return ls, eq
+
+
+def inverse_kinematics(robot, position, seed=None, rotation=None, restarts: int = 8,
+                       rng_seed: int = 0):
+    """Joint values reaching ``position`` (3,) [m]; returns (q (n,), distance_m).
+
+    ``distance_m`` is the remaining gripper distance from the target (0 when reachable): a
+    target outside the workspace gives the best approach and how far it stays. ``seed`` (n,)
+    selects the branch; further restarts from random configurations are tried if it fails.
+    """
+    ls_solver, eq_solver = _ik_solver(robot.geometry, rotation is not None)
+    lo, hi = robot.limits.position_lower, robot.limits.position_upper
+    target = np.asarray(position, dtype=float)
+    rot = np.zeros(9) if rotation is None else np.asarray(rotation, float).T.ravel()
+    seeds = [np.clip(np.asarray(seed, float), lo, hi)] if seed is not None else []
+    seeds.append(0.5 * (lo + hi))
+    rng = np.random.default_rng(rng_seed)
+    seeds.extend(robot.random_configurations(restarts, rng))
+    best = (None, np.inf, np.inf)
+    ng = 3 + (9 if rotation is not None else 0)
+    for s in seeds:
+        par = np.concatenate([target, seeds[0], rot])
+        sol = eq_solver(x0=s, p=par, lbx=lo, ubx=hi, lbg=np.zeros(ng), ubg=np.zeros(ng))
+        if not eq_solver.stats()["success"]:
+            sol = ls_solver(x0=s, p=par, lbx=lo, ubx=hi)
+        q = np.array(sol["x"]).ravel()
+        dist = float(np.linalg.norm(robot.tool_position(q) - target))
+        if rotation is not None:
+            dist_r = float(np.linalg.norm(robot.forward_kinematics(q)[0:3, 0:3] - rotation))
+            score = dist + dist_r
+        else:
+            score = dist
+        if score < best[1] - 1e-12:
+            best = (q, score, dist)
+        if score < 1e-9:
+            break
+    return best[0], best[2]

@@ -1,0 +1,81 @@
+"""Initial guesses: inverse kinematics along the law (not a straight line in joint space)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .problem import MinTimeProblem
+from .transcription import TranscribedProblem
+
+
+def joint_time_estimate(problem: MinTimeProblem, q_end: np.ndarray) -> float:
+    """Slowest joint's rest-to-rest time under its velocity and acceleration limits."""
+    lim = problem.robot.limits
+    dq = np.abs(q_end - problem.q_start)
+    vmax = problem.velocity_limit
+    amax = np.where(np.isfinite(lim.acceleration), lim.acceleration, 5.0 * vmax)
+    t_bang = 2.0 * np.sqrt(dq / amax)
+    t_trap = dq / vmax + vmax / amax
+    t = np.where(dq * amax <= vmax**2, t_bang, t_trap)
+    return float(max(np.max(t), 0.05))
+
+
+def sigma_rest_to_rest(s):
+    """Smooth rest-to-rest progress 0 -> 1 (accel/decel halves) for s in [0, 1]."""
+    s = np.clip(s, 0.0, 1.0)
+    return np.where(s < 0.5, 2 * s**2, 1 - 2 * (1 - s) ** 2)
+
+
+def follow_path(robot, q_start, points, iterations: int = 8):
+    """Damped least-squares IK along gripper points (M, 3), each seeded by the previous."""
+    lo, hi = robot.limits.position_lower, robot.limits.position_upper
+    qs = np.zeros((len(points), robot.n_dof))
+    q = np.asarray(q_start, float).copy()
+    lam = 1e-4
+    for k, target in enumerate(points):
+        for _ in range(iterations):
+            err = target - robot.tool_position(q)
+            if np.linalg.norm(err) < 1e-10:
+                break
+            jac = robot.tool_jacobian(q)
+            step = jac.T @ np.linalg.solve(jac @ jac.T + lam * np.eye(3), err)
+            q = np.clip(q + step, lo, hi)
+        qs[k] = q
+    return qs
+
+
+def initial_guess(problem: MinTimeProblem, tp: TranscribedProblem, q_end_hint=None) -> dict:
+    robot = problem.robot
+    p0, pT = problem.p_start, problem.p_target
+    q_end = problem.q_target if problem.q_target is not None else q_end_hint
+    t_total = 1.5 * joint_time_estimate(problem, q_end if q_end is not None else problem.q_start)
+    durations = np.full(tp.n_phases, t_total / tp.n_phases)
+    times = tp.mesh.node_times(durations)
+    s = times / t_total
+    if problem.law == "constant_acceleration":
+        w = 2 * (pT - p0 - problem.v0 * t_total) / t_total**2
+        pts = p0 + np.outer(times, problem.v0) + 0.5 * np.outer(times**2, w)
+    else:
+        w = None
+        pts = p0 + np.outer(sigma_rest_to_rest(s), pT - p0)
+    q = follow_path(robot, problem.q_start, pts)
+    q[0] = problem.q_start
+    if problem.q_target is not None:
+        # blend the IK path into the requested final joints
+        q = q + np.outer(sigma_rest_to_rest(s), problem.q_target - q[-1])
+    qd = np.gradient(q, times, axis=0)
+    qd[0] = 0.0
+    if problem.law != "constant_acceleration":
+        qd[-1] = 0.0
+    qdd_nodes = np.gradient(qd, times, axis=0)
+    vmax = problem.velocity_limit
+    scale = max(1.0, float(np.max(np.abs(qd) / vmax)))
+    if scale > 1.0:  # slow the guess down to respect the velocity limits
+        durations, times = durations * scale, times * scale
+        qd, qdd_nodes = qd / scale, qdd_nodes / scale**2
+        if w is not None:
+            w = w / scale**2
+    guess = {"T": durations, "q": q, "qd": qd, "qdd": qdd_nodes[tp.mesh.control_nodes]}
+    if w is not None:
+        guess["w"] = w
+    return guess

@@ -1,0 +1,210 @@
+"""Job files (``configs/*.yaml``): loading, validation, the ``Job`` they describe.
+
+A job names a robot (a path relative to the job file, or an inline mapping), a start and a target
+(``{joints: [...]}`` or ``{position: [x, y, z]}``), a gripper law, limits, the transcription, the
+solver and post-processing. Every problem in a file is collected and raised as one ConfigError.
+The resolved job (robot file read into ``robot``) is a plain dict, so studies can override any
+value by key path and validate again.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from models import load_robot
+from models.errors import ConfigError
+from models.robot import Robot
+from models.validate import Checker, read_yaml
+
+LAWS = ("constant_acceleration", "accel_decel", "free", "path")
+SCHEMES = ("radau", "hermite_simpson")
+SOLVERS = ("ipopt", "fatrop")
+COMPARE = ("ptp", "path", "law", "free")
+TOP_KEYS = ("name", "robot", "start", "target", "law", "limits", "transcription", "solver",
+            "postprocess", "compare", "plots", "description")
+LAW_KEYS = ("type", "initial_velocity", "orientation")
+LIMIT_KEYS = ("torque_scale", "velocity_scale", "acceleration_scale", "jerk_scale")
+TRANSCRIPTION_KEYS = ("intervals", "scheme", "degree")
+SOLVER_KEYS = ("name", "max_iter", "tol", "print_level", "max_cpu_time")
+POST_KEYS = ("cycle", "retime", "smooth", "gridpoints")
+
+
+@dataclass
+class Endpoint:
+    """A start or target: exactly one of ``joints`` (n,) or ``position`` (3,) is set."""
+
+    joints: np.ndarray | None = None
+    position: np.ndarray | None = None
+
+
+@dataclass
+class Job:
+    name: str
+    source: str
+    robot: Robot
+    start: Endpoint
+    target: Endpoint
+    law: str
+    initial_velocity: np.ndarray
+    keep_orientation: bool
+    torque_scale: float
+    velocity_scale: float
+    acceleration_scale: float
+    jerk_scale: float
+    intervals: int
+    scheme: str
+    degree: int
+    solver: dict
+    cycle: float
+    retime: bool
+    smooth: bool
+    compare: list[str]
+    plots: bool
+    raw: dict = field(repr=False, default_factory=dict)
+
+    @property
+    def digest(self) -> str:
+        """Hash of the resolved job (robot included): the identity of a study case."""
+        text = json.dumps(self.raw, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def read_job_dict(path) -> dict:
+    """Read a job file and resolve its robot file into the ``robot`` key (a mapping)."""
+    path = Path(path)
+    data = read_yaml(path, "job file")
+    robot = data.get("robot")
+    if isinstance(robot, str):
+        rpath = (path.parent / robot).resolve()
+        data["robot"] = read_yaml(rpath, "robot file")
+        data["_robot_source"] = str(Path(path.parent, robot))
+    return data
+
+
+def load_job(path) -> Job:
+    return job_from_dict(read_job_dict(path), str(path))
+
+
+def _endpoint(chk: Checker, value, path: str, n: int, robot: Robot | None) -> Endpoint | None:
+    if chk.mapping(value, path, ("joints", "position")) is None:
+        return None
+    if ("joints" in value) == ("position" in value):
+        chk.fail(path, value, "expected exactly one of {joints: [...]} or {position: [x, y, z]}")
+        return None
+    if "joints" in value:
+        q = chk.vector(value["joints"], f"{path}.joints", n)
+        if q is None:
+            return None
+        q = np.array(q)
+        if robot is not None:
+            lo, hi = robot.limits.position_lower, robot.limits.position_upper
+            for i in range(n):
+                if not lo[i] <= q[i] <= hi[i]:
+                    chk.fail(f"{path}.joints[{i}]", float(q[i]),
+                             f"(joint {robot.joint_names[i]}) outside its position limits "
+                             f"[{lo[i]}, {hi[i]}]")
+        return Endpoint(joints=q)
+    p = chk.vector(value["position"], f"{path}.position", 3)
+    return None if p is None else Endpoint(position=np.array(p))
+
+
+def job_from_dict(data: dict, source: str) -> Job:
+    raw = copy.deepcopy(data)
+    robot_src = raw.pop("_robot_source", None)
+    chk = Checker(source)
+    if chk.mapping(raw, "", TOP_KEYS, required=("name", "robot", "start", "target", "law")) is None:
+        chk.raise_if()
+    name = chk.string(raw.get("name"), "name")
+    if name is not None and (("/" in name) or name.startswith(".")):
+        chk.fail("name", name, "must not contain '/' or start with '.' (used as a folder name)")
+    robot = None
+    rdata = raw.get("robot")
+    if isinstance(rdata, dict):
+        try:
+            robot = load_robot(rdata, source=robot_src or f"{source}: robot")
+        except ConfigError as exc:
+            chk.problems.extend(exc.problems)
+    elif "robot" in raw:
+        chk.fail("robot", rdata, "expected a robot file path or a robot mapping")
+    n = robot.n_dof if robot is not None else None
+
+    start = target = None
+    if n is not None:
+        start = _endpoint(chk, raw.get("start"), "start", n, robot) if "start" in raw else None
+        target = _endpoint(chk, raw.get("target"), "target", n, robot) if "target" in raw else None
+
+    law_d = raw.get("law")
+    law, v0, keep = None, np.zeros(3), False
+    if "law" in raw and chk.mapping(law_d, "law", LAW_KEYS, required=("type",)) is not None:
+        law = chk.string(law_d.get("type"), "law.type", LAWS) if "type" in law_d else None
+        if "initial_velocity" in law_d:
+            v = chk.vector(law_d["initial_velocity"], "law.initial_velocity", 3)
+            if v is not None:
+                v0 = np.array(v)
+                if law is not None and law != "constant_acceleration" and np.any(v0 != 0):
+                    chk.fail("law.initial_velocity", law_d["initial_velocity"],
+                             f"only constant_acceleration takes an initial velocity, law is {law}")
+        orient = chk.string(law_d.get("orientation"), "law.orientation", ("keep", "free"),
+                            default="free")
+        keep = orient == "keep"
+
+    def section(key, allowed):
+        d = raw.get(key, {})
+        if d is None:
+            return {}
+        return d if chk.mapping(d, key, allowed) is not None else {}
+
+    lim = section("limits", LIMIT_KEYS)
+    scales = {k: chk.number(lim.get(k), f"limits.{k}", positive=True, default=1.0)
+              for k in LIMIT_KEYS}
+    tr = section("transcription", TRANSCRIPTION_KEYS)
+    intervals = chk.number(tr.get("intervals"), "transcription.intervals", positive=True,
+                           integer=True, default=50)
+    scheme = chk.string(tr.get("scheme"), "transcription.scheme", SCHEMES, default="radau")
+    degree = chk.number(tr.get("degree"), "transcription.degree", positive=True, integer=True,
+                        default=3)
+    if degree is not None and not 1 <= degree <= 9:
+        chk.fail("transcription.degree", degree, "expected an integer in 1..9")
+    if intervals is not None and law == "accel_decel" and intervals < 2:
+        chk.fail("transcription.intervals", intervals, "accel_decel needs at least 2 intervals")
+    sv = section("solver", SOLVER_KEYS)
+    solver = {
+        "name": chk.string(sv.get("name"), "solver.name", SOLVERS, default="ipopt"),
+        "max_iter": chk.number(sv.get("max_iter"), "solver.max_iter", positive=True,
+                               integer=True, default=3000),
+        "tol": chk.number(sv.get("tol"), "solver.tol", positive=True, default=1e-8),
+        "print_level": chk.number(sv.get("print_level"), "solver.print_level", nonneg=True,
+                                  integer=True, default=0),
+        "max_cpu_time": chk.number(sv.get("max_cpu_time"), "solver.max_cpu_time",
+                                   positive=True, default=300.0),
+    }
+    pp = section("postprocess", POST_KEYS)
+    cycle = chk.number(pp.get("cycle"), "postprocess.cycle", positive=True, default=0.004)
+    retime = pp.get("retime", True)
+    smooth = pp.get("smooth", True)
+    for key, val in (("retime", retime), ("smooth", smooth)):
+        if not isinstance(val, bool):
+            chk.fail(f"postprocess.{key}", val, "expected true or false")
+    compare = raw.get("compare", []) or []
+    if not isinstance(compare, list) or any(c not in COMPARE for c in compare):
+        chk.fail("compare", compare, f"expected a list of {', '.join(COMPARE)}")
+        compare = []
+    plots = raw.get("plots", True)
+    if not isinstance(plots, bool):
+        chk.fail("plots", plots, "expected true or false")
+    chk.raise_if()
+    return Job(
+        name=name, source=source, robot=robot, start=start, target=target, law=law,
+        initial_velocity=v0, keep_orientation=keep,
+        torque_scale=scales["torque_scale"], velocity_scale=scales["velocity_scale"],
+        acceleration_scale=scales["acceleration_scale"], jerk_scale=scales["jerk_scale"],
+        intervals=intervals, scheme=scheme, degree=degree, solver=solver, cycle=cycle,
+        retime=bool(retime), smooth=bool(smooth), compare=list(compare), plots=bool(plots),
+        raw=raw,
+    )

@@ -1,0 +1,111 @@
+"""What the minimum-time problem is (not how it is transcribed): ``MinTimeProblem``.
+
+Minimise the cycle time T subject to the robot's dynamics (inverse dynamics, effort limits,
+optionally a linear torque-speed limit), joint position and velocity limits, a gripper law and
+the boundary conditions. The law (on the tool point ``p(q)``):
+
+* ``constant_acceleration``: p(t) = p0 + v0 t + 1/2 w t^2 on [0, T] (the paper writes w t^2;
+  we use w as the acceleration, hence 1/2), w and T free, p(T) = target; the final velocity
+  v0 + w T follows from the law (the move does not end at rest).
+* ``accel_decel``: rest to rest along the segment p0 -> target: p = p0 + (target - p0) sigma(t),
+  sigma'' = const > 0 on [0, T1], const < 0 on [T1, T1 + T2], T1 and T2 free (two phases).
+* ``path``: the tool point stays on the segment, the timing is free; rest to rest.
+* ``free``: only the end points are fixed, at rest.
+
+The joints the law leaves free are the optimiser's, unless ``keep_orientation`` (the tool
+rotation stays that of the start pose).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from models.errors import ConfigError
+from models.kinematics import inverse_kinematics
+from models.robot import Robot
+
+
+@dataclass
+class MinTimeProblem:
+    robot: Robot
+    law: str
+    q_start: np.ndarray  # (n,)
+    p_target: np.ndarray  # (3,) gripper target
+    q_target: np.ndarray | None = None  # (n,) if the target is given in joints
+    initial_velocity: np.ndarray | None = None  # (3,) constant_acceleration only
+    keep_orientation: bool = False
+    effort_scale: float = 1.0
+    velocity_scale: float = 1.0
+    source: str = "<job>"
+
+    @property
+    def n_dof(self) -> int:
+        return self.robot.n_dof
+
+    @property
+    def p_start(self) -> np.ndarray:
+        return self.robot.tool_position(self.q_start)
+
+    @property
+    def v0(self) -> np.ndarray:
+        return np.zeros(3) if self.initial_velocity is None else np.asarray(self.initial_velocity)
+
+    @property
+    def n_phases(self) -> int:
+        return 2 if self.law == "accel_decel" else 1
+
+    @property
+    def effort_limit(self) -> np.ndarray:
+        return self.robot.limits.effort * self.effort_scale
+
+    @property
+    def velocity_limit(self) -> np.ndarray:
+        return self.robot.limits.velocity * self.velocity_scale
+
+    @property
+    def torque_speed_slope(self) -> np.ndarray:
+        """k_i of |tau_i| <= tau_max_i - k_i |qd_i| (0 where no torque-speed limit is set)."""
+        lim = self.robot.limits
+        tv = lim.effort_at_max_velocity * self.effort_scale
+        k = (self.effort_limit - tv) / self.velocity_limit
+        return np.where(np.isnan(k), 0.0, k)
+
+    def structure_key(self) -> tuple:
+        """Everything the transcribed NLP's expressions depend on (numbers excluded)."""
+        return (self.robot.geometry, self.law, self.q_target is not None, self.keep_orientation,
+                bool(np.any(self.v0 != 0)), tuple(self.torque_speed_slope > 0))
+
+    def check_feasible(self, source: str | None = None) -> None:
+        """Reject, before solving, a job whose start or target pose the drives cannot hold."""
+        src = source or self.source
+        lim = self.effort_limit
+        problems = []
+        for label, q in (("start", self.q_start), ("target", self.q_target)):
+            if q is None:
+                continue
+            g = self.robot.gravity_torque(q)
+            for i in np.flatnonzero(np.abs(g) > lim):
+                problems.append(
+                    f"{src}: {label}: joint {self.robot.joint_names[i]} needs "
+                    f"{abs(g[i]):.1f} {self.robot.effort_unit(i)} to hold the pose against "
+                    f"gravity, its effort limit (x torque_scale) is {lim[i]:.1f}")
+        if problems:
+            raise ConfigError(problems, src)
+
+
+def resolve_endpoint(robot: Robot, endpoint, label: str, source: str, seed=None,
+                     tol: float = 1e-6):
+    """(q, p) of a job endpoint; IK for a position. Unreachable -> ConfigError with the gap."""
+    if endpoint.joints is not None:
+        q = np.asarray(endpoint.joints, dtype=float)
+        return q, robot.tool_position(q)
+    p = np.asarray(endpoint.position, dtype=float)
+    q, dist = inverse_kinematics(robot, p, seed=seed)
+    if dist > tol:
+        raise ConfigError(
+            f"{source}: {label}.position = {p.tolist()} is unreachable: it lies {dist:.4f} m "
+            f"outside the workspace of {robot.name} (within the joint limits); the nearest "
+            f"reachable point is {np.round(robot.tool_position(q), 4).tolist()}", source)
+    return q, p
