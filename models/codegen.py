@@ -128,9 +128,14 @@ def compile_function(
     lib = cache / f"cg_{key}.so"
     name = f.name()
     if lib.is_file():
-        STATS["cache_hits"] += 1
-        log.debug("codegen: cache hit %s for %s", lib.name, name)
-        return _load(name, lib)
+        try:
+            loaded = _load(name, lib)
+        except ModelError as err:  # e.g. a library from an incompatible system: rebuild it
+            log.warning("%s; compiling it again", err)
+        else:
+            STATS["cache_hits"] += 1
+            log.debug("codegen: cache hit %s for %s", lib.name, name)
+            return loaded
 
     compiler = find_compiler()
     try:

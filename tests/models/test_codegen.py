@@ -130,6 +130,24 @@ def test_concurrent_compiles_are_safe(tmp_path):
     assert sorted(p.suffix for p in tmp_path.iterdir()) == [".c", ".so"]
 
 
+@needs_cc
+def test_same_name_different_functions(tmp_path):
+    x = ca.SX.sym("x")
+    f, g = ca.Function("same", [x], [2 * x]), ca.Function("same", [x], [3 * x])
+    fc, gc = (codegen.compile_function(h, cache_dir=tmp_path) for h in (f, g))
+    assert float(fc(1.0)) == 2.0 and float(gc(1.0)) == 3.0
+
+
+@needs_cc
+def test_broken_cached_library_is_rebuilt(tmp_path):
+    x = ca.SX.sym("x")
+    f = ca.Function("broken", [x], [x + 2])
+    (tmp_path / f"cg_{codegen.cache_key(f)}.so").write_bytes(b"not a shared library")
+    before = codegen.STATS["compilations"]
+    assert float(codegen.compile_function(f, cache_dir=tmp_path)(1.0)) == 3.0
+    assert codegen.STATS["compilations"] == before + 1
+
+
 def test_key_depends_on_flags_and_function():
     x = ca.SX.sym("x")
     f, g = ca.Function("f", [x], [2 * x]), ca.Function("f", [x], [3 * x])
