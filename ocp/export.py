@@ -1,0 +1,466 @@
+"""Export: the files of a job's output directory (DESIGN.md, "Outputs of solve").
+
+- ``setpoints.csv``: one row per controller cycle; columns ``time``, then per joint J (base to
+  tip) ``J_position``, ``J_velocity``, ``J_acceleration``, ``J_effort``, then ``tool_x``,
+  ``tool_y``, ``tool_z``. SI units. Every number is written with ``repr`` (the shortest string
+  that reads back to the same double), so a table read back is bit-identical.
+- ``setpoints.json``: the same table as a ROS-style JointTrajectory:
+  ``{"header": {...}, "joint_names": [...], "cycle_s": c, "points": [{"positions", "velocities",
+  "accelerations", "effort", "time_from_start": {"sec", "nanosec"}, "time_from_start_s"}]}``;
+  ``time_from_start_s`` is the exact float time (``sec``/``nanosec`` are rounded to 1 ns).
+- ``summary.json``: the caller's summary; numpy values become JSON numbers, non-finite numbers
+  become ``null``.
+- ``retimed.npz``: the TOPP-RA motion (``RetimedMotion.to_arrays``), the robot (as a robot-file
+  mapping, JSON), the start/target joints and the smoothing settings, so that ``reexport`` can
+  make the table again at another cycle.
+
+Atomicity: every file is written to a temporary name in the same directory, flushed and
+fsync'ed, then renamed with ``os.replace``. A successful write first removes the old
+``summary.json``, then renames the data files, then renames the new ``summary.json`` last; a
+failure (``write_failure``) removes ``summary.json``, every ``setpoints*`` table and
+``retimed.npz`` of earlier runs, then writes its summary. A reader that trusts only
+``summary.json`` with ``"status": "solved"`` never sees half a result or a stale table.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import ConfigError, VerificationError
+from models.loader import robot_from_dict
+from models.robot import Robot
+
+from .retime import RetimedMotion, RetimeResult, retimed_trajectory
+from .tables import jerk_limits, verify_table
+from .trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+SETPOINT_FIELDS = ("position", "velocity", "acceleration", "effort")
+TOOL_COLUMNS = ("tool_x", "tool_y", "tool_z")
+RETIMED_FILE = "retimed.npz"
+SUMMARY_FILE = "summary.json"
+FORMATS = ("csv", "json", "npz")
+
+
+# ------------------------------------------------------------------------------------------------
+# atomic writes
+# ------------------------------------------------------------------------------------------------
+def _temp_write(directory: Path, name: str, data: bytes) -> Path:
+    """Write ``data`` to a fresh temporary file next to ``name``; returns its path."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return Path(tmp)
+
+
+def _commit(pairs: list[tuple[Path, Path]]) -> None:
+    for tmp, final in pairs:
+        os.replace(tmp, final)
+
+
+def atomic_write(path, data: bytes | str) -> Path:
+    """Write one file atomically (temporary name in the same directory, then os.replace)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if isinstance(data, str):
+        data = data.encode("utf-8")
+    tmp = _temp_write(path.parent, path.name, data)
+    try:
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+# ------------------------------------------------------------------------------------------------
+# formats
+# ------------------------------------------------------------------------------------------------
+def _jsonable(obj):
+    """numpy -> Python; non-finite floats -> None (JSON has no inf/nan)."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def summary_json(summary: dict) -> str:
+    return json.dumps(_jsonable(summary), indent=2, allow_nan=False) + "\n"
+
+
+def _table_arrays(robot: Robot, traj: Trajectory):
+    q = np.asarray(traj.position, float)
+    qd = np.asarray(traj.velocity, float)
+    qdd = np.asarray(traj.acceleration, float)
+    eff = np.asarray(traj.effort, float) if traj.effort is not None else \
+        np.reshape(robot.inverse_dynamics(q, qd, qdd), q.shape)
+    tool = np.reshape(robot.tool_position(q), (q.shape[0], 3))
+    return np.asarray(traj.time, float), q, qd, qdd, eff, tool
+
+
+def csv_header(joint_names) -> list[str]:
+    cols = ["time"]
+    for name in joint_names:
+        cols += [f"{name}_{f}" for f in SETPOINT_FIELDS]
+    return cols + list(TOOL_COLUMNS)
+
+
+def setpoints_csv(robot: Robot, traj: Trajectory) -> str:
+    """The setpoints.csv text (every value by repr: exact round trip)."""
+    t, q, qd, qdd, eff, tool = _table_arrays(robot, traj)
+    n = robot.n_dof
+    block = np.empty((t.size, 1 + 4 * n + 3))
+    block[:, 0] = t
+    for j in range(n):
+        block[:, 1 + 4 * j:5 + 4 * j] = np.column_stack([q[:, j], qd[:, j], qdd[:, j], eff[:, j]])
+    block[:, 1 + 4 * n:] = tool
+    lines = [",".join(csv_header(robot.joint_names))]
+    lines += [",".join(map(repr, row)) for row in block.tolist()]
+    return "\n".join(lines) + "\n"
+
+
+def setpoints_json(robot: Robot, traj: Trajectory, cycle: float | None = None) -> str:
+    """The setpoints.json text (ROS JointTrajectory layout plus exact float times)."""
+    t, q, qd, qdd, eff, _tool = _table_arrays(robot, traj)
+    points = []
+    for k in range(t.size):
+        ns = round(float(t[k]) * 1e9)
+        sec, nanosec = divmod(ns, 1_000_000_000)
+        points.append({"positions": q[k].tolist(), "velocities": qd[k].tolist(),
+                       "accelerations": qdd[k].tolist(), "effort": eff[k].tolist(),
+                       "time_from_start": {"sec": sec, "nanosec": nanosec},
+                       "time_from_start_s": float(t[k])})
+    doc = {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "base"},
+           "joint_names": list(robot.joint_names),
+           "cycle_s": None if cycle is None else float(cycle),
+           "points": points}
+    return json.dumps(doc, allow_nan=False) + "\n"
+
+
+def setpoints_npz(robot: Robot, traj: Trajectory) -> bytes:
+    t, q, qd, qdd, eff, tool = _table_arrays(robot, traj)
+    buf = io.BytesIO()
+    np.savez(buf, time=t, position=q, velocity=qd, acceleration=qdd, effort=eff, tool=tool,
+             joint_names=np.array(robot.joint_names))
+    return buf.getvalue()
+
+
+def read_setpoints_csv(path) -> tuple[list[str], Trajectory]:
+    """Read a setpoints.csv back: (joint names, Trajectory with effort)."""
+    path = Path(path)
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from exc
+    if not rows:
+        raise ConfigError(f"{path}: empty file, expected a setpoints.csv header")
+    header = rows[0]
+    if header[:1] != ["time"] or len(header) < 5 + 3 or (len(header) - 4) % 4 != 0 \
+            or tuple(header[-3:]) != TOOL_COLUMNS:
+        raise ConfigError(f"{path}: header {header[:6]}... is not 'time, J_position, "
+                          "J_velocity, J_acceleration, J_effort, ..., tool_x, tool_y, tool_z'")
+    n = (len(header) - 4) // 4
+    names = []
+    for j in range(n):
+        cols = header[1 + 4 * j:5 + 4 * j]
+        name = cols[0][: -len("_position")] if cols[0].endswith("_position") else None
+        if name is None or cols != [f"{name}_{f}" for f in SETPOINT_FIELDS]:
+            raise ConfigError(f"{path}: columns {cols} are not J_position, J_velocity, "
+                              "J_acceleration, J_effort of one joint")
+        names.append(name)
+    try:
+        data = np.array([[float(x) for x in r] for r in rows[1:] if r], dtype=float)
+    except ValueError as exc:
+        raise ConfigError(f"{path}: {exc}") from exc
+    if data.ndim != 2 or data.shape[0] == 0 or data.shape[1] != len(header):
+        raise ConfigError(f"{path}: expected rows of {len(header)} numbers")
+    cols = data[:, 1:1 + 4 * n].reshape(-1, n, 4)
+    traj = Trajectory(data[:, 0], cols[:, :, 0], cols[:, :, 1], cols[:, :, 2], cols[:, :, 3],
+                      label=str(path))
+    return names, traj
+
+
+def read_setpoints_json(path) -> tuple[list[str], Trajectory]:
+    """Read a setpoints.json back: (joint names, Trajectory with effort)."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+        names = [str(x) for x in doc["joint_names"]]
+        pts = doc["points"]
+        t = np.array([p["time_from_start_s"] if "time_from_start_s" in p else
+                      p["time_from_start"]["sec"] + 1e-9 * p["time_from_start"]["nanosec"]
+                      for p in pts], float)
+        arr = {key: np.array([p[key] for p in pts], float)
+               for key in ("positions", "velocities", "accelerations", "effort")}
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from exc
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"{path}: not a setpoints.json JointTrajectory ({exc!r})") from exc
+    return names, Trajectory(t, arr["positions"], arr["velocities"], arr["accelerations"],
+                             arr["effort"], label=str(path))
+
+
+def read_setpoints_npz(path) -> tuple[list[str], Trajectory]:
+    with np.load(path) as z:
+        return [str(x) for x in z["joint_names"]], Trajectory(
+            z["time"], z["position"], z["velocity"], z["acceleration"], z["effort"],
+            label=str(path))
+
+
+# ------------------------------------------------------------------------------------------------
+# robot <-> mapping (for retimed.npz)
+# ------------------------------------------------------------------------------------------------
+def robot_to_dict(robot: Robot) -> dict:
+    """The robot as a robot-file mapping (DESIGN.md); ``robot_from_dict`` rebuilds it."""
+    lim = robot.limits
+    joints = []
+    for j in range(robot.n_dof):
+        limits = {"position": [float(lim.position_lower[j]), float(lim.position_upper[j])],
+                  "velocity": float(lim.velocity[j]), "effort": float(lim.effort[j])}
+        for key in ("acceleration", "jerk", "effort_at_max_velocity"):
+            v = float(getattr(lim, key)[j])
+            if math.isfinite(v):
+                limits[key] = v
+        lk = robot.links[j]
+        joints.append({"name": robot.joint_names[j], "type": robot.joint_types[j],
+                       "alpha": float(robot.alpha[j]), "beta": float(robot.beta[j]),
+                       "a": float(robot.a[j]), "b": float(robot.b[j]),
+                       "armature": float(robot.armature[j]), "limits": limits,
+                       "link": {"mass": float(lk.mass), "com": np.asarray(lk.com, float).tolist(),
+                                "inertia": np.asarray(lk.inertia, float).tolist()}})
+    return {"name": robot.name, "gravity": np.asarray(robot.gravity, float).tolist(),
+            "joints": joints, "tool": {"offset": np.asarray(robot.tool_offset, float).tolist()}}
+
+
+def _motion_of(retimed) -> RetimedMotion | None:
+    if retimed is None:
+        return None
+    if isinstance(retimed, RetimedMotion):
+        return retimed
+    if isinstance(retimed, RetimeResult):
+        return retimed.motion
+    if isinstance(retimed, Trajectory) and isinstance(retimed.interpolant, RetimedMotion):
+        return retimed.interpolant
+    raise TypeError(f"retimed must be a RetimeResult, RetimedMotion or a retimed Trajectory, "
+                    f"not {type(retimed).__name__}")
+
+
+def retimed_npz(robot: Robot, motion: RetimedMotion, settings: dict) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **motion.to_arrays(),
+             robot_json=np.array(json.dumps(robot_to_dict(robot))),
+             settings_json=np.array(json.dumps(_jsonable(settings))),
+             start_q=motion.q_knots[0], target_q=motion.q_knots[-1])
+    return buf.getvalue()
+
+
+def read_retimed(path) -> tuple[Robot, RetimedMotion, dict, np.ndarray, np.ndarray]:
+    """(robot, motion, settings, start_q, target_q) from a retimed.npz."""
+    path = Path(path)
+    try:
+        with np.load(path) as z:
+            motion = RetimedMotion.from_arrays(z)
+            robot = robot_from_dict(json.loads(str(z["robot_json"])), f"{path}:robot_json")
+            settings = json.loads(str(z["settings_json"]))
+            start_q, target_q = np.array(z["start_q"]), np.array(z["target_q"])
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc})") from exc
+    except (KeyError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a cycleopt retimed.npz ({exc!r})") from exc
+    return robot, motion, settings, start_q, target_q
+
+
+# ------------------------------------------------------------------------------------------------
+# job outputs
+# ------------------------------------------------------------------------------------------------
+def _stale_tables(out_dir: Path) -> list[Path]:
+    return sorted(p for p in out_dir.glob("setpoints*") if p.suffix in (".csv", ".json", ".npz"))
+
+
+def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, retimed=None,
+                  settings: dict | None = None) -> dict[str, Path]:
+    """Write a solved job: setpoints.csv, setpoints.json, retimed.npz (if ``retimed``) and
+    summary.json, each atomically, summary last (see the module docstring).
+
+    traj : the verified table (time = k * cycle). retimed : the RetimeResult (or RetimedMotion)
+    the table was smoothed from. settings : how to smooth it again (keys of ``smooth``:
+    ``cycle``, ``effort_scale``, ``prefilter``, ``limit_scale``, ``default_jerk``), stored in
+    retimed.npz for ``reexport``. Returns the written paths by name.
+    """
+    if summary.get("status") != "solved":
+        raise ValueError(f"write_outputs writes solved jobs; summary status is "
+                         f"{summary.get('status')!r} (use write_failure)")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cycle = None
+    if settings and settings.get("cycle") is not None:
+        cycle = float(settings["cycle"])
+    elif traj.time.size > 1:
+        cycle = float(traj.time[1] - traj.time[0])
+    contents = {"setpoints.csv": setpoints_csv(robot, traj).encode(),
+                "setpoints.json": setpoints_json(robot, traj, cycle).encode()}
+    motion = _motion_of(retimed)
+    if motion is not None:
+        st = dict(settings or {})
+        st.setdefault("cycle", cycle)
+        contents[RETIMED_FILE] = retimed_npz(robot, motion, st)
+    summary_bytes = summary_json(summary).encode()
+    pairs = []
+    try:
+        for name, data in contents.items():
+            pairs.append((_temp_write(out, name, data), out / name))
+        sum_tmp = _temp_write(out, SUMMARY_FILE, summary_bytes)
+    except BaseException:
+        for tmp, _ in pairs:
+            tmp.unlink(missing_ok=True)
+        raise
+    (out / SUMMARY_FILE).unlink(missing_ok=True)
+    for p in _stale_tables(out):
+        if p.name not in contents:
+            p.unlink(missing_ok=True)
+    if motion is None:
+        (out / RETIMED_FILE).unlink(missing_ok=True)
+    _commit(pairs)
+    os.replace(sum_tmp, out / SUMMARY_FILE)
+    written = {name: out / name for name in contents}
+    written[SUMMARY_FILE] = out / SUMMARY_FILE
+    return written
+
+
+def write_failure(out_dir, summary: dict) -> Path:
+    """Write summary.json of a failed job ("status": "failed") and remove every table
+    (setpoints*.csv/json/npz) and retimed.npz an earlier run left."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = dict(summary)
+    summary["status"] = "failed"
+    tmp = _temp_write(out, SUMMARY_FILE, summary_json(summary).encode())
+    (out / SUMMARY_FILE).unlink(missing_ok=True)
+    for p in _stale_tables(out) + [out / RETIMED_FILE]:
+        p.unlink(missing_ok=True)
+    os.replace(tmp, out / SUMMARY_FILE)
+    return out / SUMMARY_FILE
+
+
+# ------------------------------------------------------------------------------------------------
+# re-export
+# ------------------------------------------------------------------------------------------------
+def _cycle_tag(cycle: float) -> str:
+    return f"{cycle:.12g}"
+
+
+def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
+    """Write the table of a solved job at another cycle and/or format.
+
+    Reads ``summary.json`` (must say "solved") and ``retimed.npz``. With ``cycle`` None or equal
+    to the stored cycle the existing setpoints.csv is converted as is; otherwise the stored
+    TOPP-RA motion is smoothed again (``smooth`` with the stored settings) at ``cycle``; if that
+    table does not verify, the stored path (the spline knots are the original path samples) is
+    retimed with the next smaller torque margins (``executable_profile``). The table is checked with ``verify_table`` (robot, start/target and effort_scale of the job)
+    before anything is written; a failed check raises VerificationError. Writes
+    ``setpoints_<cycle>.<fmt>`` atomically and returns its path.
+
+    Raises ConfigError for a missing directory, a job that is not solved, missing files, a bad
+    format or cycle.
+    """
+    from .smooth import DEFAULT_MARGINS, executable_profile, smooth
+
+    d = Path(directory)
+    if fmt not in FORMATS:
+        raise ConfigError(f"export: format = {fmt!r}, expected one of {', '.join(FORMATS)}")
+    if not d.is_dir():
+        raise ConfigError(f"{d}: no such result directory")
+    sp = d / SUMMARY_FILE
+    if not sp.is_file():
+        raise ConfigError(f"{sp}: missing; {d} is not the output of a solved job")
+    try:
+        summary = json.loads(sp.read_text())
+    except ValueError as exc:
+        raise ConfigError(f"{sp}: not valid JSON ({exc})") from exc
+    if summary.get("status") != "solved":
+        raise ConfigError(f"{sp}: status = {summary.get('status')!r}, expected 'solved'; "
+                          "only a solved job can be exported")
+    rp = d / RETIMED_FILE
+    if not rp.is_file():
+        raise ConfigError(f"{rp}: missing; solve the job again to export it at another cycle")
+    robot, motion, settings, start_q, target_q = read_retimed(rp)
+    stored_cycle = settings.get("cycle")
+    if cycle is None:
+        if stored_cycle is None:
+            raise ConfigError(f"{rp}: no stored cycle; give --cycle")
+        cycle = float(stored_cycle)
+    if not (math.isfinite(cycle) and cycle > 0):
+        raise ConfigError(f"export: cycle = {cycle}, must be a positive number of seconds")
+    effort_scale = float(settings.get("effort_scale") or 1.0)
+
+    table = None
+    if stored_cycle is not None and float(cycle) == float(stored_cycle) \
+            and (d / "setpoints.csv").is_file():
+        names, table = read_setpoints_csv(d / "setpoints.csv")
+        if names != list(robot.joint_names):
+            raise ConfigError(f"{d / 'setpoints.csv'}: joints {names}, robot has "
+                              f"{robot.joint_names}")
+    if table is None:
+        kwargs = {k: settings[k] for k in ("prefilter", "limit_scale", "default_jerk")
+                  if settings.get(k) is not None}
+        res = smooth(robot, retimed_trajectory(robot, motion), cycle, effort_scale=effort_scale,
+                     **kwargs)
+        if not res.ok:
+            # the stored timing does not verify at this cycle: retime the stored path (the
+            # spline knots are the original path samples) with the next torque margins
+            m0 = float(settings.get("margin") or 1.0)
+            margins = [m for m in DEFAULT_MARGINS if m < m0]
+            if margins:
+                path = Trajectory(np.arange(motion.q_knots.shape[0], dtype=float),
+                                  motion.q_knots, np.zeros_like(motion.q_knots),
+                                  np.zeros_like(motion.q_knots))
+                prof = executable_profile(robot, path, cycle, effort_scale=effort_scale,
+                                          margins=margins, **kwargs)
+                res = prof.smoothed
+        table = res.trajectory
+    report = verify_table(robot, table, cycle, start_q=start_q, target_q=target_q,
+                          effort_scale=effort_scale,
+                          jerk_limit=jerk_limits(robot, settings.get("default_jerk"))[0])
+    if not report["ok"]:
+        raise VerificationError(f"{d}: the table at cycle {cycle} s fails verification: "
+                                + "; ".join(report["violations"][:5]), report=report)
+    path = d / f"setpoints_{_cycle_tag(cycle)}.{fmt}"
+    if fmt == "csv":
+        data = setpoints_csv(robot, table).encode()
+    elif fmt == "json":
+        data = setpoints_json(robot, table, cycle).encode()
+    else:
+        data = setpoints_npz(robot, table)
+    atomic_write(path, data)
+    log.info("export: wrote %s (%d rows)", path, table.time.size)
+    return path
+

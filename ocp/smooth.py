@@ -1,0 +1,516 @@
+"""Smoothing: a jerk-limited setpoint table at the controller cycle, made by Ruckig.
+
+Stage "smooth" of the pipeline (DESIGN.md). Input: a rest-to-rest ``Trajectory`` (normally the
+TOPP-RA result, whose accelerations jump: infinite jerk). Output: a ``Trajectory`` sampled at
+t_k = k * cycle (``np.arange(K + 1) * cycle``), k = 0..K, that starts at rest at the first
+position, ends at rest exactly at the last one, and keeps |velocity|, |acceleration| and
+|jerk| within the limits given to Ruckig.
+
+How (``mode="online"``, the only mode): Ruckig in online mode (``Ruckig(n, cycle)``, one
+``update`` per cycle, state passed on with ``pass_to_input``). At every cycle the target is the
+state of a *reference* at the next cycle time; once the reference has ended, the target is the
+final position at rest and Ruckig finishes with that state-to-state move. Ruckig's own limits
+(max_velocity, max_acceleration, max_jerk, and the joint position range) are kept at every
+cycle, so the table is jerk-limited by construction whatever the reference does. Ruckig's
+intermediate waypoints (cloud service) are not used.
+
+The reference (``prefilter``):
+
+- ``"fir"`` (default): the input trajectory passed through a moving-average (FIR) filter of
+  width w, q_w(t) = (1/w) * integral of q over [t - w, t] (q held at its end values outside the
+  motion). Then q_w' = (q(t) - q(t-w)) / w, q_w'' = (qd(t) - qd(t-w)) / w and
+  q_w''' = (qdd(t) - qdd(t-w)) / w, so |q_w'| <= max |qd| and |q_w''| <= max |qdd| (velocity
+  and acceleration bounds are kept), q_w stays in the convex hull of a stretch of the path (the
+  position limits are kept), it starts and ends at rest, lasts exactly w longer, and its jerk is
+  bounded by max_t |qdd(t) - qdd(t - w)| / w. ``smooth`` picks the smallest w (bisection on a
+  dense grid with both one-sided values at the input's sample times) that brings this below
+  JERK_MARGIN * max_jerk for every joint, so the reference is jerk-feasible and Ruckig tracks it
+  to round-off (``tracking_error``). The filter integral is exact for the TOPP-RA output
+  (5-point Gauss-Legendre per interval of a degree-6 polynomial in t).
+- ``"none"``: Ruckig chases the input itself. It lags at every jump of acceleration and must
+  catch up; measured on the test arms this costs about three times the overhead of the FIR
+  reference and centimetres of path deviation (see the report in the commit / README).
+
+Torque is not one of Ruckig's limits. The reference is torque-feasible, but the smoothed motion
+is not exactly the reference, so its efforts (robot.inverse_dynamics at the samples) can exceed
+the limits slightly; ``verify_table`` finds that. ``executable_profile`` retimes with a torque
+margin (effort_scale * m, m < 1) and smooths again until the table verifies.
+
+Deviation figures compare the table with the input's *path* (not its timing): for every row the
+distance to the nearest point of the input's path, joint-wise (nearest in the velocity-weighted
+joint metric) and at the gripper (robot.tool_position, in mm).
+"""
+
+from __future__ import annotations
+
+import logging
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+import ruckig
+
+from models.errors import ConfigError, SolveError
+from models.robot import Robot
+
+from .retime import DENSE_TOL, RetimeResult, retime
+from .tables import jerk_limits, verify_table
+from .trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+JERK_MARGIN = 0.98                 # the FIR reference's jerk is kept below this x max_jerk
+UNLIMITED_ACCELERATION = 1e6
+START_REST_TOL = 1e-6              # input must start/end with |qd| <= this x velocity limit
+DEFAULT_MARGINS = (1.0, 0.99, 0.97, 0.95, 0.92, 0.9, 0.85, 0.8, 0.7, 0.6)
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
+
+
+@dataclass
+class SmoothResult:
+    """What ``smooth`` returns.
+
+    trajectory : the table, time = np.arange(K + 1) * cycle, effort = robot.inverse_dynamics
+    cycle, duration (= K * cycle), reference_duration (the input's), overhead_s (difference) [s]
+    window_s : width of the FIR reference filter (0 without prefilter) [s]
+    max_joint_deviation : (n,) largest distance of a row from the input's path, per joint
+    max_joint_deviation_max : its maximum [rad or m, mixed]
+    max_gripper_deviation_mm : largest distance of the gripper from the input's gripper path
+    tracking_error : largest |row - reference state at the same time| (joints) [rad or m]
+    verification : ``verify_table`` figures of the table
+    status : "ok" (the table verifies) or "verification_failed"
+    jerk_limit : (n,) the jerk limits given to Ruckig; default_jerk_joints names the joints
+        without a jerk limit in the robot file that got a default
+    """
+
+    trajectory: Trajectory
+    cycle: float
+    duration: float
+    reference_duration: float
+    overhead_s: float
+    window_s: float
+    max_joint_deviation: np.ndarray
+    max_joint_deviation_max: float
+    max_gripper_deviation_mm: float
+    tracking_error: float
+    verification: dict
+    status: str
+    message: str = ""
+    prefilter: str = "fir"
+    limit_scale: float = 1.0
+    jerk_limit: np.ndarray | None = field(default=None, repr=False)
+    default_jerk_joints: list[str] = field(default_factory=list)
+    solve_time_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def figures(self) -> dict:
+        """JSON-ready summary figures."""
+        return {"status": self.status, "cycle_s": self.cycle, "duration_s": self.duration,
+                "reference_duration_s": self.reference_duration, "overhead_s": self.overhead_s,
+                "window_s": self.window_s, "prefilter": self.prefilter,
+                "limit_scale": self.limit_scale,
+                "max_joint_deviation": self.max_joint_deviation.tolist(),
+                "max_joint_deviation_max": self.max_joint_deviation_max,
+                "max_gripper_deviation_mm": self.max_gripper_deviation_mm,
+                "tracking_error": self.tracking_error,
+                "default_jerk_joints": list(self.default_jerk_joints),
+                "solve_time_s": self.solve_time_s, "message": self.message}
+
+
+# ------------------------------------------------------------------------------------------------
+# the reference
+# ------------------------------------------------------------------------------------------------
+class _Reference:
+    """The input trajectory held at rest outside [0, T], with its exact position integral."""
+
+    def __init__(self, traj: Trajectory):
+        self.traj = traj
+        self.T = traj.duration
+        self.q_start = traj.position[0].copy()
+        self.q_end = traj.position[-1].copy()
+        self.breaks = np.asarray(traj.time, float) - traj.time[0]
+        self._cum = None
+
+    def state(self, t):
+        t = np.asarray(t, float)
+        if self.T <= 0.0:
+            zero = np.zeros((t.size, self.q_start.size))
+            return zero + self.q_start, zero, zero.copy()
+        q, qd, qdd = self.traj.sample(self.traj.time[0] + np.clip(t, 0.0, self.T))
+        outside = (t < 0.0) | (t > self.T)
+        qd = np.where(outside[:, None], 0.0, qd)
+        qdd = np.where(outside[:, None], 0.0, qdd)
+        q = np.where((t <= 0.0)[:, None], self.q_start, q)
+        q = np.where((t >= self.T)[:, None], self.q_end, q)
+        return q, qd, qdd
+
+    def _gl(self, a, b):
+        half = 0.5 * (b - a)
+        tt = (0.5 * (a + b))[:, None] + half[:, None] * _GL_NODES[None, :]
+        q = self.state(tt.ravel())[0].reshape(tt.shape[0], tt.shape[1], -1)
+        return half[:, None] * np.einsum("k,ikn->in", _GL_WEIGHTS, q)
+
+    def integral(self, t):
+        """integral of q from 0 to t, (T', n); exact for piecewise polynomials of degree <= 9
+        between the input's sample times."""
+        t = np.asarray(t, float)
+        if self._cum is None:
+            parts = self._gl(self.breaks[:-1], self.breaks[1:])
+            self._cum = np.vstack([np.zeros((1, parts.shape[1])), np.cumsum(parts, axis=0)])
+        tc = np.clip(t, 0.0, self.T)
+        idx = np.clip(np.searchsorted(self.breaks, tc, side="right") - 1, 0,
+                      self.breaks.size - 2)
+        out = self._cum[idx] + self._gl(self.breaks[idx], tc)
+        out += np.minimum(t, 0.0)[:, None] * self.q_start
+        out += np.maximum(t - self.T, 0.0)[:, None] * self.q_end
+        return out
+
+
+class _FirReference:
+    """Moving average of width w of a _Reference; state(t) exact."""
+
+    def __init__(self, ref: _Reference, w: float):
+        self.ref, self.w = ref, float(w)
+        self.T = ref.T + self.w
+
+    def state(self, t):
+        t = np.asarray(t, float)
+        w = self.w
+        q = (self.ref.integral(t) - self.ref.integral(t - w)) / w
+        q1, qd1, _ = self.ref.state(t)
+        q0, qd0, _ = self.ref.state(t - w)
+        q = np.where((t >= self.T)[:, None], self.ref.q_end, q)
+        q = np.where((t <= 0.0)[:, None], self.ref.q_start, q)
+        return q, (q1 - q0) / w, (qd1 - qd0) / w
+
+
+def _dense_times(ref: _Reference, cycle: float) -> np.ndarray:
+    """Dense times with both one-sided values at the input's sample times."""
+    T = ref.T
+    count = int(min(max(4000, 8 * T / cycle), 200000))
+    eps = 1e-9 * max(T, 1e-9)
+    b = ref.breaks
+    return np.unique(np.concatenate([np.linspace(0.0, T, count + 1), b, b - eps,
+                                     b + eps]).clip(0.0, T))
+
+
+def fir_window(ref: _Reference, jerk: np.ndarray, cycle: float) -> float:
+    """Smallest w with max_t |qdd(t) - qdd(t - w)| / w <= JERK_MARGIN * jerk (every joint)."""
+    D = _dense_times(ref, cycle)
+    qdd_D = ref.state(D)[2]
+    rng_ = qdd_D.max(axis=0) - qdd_D.min(axis=0)
+    target = JERK_MARGIN * jerk
+    hi = float(np.max(np.maximum(rng_, np.abs(qdd_D).max(axis=0)) / target))
+    if hi <= 0.0:
+        return 0.0
+
+    def ratio(w):
+        # t on D and on D + w, so that both t and t - w hit every sample time
+        t = np.concatenate([D, D + w])
+        a1 = ref.state(t)[2]
+        a0 = ref.state(t - w)[2]
+        return float(np.max(np.abs(a1 - a0).max(axis=0) / (w * target)))
+
+    lo = 0.0
+    hi *= 1.0 + 1e-9
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if ratio(mid) <= 1.0:
+            hi = mid
+        else:
+            lo = mid
+        if hi - lo <= 1e-4 * hi:
+            break
+    return hi
+
+
+# ------------------------------------------------------------------------------------------------
+# path deviation
+# ------------------------------------------------------------------------------------------------
+def _nearest_on_polyline(X: np.ndarray, Y: np.ndarray, chunk: int = 64):
+    """For each row of X (K, d): nearest point on the polyline Y (L, d); returns (K, d)."""
+    if Y.shape[0] == 1:
+        return np.repeat(Y, X.shape[0], axis=0)
+    a, b = Y[:-1], Y[1:]
+    ab = b - a
+    ab2 = np.maximum(np.einsum("ld,ld->l", ab, ab), 1e-300)
+    out = np.empty_like(X)
+    for i in range(0, X.shape[0], chunk):
+        x = X[i:i + chunk]
+        tt = np.clip(np.einsum("kld,ld->kl", x[:, None, :] - a[None], ab) / ab2, 0.0, 1.0)
+        p = a[None] + tt[..., None] * ab[None]
+        d2 = np.einsum("kld,kld->kl", x[:, None, :] - p, x[:, None, :] - p)
+        best = np.argmin(d2, axis=1)
+        out[i:i + chunk] = p[np.arange(x.shape[0]), best]
+    return out
+
+
+def path_deviation(robot: Robot, ref_traj: Trajectory, q: np.ndarray, cycle: float):
+    """(per-joint max deviation (n,), max gripper deviation [m]) of rows q from the path."""
+    ref = _Reference(ref_traj)
+    count = int(min(max(2000, 2 * ref.T / cycle), 8000))
+    t = np.unique(np.concatenate([np.linspace(0.0, ref.T, count + 1), ref.breaks]))
+    Y = ref.state(t)[0]
+    w = 1.0 / np.asarray(robot.limits.velocity, float)
+    near = _nearest_on_polyline(q * w, Y * w) / w
+    joint_dev = np.abs(q - near).max(axis=0)
+    tool_y = robot.tool_position(Y)
+    tool_x = robot.tool_position(q)
+    tool_near = _nearest_on_polyline(tool_x, tool_y)
+    return joint_dev, float(np.linalg.norm(tool_x - tool_near, axis=1).max())
+
+
+# ------------------------------------------------------------------------------------------------
+# the stage
+# ------------------------------------------------------------------------------------------------
+def _clip_target(v, a, vmax, amax, jmax):
+    """Bring a target (v, a) into Ruckig's valid set: |v| <= vmax, |a| <= amax and the velocity
+    'inevitably reached' before it, v - a|a| / (2 j), inside [-vmax, vmax]."""
+    v = np.clip(v, -vmax, vmax)
+    a = np.clip(a, -amax, amax)
+    a_hi = np.sqrt(2.0 * jmax * np.maximum(vmax + v, 0.0)) * (1.0 - 1e-9)
+    a_lo = -np.sqrt(2.0 * jmax * np.maximum(vmax - v, 0.0)) * (1.0 - 1e-9)
+    return v, np.clip(a, a_lo, a_hi)
+
+
+def smooth(robot: Robot, traj: Trajectory, cycle: float = 0.004, *, mode: str = "online",
+           prefilter: str = "fir", limit_scale: float = 1.0, effort_scale: float = 1.0,
+           default_jerk=None, max_duration: float | None = None) -> SmoothResult:
+    """Jerk-limited table of ``traj`` at the controller cycle (see the module docstring).
+
+    Parameters
+    ----------
+    robot : its velocity, acceleration, jerk and position limits go to Ruckig.
+    traj : rest-to-rest trajectory (normally ``retime(...).trajectory``).
+    cycle : controller cycle [s]; must not exceed the shortest acceleration ramp a_j / J_j (a
+        coarser table could not show a jerk-limited motion).
+    mode : "online" (Ruckig online mode; the only one).
+    prefilter : "fir" or "none" (the reference Ruckig tracks).
+    limit_scale : multiplies the velocity and acceleration limits given to Ruckig (not jerk).
+    effort_scale : for the verification of the table (effort limits x effort_scale).
+    default_jerk : jerk for joints without a jerk limit (scalar or (n,)); default
+        ``tables.DEFAULT_JERK_PER_ACCELERATION`` x acceleration limit (or
+        ``DEFAULT_JERK_NO_ACCELERATION`` x velocity limit). The joints are listed in the result
+        and the table is verified against these jerks.
+    max_duration : give up (SolveError) if the table would be longer; default
+        10 x the input's duration + 10 s.
+
+    Raises
+    ------
+    ConfigError : bad cycle, limit_scale, mode, prefilter; input not at rest at its ends.
+    SolveError : Ruckig reports an error, or the motion does not finish within max_duration.
+    """
+    t_start = _time.perf_counter()
+    n = robot.n_dof
+    lim = robot.limits
+    if mode != "online":
+        raise ConfigError(f"smooth: mode = {mode!r}, expected 'online'")
+    if prefilter not in ("fir", "none"):
+        raise ConfigError(f"smooth: prefilter = {prefilter!r}, expected 'fir' or 'none'")
+    if not (np.isfinite(cycle) and cycle > 0):
+        raise ConfigError(f"smooth: cycle = {cycle}, must be a positive number of seconds")
+    if not (np.isfinite(limit_scale) and 0 < limit_scale <= 1):
+        raise ConfigError(f"smooth: limit_scale = {limit_scale}, must be in (0, 1]")
+    if traj.n_dof != n:
+        raise ConfigError(f"smooth: trajectory has {traj.n_dof} joints, robot {robot.name} {n}")
+    jerk, defaulted = jerk_limits(robot, default_jerk)
+    if np.any(~(jerk > 0)) or np.any(~np.isfinite(jerk)):
+        raise ConfigError(f"smooth: jerk limits {jerk.tolist()} must be positive and finite")
+    if defaulted:
+        log.info("smooth: joints %s have no jerk limit; using %s", defaulted,
+                 jerk[[robot.joint_names.index(j) for j in defaulted]].tolist())
+    vmax = np.asarray(lim.velocity, float) * limit_scale
+    amax = np.where(np.isfinite(lim.acceleration), lim.acceleration * limit_scale,
+                    UNLIMITED_ACCELERATION)
+    ramp = amax / jerk
+    j_ramp = int(np.argmin(ramp))
+    if cycle > ramp[j_ramp]:
+        raise ConfigError(
+            f"smooth: cycle = {cycle} s is longer than the {ramp[j_ramp]:.6g} s joint "
+            f"{robot.joint_names[j_ramp]} needs to ramp its acceleration from 0 to its limit "
+            f"{amax[j_ramp]:.6g} at its jerk limit {jerk[j_ramp]:.6g}; a table this coarse "
+            "cannot show a jerk-limited motion")
+    for label, r in (("first", 0), ("last", -1)):
+        bad = np.abs(traj.velocity[r]) > START_REST_TOL * lim.velocity
+        if bad.any():
+            j = int(np.argmax(bad))
+            raise ConfigError(f"smooth: the trajectory must be at rest at its {label} sample; "
+                              f"velocity of joint {robot.joint_names[j]} is "
+                              f"{traj.velocity[r, j]:.6g}")
+
+    ref = _Reference(traj)
+    q_start, q_target = ref.q_start, ref.q_end
+    if prefilter == "fir" and ref.T > 0:
+        window = fir_window(ref, jerk, cycle)
+        target_ref = _FirReference(ref, window) if window > 0 else ref
+    else:
+        window = 0.0
+        target_ref = ref
+    t_ref_end = target_ref.T
+    if max_duration is None:
+        max_duration = 10.0 * ref.T + 10.0
+    if t_ref_end > max_duration:
+        raise SolveError(
+            f"smooth: the jerk-limited motion needs at least {t_ref_end:.6g} s (filter window "
+            f"{window:.6g} s for jerk limits {jerk.tolist()}), more than max_duration "
+            f"{max_duration:.6g} s", status="too_long")
+    k_max = int(np.ceil(max_duration / cycle)) + 1
+
+    # one batch of reference states at every cycle time of the reference
+    k_ref = int(np.floor(t_ref_end / cycle)) + 1
+    t_cyc = np.arange(k_ref + 1) * cycle
+    rq, rv, ra = target_ref.state(np.minimum(t_cyc, t_ref_end))
+
+    otg = ruckig.Ruckig(n, cycle)
+    inp = ruckig.InputParameter(n)
+    out = ruckig.OutputParameter(n)
+    inp.max_velocity = vmax.tolist()
+    inp.max_acceleration = amax.tolist()
+    inp.max_jerk = jerk.tolist()
+    # reach each target in exactly one cycle where possible (without this Ruckig arrives early,
+    # extrapolates with constant acceleration to the end of the cycle and drifts off)
+    inp.minimum_duration = float(cycle)
+    inp.min_position = lim.position_lower.tolist()
+    inp.max_position = lim.position_upper.tolist()
+    inp.current_position = q_start.tolist()
+    inp.current_velocity = [0.0] * n
+    inp.current_acceleration = [0.0] * n
+    P, V, A = [q_start.copy()], [np.zeros(n)], [np.zeros(n)]
+    finished = False
+    k = 0
+    while k < k_max:
+        k1 = k + 1
+        if k1 * cycle < t_ref_end and k1 < rq.shape[0]:
+            v_t, a_t = _clip_target(rv[k1], ra[k1], vmax, amax, jerk)
+            p_t = np.clip(rq[k1], lim.position_lower, lim.position_upper)
+        else:
+            p_t, v_t, a_t = q_target, np.zeros(n), np.zeros(n)
+        inp.target_position = p_t.tolist()
+        inp.target_velocity = v_t.tolist()
+        inp.target_acceleration = a_t.tolist()
+        try:
+            res = otg.update(inp, out)
+        except RuntimeError as exc:   # ruckig.RuckigError derives from RuntimeError
+            raise SolveError(f"smooth: Ruckig failed at cycle {k1} (t = {k1 * cycle:.6f} s): "
+                             f"{str(exc).strip()}", status="ruckig_error") from exc
+        if res not in (ruckig.Result.Working, ruckig.Result.Finished):
+            raise SolveError(f"smooth: Ruckig returned {res} at cycle {k1} "
+                             f"(t = {k1 * cycle:.6f} s)", status=str(res))
+        P.append(np.array(out.new_position))
+        V.append(np.array(out.new_velocity))
+        A.append(np.array(out.new_acceleration))
+        out.pass_to_input(inp)
+        k = k1
+        if k1 * cycle >= t_ref_end and res == ruckig.Result.Finished:
+            finished = True
+            break
+    if not finished:
+        raise SolveError(f"smooth: Ruckig did not reach the target within max_duration "
+                         f"{max_duration:.6g} s", status="not_finished")
+    P, V, A = np.array(P), np.array(V), np.array(A)
+    snap = float(max(np.abs(P[-1] - q_target).max(), np.abs(V[-1]).max(), np.abs(A[-1]).max()))
+    if snap > 1e-9:
+        raise SolveError(f"smooth: Ruckig finished {snap:.3g} away from the target state",
+                         status="not_at_target")
+    P[-1], V[-1], A[-1] = q_target, 0.0, 0.0
+
+    K = P.shape[0] - 1
+    time = np.arange(K + 1) * cycle
+    effort = robot.inverse_dynamics(P, V, A)
+    table = Trajectory(time, P, V, A, effort, label="smoothed")
+    tq = target_ref.state(np.minimum(time, t_ref_end))[0]
+    tracking = float(np.abs(P - tq).max())
+    joint_dev, tool_dev = path_deviation(robot, traj, P, cycle)
+    ver = verify_table(robot, table, cycle, start_q=q_start, target_q=q_target,
+                       effort_scale=effort_scale, jerk_limit=jerk)
+    status = "ok" if ver["ok"] else "verification_failed"
+    message = "" if ver["ok"] else "; ".join(ver["violations"][:3])
+    if defaulted:
+        message = (message + "; " if message else "") + \
+            f"joints {defaulted} have no jerk limit: used {jerk[[robot.joint_names.index(j) for j in defaulted]].tolist()}"
+    return SmoothResult(table, float(cycle), float(time[-1]), ref.T, float(time[-1] - ref.T),
+                        window, joint_dev, float(joint_dev.max()), tool_dev * 1e3, tracking, ver,
+                        status, message, prefilter, float(limit_scale), jerk, defaulted,
+                        _time.perf_counter() - t_start)
+
+
+# ------------------------------------------------------------------------------------------------
+# retime + smooth with a torque margin, until the table verifies
+# ------------------------------------------------------------------------------------------------
+@dataclass
+class ExecutableProfile:
+    """What ``executable_profile`` returns.
+
+    retimed : the RetimeResult of the accepted attempt; smoothed : its SmoothResult (the table)
+    margin : the torque margin m of that attempt (TOPP-RA ran with effort_scale * m)
+    attempts : one dict per attempt (margin, durations, verification figures, status)
+    status : "ok" or "verification_failed" (no margin gave a table that verifies; retimed and
+        smoothed are then the last attempt's, for the report; never write them as a result)
+    """
+
+    retimed: RetimeResult
+    smoothed: SmoothResult
+    margin: float
+    attempts: list[dict]
+    status: str
+    cycle: float = 0.004
+    effort_scale: float = 1.0
+    smooth_kwargs: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def settings(self) -> dict:
+        """How the table was made; give it to ``export.write_outputs(settings=...)`` so that
+        ``reexport`` can make it again at another cycle."""
+        return {"cycle": self.cycle, "effort_scale": self.effort_scale, "margin": self.margin,
+                **{k: v for k, v in self.smooth_kwargs.items()
+                   if k in ("prefilter", "limit_scale", "default_jerk")}}
+
+
+def executable_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
+                       effort_scale: float = 1.0, margins=DEFAULT_MARGINS, retime_kwargs=None,
+                       **smooth_kwargs) -> ExecutableProfile:
+    """Retime ``traj`` (TOPP-RA) and smooth it (Ruckig), tightening the torque margin until the
+    table passes ``verify_table`` at the full limits (effort_scale).
+
+    TOPP-RA runs with effort_scale * m and with the velocity and acceleration limits reduced by
+    2 * DENSE_TOL (so that its dense-check tolerance cannot reach the limits); m runs through
+    ``margins`` (largest first). Raises what ``retime``/``smooth`` raise.
+    """
+    lim = robot.limits
+    kin = 1.0 - 2.0 * DENSE_TOL
+    attempts = []
+    rr = sr = None
+    for i, m in enumerate(margins):
+        try:
+            rr_m = retime(robot, traj, effort_scale=effort_scale * m,
+                          velocity_limit=lim.velocity * kin,
+                          acceleration_limit=lim.acceleration * kin, **(retime_kwargs or {}))
+        except SolveError as exc:
+            if i == 0:
+                raise
+            attempts.append({"margin": m, "status": "retime_failed", "message": str(exc)})
+            break
+        rr = rr_m
+        sr = smooth(robot, rr.trajectory, cycle, effort_scale=effort_scale, **smooth_kwargs)
+        v = sr.verification
+        attempts.append({"margin": m, "retime_status": rr.status,
+                         "retimed_duration_s": rr.duration, "duration_s": sr.duration,
+                         "max_torque_ratio": v["max_torque_ratio"],
+                         "max_velocity_ratio": v["max_velocity_ratio"],
+                         "max_acceleration_ratio": v["max_acceleration_ratio"],
+                         "max_jerk_ratio": v["max_jerk_ratio"], "status": sr.status})
+        log.debug("executable_profile: margin %.3f -> %s (torque ratio %.6g)", m, sr.status,
+                  v["max_torque_ratio"])
+        if sr.ok and rr.ok:
+            return ExecutableProfile(rr, sr, float(m), attempts, "ok", float(cycle),
+                                     float(effort_scale), dict(smooth_kwargs))
+    last = next(a["margin"] for a in reversed(attempts) if "duration_s" in a)
+    return ExecutableProfile(rr, sr, float(last), attempts, "verification_failed",
+                             float(cycle), float(effort_scale), dict(smooth_kwargs))
