@@ -30,7 +30,7 @@ import json
 import logging
 import math
 import os
-import tempfile
+import secrets
 from pathlib import Path
 
 import numpy as np
@@ -56,22 +56,32 @@ FORMATS = ("csv", "json", "npz")
 # atomic writes
 # ------------------------------------------------------------------------------------------------
 def _temp_write(directory: Path, name: str, data: bytes) -> Path:
-    """Write ``data`` to a fresh temporary file next to ``name``; returns its path."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=directory)
+    """Write ``data`` to a fresh temporary file next to ``name``; returns its path.
+
+    The file is created with ``open(..., "xb")`` (not mkstemp) so that it gets the usual
+    permissions (0666 minus umask), which the renamed file keeps.
+    """
+    tmp = directory / f".{name}.{os.getpid()}.{secrets.token_hex(6)}.tmp"
     try:
-        with os.fdopen(fd, "wb") as fh:
+        with open(tmp, "xb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
-    return Path(tmp)
+    return tmp
 
 
 def _commit(pairs: list[tuple[Path, Path]]) -> None:
-    for tmp, final in pairs:
-        os.replace(tmp, final)
+    """Rename every (temporary, final) pair; on an error remove the temporaries left."""
+    try:
+        for tmp, final in pairs:
+            os.replace(tmp, final)
+    except BaseException:
+        for tmp, _ in pairs:
+            tmp.unlink(missing_ok=True)
+        raise
 
 
 def atomic_write(path, data: bytes | str) -> Path:
@@ -311,7 +321,8 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
     """Write a solved job: setpoints.csv, setpoints.json, retimed.npz (if ``retimed``) and
     summary.json, each atomically, summary last (see the module docstring).
 
-    traj : the verified table (time = k * cycle). retimed : the RetimeResult (or RetimedMotion)
+    traj : the table, already verified by the caller (``verify_table``; this function writes,
+    it does not check). retimed : the RetimeResult (or RetimedMotion)
     the table was smoothed from. settings : how to smooth it again (keys of ``smooth``:
     ``cycle``, ``effort_scale``, ``prefilter``, ``limit_scale``, ``default_jerk``), stored in
     retimed.npz for ``reexport``. Returns the written paths by name.
@@ -349,8 +360,7 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
             p.unlink(missing_ok=True)
     if motion is None:
         (out / RETIMED_FILE).unlink(missing_ok=True)
-    _commit(pairs)
-    os.replace(sum_tmp, out / SUMMARY_FILE)
+    _commit(pairs + [(sum_tmp, out / SUMMARY_FILE)])
     written = {name: out / name for name in contents}
     written[SUMMARY_FILE] = out / SUMMARY_FILE
     return written

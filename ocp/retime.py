@@ -111,7 +111,7 @@ def geometric_path(s_knots: np.ndarray, q_knots: np.ndarray) -> toppra.SplineInt
 # ------------------------------------------------------------------------------------------------
 # the exact timed motion
 # ------------------------------------------------------------------------------------------------
-@dataclass
+@dataclass(eq=False)
 class RetimedMotion:
     """A path q(s) timed by piecewise-constant path acceleration (exact between grid points).
 

@@ -28,8 +28,15 @@ The reference (``prefilter``):
   to round-off (``tracking_error``). The filter integral is exact for the TOPP-RA output
   (5-point Gauss-Legendre per interval of a degree-6 polynomial in t).
 - ``"none"``: Ruckig chases the input itself. It lags at every jump of acceleration and must
-  catch up; measured on the test arms this costs about three times the overhead of the FIR
-  reference and centimetres of path deviation (see the report in the commit / README).
+  catch up. Measured on the synthetic test paths of tests/ocp (paper arm, PUMA 560, 4 ms):
+  overhead 0.35-0.45 s against 0.12-0.21 s with "fir", gripper path deviation 20-48 mm against
+  1.3-11 mm, and efforts up to 28 % over the limit where the reference was torque-limited
+  (with "fir" within 1 % before any margin).
+
+The overhead of "fir" is the window w (plus < 2 cycles): about 2 a_max / J_max where the
+TOPP-RA profile switches from full acceleration to full deceleration, i.e. about twice what a
+time-optimal jerk-limited profile of one joint would need (a_max / J_max). That is the price of
+keeping the path (the filter moves every joint with the same window).
 
 Torque is not one of Ruckig's limits. The reference is torque-feasible, but the smoothed motion
 is not exactly the reference, so its efforts (robot.inverse_dynamics at the samples) can exceed
@@ -393,7 +400,7 @@ def smooth(robot: Robot, traj: Trajectory, cycle: float = 0.004, *, mode: str = 
         inp.target_acceleration = a_t.tolist()
         try:
             res = otg.update(inp, out)
-        except RuntimeError as exc:   # ruckig.RuckigError derives from RuntimeError
+        except ruckig.RuckigError as exc:
             raise SolveError(f"smooth: Ruckig failed at cycle {k1} (t = {k1 * cycle:.6f} s): "
                              f"{str(exc).strip()}", status="ruckig_error") from exc
         if res not in (ruckig.Result.Working, ruckig.Result.Finished):
@@ -449,6 +456,9 @@ class ExecutableProfile:
     attempts : one dict per attempt (margin, durations, verification figures, status)
     status : "ok" or "verification_failed" (no margin gave a table that verifies; retimed and
         smoothed are then the last attempt's, for the report; never write them as a result)
+
+    The table is accepted on ``verify_table`` alone (every row). If TOPP-RA's own dense check
+    failed (``retimed.status == "dense_check_failed"``) that is stated in ``warnings``.
     """
 
     retimed: RetimeResult
@@ -463,6 +473,16 @@ class ExecutableProfile:
     @property
     def ok(self) -> bool:
         return self.status == "ok"
+
+    @property
+    def warnings(self) -> list[str]:
+        out = []
+        if self.retimed is not None and not self.retimed.ok:
+            out.append(f"retime: {self.retimed.message}")
+        if self.smoothed is not None and self.smoothed.default_jerk_joints:
+            out.append(f"smooth: joints {self.smoothed.default_jerk_joints} have no jerk limit; "
+                       f"used {self.smoothed.jerk_limit.tolist()}")
+        return out
 
     @property
     def settings(self) -> dict:
@@ -508,7 +528,7 @@ def executable_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
                          "max_jerk_ratio": v["max_jerk_ratio"], "status": sr.status})
         log.debug("executable_profile: margin %.3f -> %s (torque ratio %.6g)", m, sr.status,
                   v["max_torque_ratio"])
-        if sr.ok and rr.ok:
+        if sr.ok:
             return ExecutableProfile(rr, sr, float(m), attempts, "ok", float(cycle),
                                      float(effort_scale), dict(smooth_kwargs))
     last = next(a["margin"] for a in reversed(attempts) if "duration_s" in a)

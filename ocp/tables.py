@@ -30,8 +30,11 @@ MAX_LINES_PER_CHECK lines per check plus a count of the rest).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
+from models.errors import ConfigError
 from models.robot import Robot
 
 from .trajectory import Trajectory
@@ -87,6 +90,24 @@ def effort_limits(robot: Robot, velocity: np.ndarray, effort_scale: float = 1.0)
     tv = np.asarray(lim.effort_at_max_velocity, float) * effort_scale
     k = np.where(np.isfinite(tv), (tmax - np.nan_to_num(tv)) / lim.velocity, 0.0)
     return tmax[None, :] - k[None, :] * np.abs(velocity)
+
+
+def robot_with_scaled_limits(robot: Robot, *, velocity: float = 1.0, acceleration: float = 1.0,
+                             jerk: float = 1.0) -> Robot:
+    """A copy of ``robot`` with velocity, acceleration and jerk limits multiplied (job keys
+    limits.velocity_scale etc.), for retime, smooth and verify_table alike. The dynamics
+    (CasADi Functions, cached) are shared: they do not depend on the limits. Effort limits are
+    scaled by the ``effort_scale`` argument of each stage instead."""
+    for name, v in (("velocity", velocity), ("acceleration", acceleration), ("jerk", jerk)):
+        if not (np.isfinite(v) and v > 0):
+            raise ConfigError(f"limits.{name}_scale = {v}, must be > 0")
+    lim = robot.limits
+    new = dataclasses.replace(lim, velocity=lim.velocity * velocity,
+                              acceleration=lim.acceleration * acceleration,
+                              jerk=lim.jerk * jerk)
+    out = dataclasses.replace(robot, limits=new)
+    out._wrapped = robot._wrapped
+    return out
 
 
 def jerk_limits(robot: Robot, default_jerk=None) -> tuple[np.ndarray, list[str]]:

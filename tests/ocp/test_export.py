@@ -227,3 +227,17 @@ def test_robot_mapping_round_trip():
                     "effort"):
             assert np.array_equal(getattr(back.limits, key), getattr(robot.limits, key))
         assert back.joint_names == robot.joint_names
+
+
+def test_reexport_retimes_again_when_the_stored_timing_fails(tmp_path, solved):
+    """Stored timing made for effort_scale 0.45, job says 0.40: smoothing the stored motion
+    breaks the torque limit, so reexport retimes the stored path with smaller margins."""
+    robot, ref, prof = solved
+    settings = {**prof.settings, "effort_scale": 0.40}
+    write_outputs(tmp_path, robot, prof.smoothed.trajectory, {"status": "solved"},
+                  retimed=prof.retimed, settings=settings)
+    _names, tab = read_setpoints_csv(reexport(tmp_path, cycle=0.002))
+    rep = verify_table(robot, tab, 0.002, start_q=ref.position[0], target_q=ref.position[-1],
+                       effort_scale=0.40)
+    assert rep["ok"], rep["violations"]
+    assert tab.time[-1] > prof.smoothed.duration      # slower: less torque

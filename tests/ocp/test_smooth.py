@@ -158,3 +158,36 @@ def test_motion_that_does_not_move():
     rr = retime(robot, Trajectory(np.arange(4.0), q, z, z))
     res = smooth(robot, rr.trajectory, CYCLE)
     assert res.ok and np.all(res.trajectory.position == q[0])
+
+
+def test_scaled_limits_are_kept_by_every_stage():
+    from ocp.tables import robot_with_scaled_limits
+
+    base = load_robot(ROBOTS / "puma560.yaml")
+    robot = robot_with_scaled_limits(base, velocity=0.5, acceleration=0.7, jerk=0.5)
+    ref = rest_to_rest(robot, 6)
+    prof = executable_profile(robot, ref, CYCLE, effort_scale=0.5)
+    assert prof.ok, prof.attempts
+    tab = prof.smoothed.trajectory
+    assert np.max(np.abs(tab.velocity) / base.limits.velocity) <= 0.5 * (1 + RATIO_TOL)
+    assert np.max(np.abs(tab.acceleration) / base.limits.acceleration) <= 0.7 * (1 + RATIO_TOL)
+    jerk = np.abs(np.diff(tab.acceleration, axis=0)) / CYCLE
+    assert np.max(jerk / base.limits.jerk) <= 0.5 * (1 + RATIO_TOL)
+
+
+def test_ruckig_error_becomes_solve_error(monkeypatch):
+    """Whatever Ruckig refuses is raised as SolveError naming the cycle, never swallowed."""
+    import ruckig
+
+    import ocp.smooth as sm
+
+    class Refusing(ruckig.Ruckig):
+        def update(self, inp, out):
+            raise ruckig.RuckigError("[ruckig] target velocity 9 of DoF 0 exceeds its maximum")
+
+    monkeypatch.setattr(sm.ruckig, "Ruckig", Refusing)
+    robot = load_robot(ROBOTS / "paper_6dof.yaml")
+    rr = retime(robot, _single_joint(robot, PAPER_Q0, 0, 0.3))
+    with pytest.raises(SolveError, match=r"Ruckig failed at cycle 1 .*DoF 0 exceeds") as err:
+        smooth(robot, rr.trajectory, CYCLE)
+    assert err.value.status == "ruckig_error"
