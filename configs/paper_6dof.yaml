@@ -9,5 +9,5 @@ law:
   type: accel_decel
 limits:
   torque_scale: 1.0
-transcription: {intervals: 50, scheme: radau, degree: 3}
+transcription: {intervals: 50, scheme: hermite_simpson}
 postprocess: {cycle: 0.004}

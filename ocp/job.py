@@ -166,7 +166,7 @@ def job_from_dict(data: dict, source: str) -> Job:
     tr = section("transcription", TRANSCRIPTION_KEYS)
     intervals = chk.number(tr.get("intervals"), "transcription.intervals", positive=True,
                            integer=True, default=50)
-    scheme = chk.string(tr.get("scheme"), "transcription.scheme", SCHEMES, default="radau")
+    scheme = chk.string(tr.get("scheme"), "transcription.scheme", SCHEMES, default="hermite_simpson")
     degree = chk.number(tr.get("degree"), "transcription.degree", positive=True, integer=True,
                         default=3)
     if degree is not None and not 1 <= degree <= 9:
