@@ -149,6 +149,10 @@ class Robot:
         """d tool_position / dq, (3, n_dof)."""
         return self._eval("tool_jacobian", q)
 
+    def tool_jacobian_batch(self, q, qd) -> np.ndarray:
+        """Gripper velocity J(q) qd for batches (N, n) -> (N, 3)."""
+        return self._eval("tool_velocity", q, qd)
+
     def mass_matrix(self, q) -> np.ndarray:
         return self._eval("mass_matrix", q)
 

@@ -45,37 +45,48 @@ def follow_path(robot, q_start, points, iterations: int = 8):
 
 
 def initial_guess(problem: MinTimeProblem, tp: TranscribedProblem, q_end_hint=None) -> dict:
+    """Guess for ``tp.solve``: the law's gripper points at the node times, joints by IK."""
     robot = problem.robot
     p0, pT = problem.p_start, problem.p_target
     q_end = problem.q_target if problem.q_target is not None else q_end_hint
     t_total = 1.5 * joint_time_estimate(problem, q_end if q_end is not None else problem.q_start)
-    durations = np.full(tp.n_phases, t_total / tp.n_phases)
-    times = tp.mesh.node_times(durations)
-    s = times / t_total
-    if problem.law == "constant_acceleration":
-        w = 2 * (pT - p0 - problem.v0 * t_total) / t_total**2
-        pts = p0 + np.outer(times, problem.v0) + 0.5 * np.outer(times**2, w)
-    else:
-        w = None
-        pts = p0 + np.outer(sigma_rest_to_rest(s), pT - p0)
-    q = follow_path(robot, problem.q_start, pts)
-    q[0] = problem.q_start
-    if problem.q_target is not None:
-        # blend the IK path into the requested final joints
-        q = q + np.outer(sigma_rest_to_rest(s), problem.q_target - q[-1])
-    qd = np.gradient(q, times, axis=0)
-    qd[0] = 0.0
-    if problem.law != "constant_acceleration":
-        qd[-1] = 0.0
-    qdd_nodes = np.gradient(qd, times, axis=0)
     vmax = problem.velocity_limit
-    scale = max(1.0, float(np.max(np.abs(qd) / vmax)))
-    if scale > 1.0:  # slow the guess down to respect the velocity limits
-        durations, times = durations * scale, times * scale
-        qd, qdd_nodes = qd / scale, qdd_nodes / scale**2
-        if w is not None:
-            w = w / scale**2
-    guess = {"T": durations, "q": q, "qd": qd, "qdd": qdd_nodes[tp.mesh.control_nodes]}
-    if w is not None:
+    for _ in range(8):  # slow the guess down until it respects the velocity limits
+        durations = np.full(tp.n_phases, t_total / tp.n_phases)
+        times = tp.mesh.node_times(durations)
+        s = times / t_total
+        if problem.law == "constant_acceleration":
+            w = 2 * (pT - p0 - problem.v0 * t_total) / t_total**2
+            pts = p0 + np.outer(times, problem.v0) + 0.5 * np.outer(times**2, w)
+            z, zd = pts, problem.v0 + np.outer(times, w)
+        else:
+            w = None
+            sig = sigma_rest_to_rest(s)
+            pts = p0 + np.outer(sig, pT - p0)
+            z = sig[:, None]
+            zd = (np.where(s < 0.5, 4 * s, 4 * (1 - s)) / t_total)[:, None]
+        q = follow_path(robot, problem.q_start, pts)
+        q[0] = problem.q_start
+        if problem.q_target is not None:  # blend the IK path into the requested final joints
+            q = q + np.outer(sigma_rest_to_rest(s), problem.q_target - q[-1])
+        qd = np.gradient(q, times, axis=0)
+        qd[0] = 0.0
+        if problem.law != "constant_acceleration":
+            qd[-1] = 0.0
+        ratio = float(np.max(np.abs(qd) / vmax))
+        if ratio <= 0.9:
+            break
+        t_total *= ratio / 0.8
+    qdd_nodes = np.gradient(qd, times, axis=0)
+    ctrl = tp.mesh.control_nodes
+    guess = {"T": durations, "q": q, "qd": qd, "qdd": qdd_nodes[ctrl]}
+    if problem.law == "free":
+        return guess
+    guess["z"], guess["zd"] = z, zd
+    if problem.law == "constant_acceleration":
         guess["w"] = w
+    else:
+        acc = 4.0 / t_total**2
+        guess["zdd"] = np.where(s[ctrl] < 0.5, acc, -acc)[:, None]
+        guess["A"] = np.array([acc, -acc])
     return guess

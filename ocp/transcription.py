@@ -107,12 +107,17 @@ class Mesh:
                         continue
                     self.index[(k, i, j)] = pos
                     pos += 1
+        # control points as (phase, node); HS has one at every node of a phase, so a phase
+        # boundary node carries two (the law's acceleration may jump there)
         if self.scheme == "radau":
-            self.controls = [(k, i, j) for k, nk in enumerate(self.intervals) for i in range(nk)
-                             for j in range(1, self.tau.size)]
-            self.control_nodes = [self.index[c] for c in self.controls]
-        else:  # HS: controls at every node
-            self.control_nodes = list(range(self.n_nodes))
+            self.controls = [(k, self.index[(k, i, j)]) for k, nk in enumerate(self.intervals)
+                             for i in range(nk) for j in range(1, self.tau.size)]
+        else:
+            self.controls = [(k, self.index[(k, i, j)]) for k, nk in enumerate(self.intervals)
+                             for i in range(nk) for j in range(self.tau.size)
+                             if not (j == 0 and i > 0)]
+        self.control_nodes = [node for _, node in self.controls]
+        self.control_pos = {kn: c for c, kn in enumerate(self.controls)}
         self.n_controls = len(self.control_nodes)
 
     def node_times(self, durations) -> np.ndarray:
@@ -199,11 +204,19 @@ class TranscribedProblem:
         self.v0_nonzero = bool(np.any(problem.v0 != 0))
         self.ts_mask = problem.torque_speed_slope > 0
 
+        # law states z (appended to q): sigma in [0, 1] along the segment (path, accel_decel),
+        # the law's own gripper point (constant_acceleration), none (free)
+        self.nz = nz = {"free": 0, "path": 1, "accel_decel": 1, "constant_acceleration": 3}[self.law]
+        m = self.m = n + nz
         lay = self.layout = Layout()
         lay.add("T", self.n_phases)
-        lay.add("X", mesh.n_nodes, 2 * n)
+        lay.add("X", mesh.n_nodes, 2 * m)
         lay.add("U", mesh.n_controls, n)
-        if self.law == "constant_acceleration":
+        if self.law == "path":
+            lay.add("UZ", mesh.n_controls, 1)
+        elif self.law == "accel_decel":
+            lay.add("A", self.n_phases)
+        elif self.law == "constant_acceleration":
             lay.add("w", 3)
         w = ca.MX.sym("w", lay.size)
         v = lay.unpack(w)
@@ -216,17 +229,14 @@ class TranscribedProblem:
         par.add("pT", 3)
         par.add("v0", 3)
         par.add("R0", 9)
-        par.add("e1", 3)
-        par.add("e2", 3)
         par.add("T_ref", 1)
-        par.add("v_ref", n)
-        par.add("a_ref", n)
+        par.add("v_ref", m)
+        par.add("a_ref", m)
         par.add("tau_ref", n)
         par.add("L_ref", 1)
         par.add("ts_k", n)
         p = ca.MX.sym("p", par.size)
         pv = par.unpack(p)
-        theta = pv["theta"].T if pv["theta"].shape[0] != 1 else pv["theta"]
         theta = ca.vec(pv["theta"])
         col = ca.vec  # (rows, 1) -> column
         p0, pT, v0 = col(pv["p0"]), col(pv["pT"]), col(pv["v0"])
@@ -235,9 +245,21 @@ class TranscribedProblem:
 
         durations = v["T"] * t_ref  # (P, 1)
         xs = v["X"]
-        q_nodes = xs[:, 0:n]  # (K, n)
-        qd_nodes = xs[:, n:2 * n] * ca.repmat(v_ref, mesh.n_nodes, 1)
-        qdd_ctrl = v["U"] * ca.repmat(a_ref, mesh.n_controls, 1)
+        y_nodes = xs[:, 0:m]  # (K, m): [q, z]
+        yd_nodes = xs[:, m:2 * m] * ca.repmat(v_ref, mesh.n_nodes, 1)
+        q_nodes = y_nodes[:, 0:n]
+        qd_nodes = yd_nodes[:, 0:n]
+        qdd_ctrl = v["U"] * ca.repmat(a_ref[:, 0:n], mesh.n_controls, 1)
+        ctrl_phase = [k for k, _ in mesh.controls]
+        if self.law == "path":
+            zdd = v["UZ"] * a_ref[:, n:]
+        elif self.law == "accel_decel":
+            zdd = ca.vertcat(*[v["A"][k] * a_ref[:, n] for k in ctrl_phase])
+        elif self.law == "constant_acceleration":
+            zdd = ca.repmat(col(v["w"]).T, mesh.n_controls, 1)
+        else:
+            zdd = None
+        ydd_ctrl = qdd_ctrl if zdd is None else ca.horzcat(qdd_ctrl, zdd)
 
         fns = robot.parametric_functions
         g_list, lbg_kind = [], []
@@ -246,23 +268,23 @@ class TranscribedProblem:
             g_list.append(ca.vec(expr))
             lbg_kind.append((kind, expr.numel()))
 
-        # ----- collocation defects --------------------------------------------------------
+        # ----- collocation defects (q and z alike) ----------------------------------------
         defects = []
-        ctrl_pos = {node: c for c, node in enumerate(mesh.control_nodes)}
+        ctrl_pos = mesh.control_pos
         for k, nk in enumerate(intervals):
             h = durations[k] / nk
             for i in range(nk):
                 ids = [mesh.index[(k, i, j)] for j in range(tau.size)]
-                qi = q_nodes[ids, :]
-                qdi = qd_nodes[ids, :]
+                qi = y_nodes[ids, :]
+                qdi = yd_nodes[ids, :]
                 if method.scheme == "radau":
-                    dq = ca.mtimes(ca.DM(self.dmat), qi) / h  # (d, n)
+                    dq = ca.mtimes(ca.DM(self.dmat), qi) / h  # (d, m)
                     dqd = ca.mtimes(ca.DM(self.dmat), qdi) / h
-                    uu = qdd_ctrl[[ctrl_pos[c] for c in ids[1:]], :]
+                    uu = ydd_ctrl[[ctrl_pos[(k, c)] for c in ids[1:]], :]
                     defects.append((dq - qdi[1:, :]) / ca.repmat(v_ref, tau.size - 1, 1))
                     defects.append((dqd - uu) / ca.repmat(a_ref, tau.size - 1, 1))
                 else:  # Hermite-Simpson, separated form; nodes 0, mid, 1
-                    u = qdd_ctrl[[ctrl_pos[c] for c in ids], :]
+                    u = ydd_ctrl[[ctrl_pos[(k, c)] for c in ids], :]
                     f_q, f_v = qdi, u
                     defects.append((qi[1, :] - 0.5 * (qi[0, :] + qi[2, :])
                                     - h / 8 * (f_q[0, :] - f_q[2, :])) / (h * v_ref))
@@ -288,7 +310,6 @@ class TranscribedProblem:
                     expr = (s1 * tau_c[:, idx] + s2 * qdc[:, idx] * ca.repmat(k_ts[:, idx],
                             mesh.n_controls, 1)) / ca.repmat(tau_ref[:, idx], mesh.n_controls, 1)
                     add(expr, "ts")
-        self.tau_fn_inputs = None
 
         # ----- the law on the tool point --------------------------------------------------
         q_sym = ca.SX.sym("q", n)
@@ -299,59 +320,40 @@ class TranscribedProblem:
             law_nodes = law_nodes[:-1]  # the last node is fixed by bounds
         pos_m = pose_fn.map(mesh.n_nodes)
         p_all, r_all = pos_m(q_nodes.T)  # (3, K), (9, K)
-        starts = [0] + [None] * (self.n_phases - 1)
-        law_terms = []
         last = mesh.n_nodes - 1
+        law_terms = []
         for node in law_nodes:
-            k, i, s = mesh.nodes[node]
-            local = durations[k] * (i + s) / intervals[k]  # time within phase k
             pq = p_all[:, node]
-            if self.law == "constant_acceleration":
-                t = local
-                law_terms.append((pq - (p0 + v0 * t + 0.5 * col(v["w"]) * t**2)) / l_ref)
-            elif self.law == "accel_decel":
-                t1, t2 = durations[0], durations[1]
-                if k == 0:
-                    sigma = local**2 / (t1 * (t1 + t2))
-                else:
-                    sigma = t1 / (t1 + t2) + 2 * local / (t1 + t2) - local**2 / (t2 * (t1 + t2))
-                law_terms.append((pq - (p0 + (pT - p0) * sigma)) / l_ref)
-            elif self.law == "path":
-                if node == last:
-                    law_terms.append((pq - pT) / l_ref)
-                else:
-                    d = pq - p0
-                    law_terms.append(ca.vertcat(ca.dot(col(pv["e1"]), d),
-                                                ca.dot(col(pv["e2"]), d)) / l_ref)
-            elif self.law == "free" and node == last:
+            if self.law in ("path", "accel_decel"):
+                law_terms.append((pq - (p0 + (pT - p0) * y_nodes[node, n])) / l_ref)
+            elif self.law == "constant_acceleration":
+                law_terms.append((pq - y_nodes[node, n:n + 3].T) / l_ref)
+            elif node == last:
                 law_terms.append((pq - pT) / l_ref)
-        del starts
         if law_terms:
             add(ca.vertcat(*law_terms), "eq")
-        if self.law == "constant_acceleration":
-            t_end = durations[0]
-            add((p0 + v0 * t_end + 0.5 * col(v["w"]) * t_end**2 - pT) / l_ref, "eq")
-            if self.v0_nonzero:
-                jac = ca.jacobian(pose[0:3, 3], q_sym)
-                jf = ca.Function("jv", [q_sym, ca.SX.sym("qd", n)],
-                                 [ca.mtimes(jac, ca.SX.sym("qd", n))])
-                qs, qds = ca.SX.sym("q", n), ca.SX.sym("qd", n)
-                jf = ca.Function("jv", [qs, qds], [ca.mtimes(ca.substitute(jac, q_sym, qs), qds)])
-                add((jf(q_nodes[0, :].T, qd_nodes[0, :].T) - v0) / ca.fmax(ca.norm_2(v0), 1e-3),
-                    "eq")
+        if self.law == "constant_acceleration" and self.v0_nonzero:
+            qs, qds = ca.SX.sym("q", n), ca.SX.sym("qd", n)
+            jac = ca.substitute(ca.jacobian(pose[0:3, 3], q_sym), q_sym, qs)
+            jf = ca.Function("jv", [qs, qds], [ca.mtimes(jac, qds)])
+            add((jf(q_nodes[0, :].T, qd_nodes[0, :].T) - v0) / ca.fmax(ca.norm_2(v0), 1e-3),
+                "eq")
         if self.keep_orientation:
             r0 = ca.reshape(col(pv["R0"]), 3, 3)
             terms = []
             for node in law_nodes:
                 rq = ca.reshape(r_all[:, node], 3, 3)
-                m = ca.mtimes(r0.T, rq)
-                terms.append(ca.vertcat(m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]))
+                mm = ca.mtimes(r0.T, rq)
+                terms.append(ca.vertcat(mm[2, 1] - mm[1, 2], mm[0, 2] - mm[2, 0],
+                                        mm[1, 0] - mm[0, 1]))
             add(ca.vertcat(*terms), "eq")
 
         g = ca.vertcat(*g_list)
         self.g_kinds = lbg_kind
         self.ng = g.numel()
-        objective = ca.sum1(v["T"])
+        # minimum time; a tiny acceleration regulariser makes the joints the law leaves free
+        # (and the timing of inactive stretches) unique without moving T measurably
+        objective = ca.sum1(v["T"]) + REGULARISATION * ca.sumsqr(v["U"]) / v["U"].numel()
         nlp = {"x": w, "p": p, "f": objective, "g": g}
         name = solver.get("name", "ipopt")
         opts = {"print_time": False}
@@ -364,6 +366,7 @@ class TranscribedProblem:
                 "ipopt.mu_strategy": "adaptive",
                 "ipopt.sb": "yes",
                 "ipopt.linear_solver": "mumps",
+                "expand": True,
             })
             self.solver = ca.nlpsol("mintime", "ipopt", nlp, opts)
         else:
@@ -378,65 +381,80 @@ class TranscribedProblem:
     # ----- numbers of one problem --------------------------------------------------------
     def parameters(self, problem: MinTimeProblem, t_ref: float) -> np.ndarray:
         robot = problem.robot
-        n = self.n
         p0, pT = problem.p_start, problem.p_target
-        d = pT - p0
-        length = float(np.linalg.norm(d))
-        u = d / length if length > 1e-12 else np.array([1.0, 0.0, 0.0])
-        helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        e1 = np.cross(u, helper)
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(u, e1)
+        length = float(np.linalg.norm(pT - p0))
         r0 = robot.forward_kinematics(problem.q_start)[0:3, 0:3]
         vals = {
             "theta": robot.theta, "p0": p0, "pT": pT, "v0": problem.v0, "R0": r0.T.ravel(),
-            "e1": e1, "e2": e2, "T_ref": t_ref, "v_ref": self.v_ref(problem),
-            "a_ref": self.a_ref(problem), "tau_ref": problem.effort_limit,
+            "T_ref": t_ref, "v_ref": self.v_ref(problem, t_ref),
+            "a_ref": self.a_ref(problem, t_ref), "tau_ref": problem.effort_limit,
             "L_ref": max(length, 0.05), "ts_k": problem.torque_speed_slope,
         }
-        del n
         return self.par.pack(vals)
 
-    @staticmethod
-    def v_ref(problem):
-        return problem.velocity_limit
+    def _law_scales(self, problem, t_ref):
+        if self.law in ("path", "accel_decel"):
+            return np.array([2.0 / t_ref]), np.array([4.0 / t_ref**2])
+        if self.law == "constant_acceleration":
+            length = max(float(np.linalg.norm(problem.p_target - problem.p_start)), 0.05)
+            vz = max(2 * length / t_ref, float(np.linalg.norm(problem.v0)))
+            return np.full(3, vz), np.full(3, 2 * length / t_ref**2)
+        return np.zeros(0), np.zeros(0)
 
-    @staticmethod
-    def a_ref(problem):
+    def v_ref(self, problem, t_ref):
+        return np.concatenate([problem.velocity_limit, self._law_scales(problem, t_ref)[0]])
+
+    def a_ref(self, problem, t_ref):
         acc = problem.robot.limits.acceleration
-        return np.where(np.isfinite(acc), acc, 5.0 * problem.velocity_limit)
+        qa = np.where(np.isfinite(acc), acc, 5.0 * problem.velocity_limit)
+        return np.concatenate([qa, self._law_scales(problem, t_ref)[1]])
 
     def bounds(self, problem: MinTimeProblem, t_ref: float):
-        n, mesh, lay = self.n, self.mesh, self.layout
+        n, m, nz, mesh, lay = self.n, self.m, self.nz, self.mesh, self.layout
         lim = problem.robot.limits
-        vref = self.v_ref(problem)
         big = 1e20
-        lb = {"T": np.full(self.n_phases, 1e-3 / t_ref), "X": None, "U": None}
+        lb = {"T": np.full(self.n_phases, 1e-3 / t_ref)}
         ub = {"T": np.full(self.n_phases, 1e3 / t_ref)}
-        xl = np.tile(np.concatenate([lim.position_lower, -np.ones(n)]), (mesh.n_nodes, 1))
-        xu = np.tile(np.concatenate([lim.position_upper, np.ones(n)]), (mesh.n_nodes, 1))
+        zl, zu = np.full(nz, -big), np.full(nz, big)
+        xl = np.tile(np.concatenate([lim.position_lower, zl, -np.ones(n), zl]), (mesh.n_nodes, 1))
+        xu = np.tile(np.concatenate([lim.position_upper, zu, np.ones(n), zu]), (mesh.n_nodes, 1))
         xl[0, :n] = xu[0, :n] = problem.q_start
         if not self.v0_nonzero:
-            xl[0, n:] = xu[0, n:] = 0.0
+            xl[0, m:m + n] = xu[0, m:m + n] = 0.0
         if self.law != "constant_acceleration":
-            xl[-1, n:] = xu[-1, n:] = 0.0
+            xl[-1, m:m + n] = xu[-1, m:m + n] = 0.0
         if self.target_joints:
             xl[-1, :n] = xu[-1, :n] = problem.q_target
+        if self.law in ("path", "accel_decel"):
+            xl[0, n] = xu[0, n] = 0.0
+            xl[-1, n] = xu[-1, n] = 1.0
+            xl[0, m + n] = xu[0, m + n] = 0.0
+            xl[-1, m + n] = xu[-1, m + n] = 0.0
+        elif self.law == "constant_acceleration":
+            vz = self._law_scales(problem, t_ref)[0]
+            xl[0, n:m] = xu[0, n:m] = problem.p_start
+            xl[-1, n:m] = xu[-1, n:m] = problem.p_target
+            xl[0, m + n:] = xu[0, m + n:] = problem.v0 / vz
         lb["X"], ub["X"] = xl, xu
-        lb["U"] = np.full((mesh.n_controls, n), -big)
-        ub["U"] = np.full((mesh.n_controls, n), big)
-        if self.law == "constant_acceleration":
+        acc = lim.acceleration * getattr(problem, "acceleration_scale", 1.0)
+        aq = self.a_ref(problem, t_ref)[:n]
+        ulim = np.where(np.isfinite(acc), acc / aq, big)
+        lb["U"] = np.tile(-ulim, (mesh.n_controls, 1))
+        ub["U"] = np.tile(ulim, (mesh.n_controls, 1))
+        if self.law == "path":
+            lb["UZ"], ub["UZ"] = np.full(mesh.n_controls, -big), np.full(mesh.n_controls, big)
+        elif self.law == "accel_decel":
+            lb["A"], ub["A"] = np.array([0.0, -big]), np.array([big, 0.0])
+        elif self.law == "constant_acceleration":
             lb["w"], ub["w"] = np.full(3, -big), np.full(3, big)
-        del vref
         lbg, ubg = [], []
-        tau_ratio = np.ones(n)
         for kind, size in self.g_kinds:
             if kind == "eq":
                 lbg.append(np.zeros(size))
                 ubg.append(np.zeros(size))
             elif kind == "effort":
-                lbg.append(np.tile(-tau_ratio, size // n))
-                ubg.append(np.tile(tau_ratio, size // n))
+                lbg.append(-np.ones(size))
+                ubg.append(np.ones(size))
             elif kind == "ts":
                 lbg.append(np.full(size, -big))
                 ubg.append(np.ones(size))
@@ -450,12 +468,18 @@ class TranscribedProblem:
         t_ref = float(np.sum(guess["T"]))
         par = self.parameters(problem, t_ref)
         lbx, ubx, lbg, ubg = self.bounds(problem, t_ref)
-        vref, aref = self.v_ref(problem), self.a_ref(problem)
+        vref, aref = self.v_ref(problem, t_ref), self.a_ref(problem, t_ref)
+        z, zd = guess.get("z", np.zeros((self.mesh.n_nodes, 0))), guess.get(
+            "zd", np.zeros((self.mesh.n_nodes, 0)))
         x0 = {"T": np.asarray(guess["T"]) / t_ref,
-              "X": np.hstack([guess["q"], guess["qd"] / vref]),
-              "U": guess["qdd"] / aref}
-        if self.law == "constant_acceleration":
-            x0["w"] = guess.get("w", np.zeros(3))
+              "X": np.hstack([guess["q"], z, np.hstack([guess["qd"], zd]) / vref]),
+              "U": guess["qdd"] / aref[:n]}
+        if self.law == "path":
+            x0["UZ"] = guess["zdd"] / aref[n:]
+        elif self.law == "accel_decel":
+            x0["A"] = np.asarray(guess["A"]) / aref[n]
+        elif self.law == "constant_acceleration":
+            x0["w"] = guess["w"]
         w0 = np.clip(self.layout.pack(x0), lbx, ubx)
         t0 = time.perf_counter()
         sol = self.solver(x0=w0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
@@ -464,9 +488,10 @@ class TranscribedProblem:
         wopt = np.array(sol["x"]).ravel()
         v = self.layout.unpack(wopt)
         durations = v["T"].ravel() * t_ref
+        m = self.m
         q = v["X"][:, :n]
-        qd = v["X"][:, n:] * vref
-        qdd = v["U"] * aref
+        qd = v["X"][:, m:m + n] * vref[:n]
+        qdd = v["U"] * aref[:n]
         times = self.mesh.node_times(durations)
         ctimes = times[self.mesh.control_nodes]
         robot = problem.robot
@@ -489,14 +514,14 @@ class TranscribedProblem:
         n = self.n
         starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
         intervals = mesh.intervals
-        ctrl_pos = {node: c for c, node in enumerate(mesh.control_nodes)}
+        ctrl_pos = mesh.control_pos
         tau = mesh.tau
         bounds = []  # (t_start, h, node ids)
         for k, nk in enumerate(intervals):
             h = durations[k] / nk
             for i in range(nk):
                 ids = [mesh.index[(k, i, j)] for j in range(tau.size)]
-                bounds.append((starts[k] + i * h, h, ids))
+                bounds.append((starts[k] + i * h, h, ids, k))
         t_starts = np.array([b[0] for b in bounds])
         scheme = self.method.scheme
 
@@ -508,14 +533,14 @@ class TranscribedProblem:
             which = np.clip(np.searchsorted(t_starts, t, side="right") - 1, 0, len(bounds) - 1)
             for b in np.unique(which):
                 sel = which == b
-                ts, h, ids = bounds[b]
+                ts, h, ids, k = bounds[b]
                 s = np.clip((t[sel] - ts) / h, 0.0, 1.0)
                 if scheme == "radau":
                     qv, _ = lagrange_eval(tau, q[ids], s)
                     qdv, dqd = lagrange_eval(tau, qd[ids], s)
                     out_q[sel], out_qd[sel], out_qdd[sel] = qv, qdv, dqd / h
                 else:
-                    u = qdd[[ctrl_pos[c] for c in ids]]
+                    u = qdd[[ctrl_pos[(k, c)] for c in ids]]
                     # states: cubic Hermite on (q, qd) / (qd, qdd) at the interval ends
                     from .trajectory import hermite_sample
                     tk = np.array([0.0, h])
@@ -532,6 +557,7 @@ class TranscribedProblem:
 
 
 _CACHE: dict = {}
+REGULARISATION = 1e-6
 
 
 def transcribe(problem: MinTimeProblem, method: Collocation, solver: dict) -> TranscribedProblem:

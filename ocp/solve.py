@@ -1,0 +1,65 @@
+"""Solve a MinTimeProblem: cached transcription, IK guess, coarse-to-fine continuation."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from .guess import initial_guess
+from .problem import MinTimeProblem
+from .transcription import Collocation, OcpResult, TranscribedProblem, transcribe
+
+log = logging.getLogger(__name__)
+
+COARSE_INTERVALS = 20
+
+
+def guess_from_result(problem: MinTimeProblem, res: OcpResult, tp: TranscribedProblem) -> dict:
+    """Resample a solution onto ``tp``'s mesh (law states recomputed from the gripper path)."""
+    times = tp.mesh.node_times(res.durations)
+    q, qd, qdd = res.trajectory.sample(times)
+    ctrl = tp.mesh.control_nodes
+    guess = {"T": res.durations, "q": q, "qd": qd, "qdd": qdd[ctrl]}
+    p0, pT = problem.p_start, problem.p_target
+    if problem.law in ("path", "accel_decel"):
+        d = pT - p0
+        ll = float(d @ d) or 1.0
+        robot = problem.robot
+        guess["z"] = (((robot.tool_position(q) - p0) @ d) / ll)[:, None]
+        guess["zd"] = (((robot.tool_jacobian_batch(q, qd)) @ d) / ll)[:, None]
+        zdd_nodes = np.gradient(guess["zd"][:, 0], times)
+        guess["zdd"] = zdd_nodes[ctrl][:, None]
+        if problem.law == "accel_decel":
+            t1, t2 = res.durations
+            s1 = guess["z"][np.searchsorted(times, t1), 0]
+            guess["A"] = np.array([2 * s1 / t1**2, -2 * (1 - s1) / t2**2])
+    elif problem.law == "constant_acceleration":
+        w = res.law_acceleration
+        guess["w"] = w
+        guess["z"] = p0 + np.outer(times, problem.v0) + 0.5 * np.outer(times**2, w)
+        guess["zd"] = problem.v0 + np.outer(times, w)
+    return guess
+
+
+def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
+                  q_end_hint=None) -> OcpResult:
+    """Solve; meshes finer than COARSE_INTERVALS start from a coarse solution."""
+    t0 = time.perf_counter()
+    tp = transcribe(problem, method, solver)
+    coarse = None
+    if method.intervals > COARSE_INTERVALS:
+        ctp = transcribe(problem, Collocation(COARSE_INTERVALS, method.scheme, method.degree),
+                         solver)
+        coarse = ctp.solve(problem, initial_guess(problem, ctp, q_end_hint))
+        log.info("coarse solve (%d intervals): %s, T = %.4f s", COARSE_INTERVALS, coarse.status,
+                 coarse.cycle_time)
+    if coarse is not None and coarse.success:
+        res = tp.solve(problem, guess_from_result(problem, coarse, tp))
+        res.iterations += coarse.iterations
+        res.solve_time += coarse.solve_time
+    else:
+        res = tp.solve(problem, initial_guess(problem, tp, q_end_hint))
+    res.stats["wall_time_s"] = time.perf_counter() - t0
+    return res
