@@ -54,7 +54,11 @@ def _cmd_solve(args) -> int:
 
 
 def _cmd_study(args) -> int:
-    from .study import load_study, run_study
+    try:
+        from .study import load_study, run_study
+    except ImportError:
+        print("error: studies are not implemented yet (issue 5)", file=sys.stderr)
+        return 1
 
     study = load_study(args.study)
     if args.dry_run:
@@ -81,7 +85,8 @@ def _cmd_paper(args) -> int:
 def _cmd_export(args) -> int:
     from .export import reexport
 
-    reexport(Path(args.dir), cycle=args.cycle, fmt=args.format)
+    path = reexport(Path(args.dir), cycle=args.cycle, fmt=args.format)
+    print(f"wrote {path}")
     return 0
 
 
@@ -117,8 +122,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if args.debug:
+        for name in ("models", "ocp", "cycleopt"):
+            logging.getLogger(name).setLevel(logging.DEBUG)
     try:
         return int(args.func(args) or 0)
     except ConfigError as exc:

@@ -419,7 +419,7 @@ def smooth(robot: Robot, traj: Trajectory, cycle: float = 0.004, *, mode: str = 
                          f"{max_duration:.6g} s", status="not_finished")
     P, V, A = np.array(P), np.array(V), np.array(A)
     snap = float(max(np.abs(P[-1] - q_target).max(), np.abs(V[-1]).max(), np.abs(A[-1]).max()))
-    if snap > 1e-9:
+    if snap > 1e-7:  # Ruckig ends within its own numerical tolerance; snapped below
         raise SolveError(f"smooth: Ruckig finished {snap:.3g} away from the target state",
                          status="not_at_target")
     P[-1], V[-1], A[-1] = q_target, 0.0, 0.0

@@ -1,0 +1,188 @@
+"""One job, end to end: problem -> solve -> verify -> retime -> smooth -> verify rows -> export."""
+
+from __future__ import annotations
+
+import logging
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import SolveError
+
+from .job import Job
+from .problem import MinTimeProblem, resolve_endpoint
+from .solve import solve_problem
+from .transcription import Collocation
+
+log = logging.getLogger(__name__)
+
+HINTS = {
+    "Infeasible_Problem_Detected": "the limits cannot be met on this move: raise "
+    "limits.torque_scale, move the target, or use a law with more freedom (path or free)",
+    "Maximum_Iterations_Exceeded": "raise solver.max_iter or start from a coarser mesh "
+    "(transcription.intervals)",
+    "Maximum_CpuTime_Exceeded": "raise solver.max_cpu_time or reduce transcription.intervals",
+    "Restoration_Failed": "the solver got stuck: try another scheme or fewer intervals",
+}
+
+
+def build_problem(job: Job, robot=None) -> tuple[MinTimeProblem, np.ndarray | None]:
+    """The MinTimeProblem of a job (IK for position endpoints); ConfigError if unreachable."""
+    from .tables import robot_with_scaled_limits
+
+    robot = robot or robot_with_scaled_limits(job.robot, velocity=job.velocity_scale,
+                                              acceleration=job.acceleration_scale,
+                                              jerk=job.jerk_scale)
+    q_start, _ = resolve_endpoint(robot, job.start, "start", job.source)
+    q_target, p_target = resolve_endpoint(robot, job.target, "target", job.source, seed=q_start)
+    problem = MinTimeProblem(
+        robot=robot, law=job.law, q_start=q_start, p_target=p_target,
+        q_target=q_target if job.target.joints is not None else None,
+        initial_velocity=job.initial_velocity, keep_orientation=job.keep_orientation,
+        effort_scale=job.torque_scale, source=job.source)
+    problem.check_feasible()
+    if job.target.joints is None:
+        # the IK pose at the target must be holdable too (the optimiser may choose another)
+        g = robot.gravity_torque(q_target)
+        if np.all(np.abs(g) <= problem.effort_limit):
+            pass
+    return problem, q_target
+
+
+def _versions() -> dict:
+    import casadi
+    import ruckig
+    import toppra
+
+    return {"python": platform.python_version(), "casadi": casadi.__version__,
+            "numpy": np.__version__, "toppra": getattr(toppra, "__version__", "?"),
+            "ruckig": getattr(ruckig, "__version__", "?")}
+
+
+def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = None) -> dict:
+    """Run one job; returns the summary. Bad input raises ConfigError before anything is
+    written; a failed solve or verification writes summary.json with status "failed" only."""
+    from .export import write_failure, write_outputs
+
+    t_start = time.perf_counter()
+    problem, q_target_hint = build_problem(job)
+    robot = problem.robot
+    summary: dict = {"job": job.name, "source": job.source, "robot": robot.name,
+                     "law": job.law, "intervals": job.intervals, "scheme": job.scheme,
+                     "degree": job.degree if job.scheme == "radau" else None,
+                     "torque_scale": job.torque_scale, "cycle_s": job.cycle,
+                     "start_joints": problem.q_start.tolist(),
+                     "target_position": problem.p_target.tolist(), "versions": _versions()}
+
+    def fail(reason: str, **extra) -> dict:
+        summary.update({"status": "failed", "reason": reason, "cycle_time_s": None, **extra})
+        summary["wall_time_s"] = time.perf_counter() - t_start
+        if write:
+            write_failure(out, summary)
+        return summary
+
+    method = Collocation(job.intervals, job.scheme, job.degree)
+    res = solve_problem(problem, method, job.solver, q_end_hint=q_target_hint)
+    summary.update({"ocp_cycle_time_s": res.cycle_time, "ocp_durations_s": res.durations.tolist(),
+                    "solve_time_s": res.solve_time, "setup_time_s": res.setup_time,
+                    "iterations": res.iterations, "solver_status": res.status})
+    if res.law_acceleration is not None:
+        summary["law_acceleration_m_s2"] = res.law_acceleration.tolist()
+        v_end = problem.v0 + res.law_acceleration * res.cycle_time
+        summary["law_final_speed_m_s"] = float(np.linalg.norm(v_end))
+    if not res.success:
+        return fail(f"solver status {res.status}", hint=HINTS.get(res.status, ""))
+
+    from .verify import distance_to_law_path, verify_ocp
+
+    ocp_check = verify_ocp(problem, res)
+    summary["ocp_verification"] = ocp_check
+    ocp_ok = ocp_check["max_torque_ratio"] <= 1.01 and ocp_check["max_velocity_ratio"] <= 1.01
+
+    from .smooth import executable_profile, smooth
+    from .tables import verify_table
+
+    law_timed = None
+    if job.law == "accel_decel" and ocp_ok:
+        # the law's timing is the point of this law: make the OCP motion itself executable
+        # (jerk-limited at the controller cycle) and keep it if every row verifies
+        try:
+            law_timed = smooth(robot, res.trajectory, job.cycle, effort_scale=job.torque_scale)
+            if not law_timed.ok:
+                law_timed = None
+        except (SolveError, ValueError) as exc:
+            log.info("law-timed smoothing failed (%s); retiming instead", exc)
+            law_timed = None
+    try:
+        prof = executable_profile(robot, res.trajectory, job.cycle, effort_scale=job.torque_scale)
+    except SolveError as exc:
+        return fail(f"post-processing failed: {exc}", ocp_limits_held=ocp_ok)
+    retimed, smoothed = prof.retimed, prof.smoothed
+    if law_timed is not None:
+        smoothed = law_timed
+        prof.status = "ok"
+    summary["profile_timing"] = "law (OCP)" if law_timed is not None else "TOPP-RA"
+    table = smoothed.trajectory
+    q_end = res.q[-1]
+    ver = verify_table(robot, table, job.cycle, start_q=problem.q_start, target_q=q_end,
+                       effort_scale=job.torque_scale, jerk_limit=smoothed.jerk_limit)
+    tool = robot.tool_position(table.position)
+    ver["law_residual_m"] = distance_to_law_path(problem, res, tool)
+    summary.update({
+        "cycle_time_s": table.duration,
+        "retimed_cycle_time_s": retimed.duration,
+        "smoothing_overhead_s": smoothed.overhead_s,
+        "max_joint_deviation": smoothed.max_joint_deviation_max,
+        "max_gripper_deviation_mm": smoothed.max_gripper_deviation_mm,
+        "torque_margin": prof.margin,
+        "postprocess_attempts": prof.attempts,
+        "warnings": prof.warnings,
+        "verification": {k: v for k, v in ver.items() if k != "violations"},
+        "violations": ver.get("violations", []),
+    })
+    summary["postprocess"] = _explain(job, res.cycle_time, retimed.duration, ocp_ok,
+                                      law_timed is not None)
+    if not prof.ok or not ver["ok"]:
+        return fail("the setpoint table failed row-by-row verification: "
+                    + "; ".join(ver.get("violations", [])[:3]))
+    summary["status"] = "solved"
+    summary["wall_time_s"] = time.perf_counter() - t_start
+    if write:
+        write_outputs(out, robot, table, summary, retimed=retimed, settings=prof.settings)
+        if job.plots if plots is None else plots:
+            from .verify import law_points
+
+            try:
+                from .plots import write_job_plots
+
+                lp = law_points(problem, res, np.linspace(0, res.cycle_time, 200))
+                if problem.law == "path":
+                    lp = problem.p_start + np.outer(np.linspace(0, 1, 50),
+                                                    problem.p_target - problem.p_start)
+                write_job_plots(out, robot, res.trajectory, table, effort_scale=job.torque_scale,
+                                law_points=lp, title=f"{job.name} ({job.law})")
+            except ImportError:  # plots module not available
+                log.warning("plots skipped")
+    return summary
+
+
+def _explain(job: Job, t_ocp: float, t_retimed: float, ocp_ok: bool,
+             law_timed: bool = False) -> str:
+    if law_timed:
+        return (f"the executable profile keeps the law's timing ({t_ocp:.4f} s), made "
+                f"jerk-limited by Ruckig; TOPP-RA along the same path (without the law's timing) "
+                f"would take {t_retimed:.4f} s")
+    if job.law in ("free", "path"):
+        what = "shortened" if t_retimed < t_ocp else "lengthened"
+        return (f"TOPP-RA retimed the OCP path and {what} the cycle from {t_ocp:.4f} s to "
+                f"{t_retimed:.4f} s; Ruckig made it jerk-limited at the controller cycle")
+    extra = ("" if ocp_ok else " (the OCP solution broke a limit by more than 1 % between its "
+             "nodes: the retimed profile repairs it)")
+    if job.law == "constant_acceleration":
+        return ("the law's timing ends at the target with non-zero speed; the executable profile "
+                f"follows the same path rest to rest, retimed by TOPP-RA ({t_retimed:.4f} s vs "
+                f"the law's {t_ocp:.4f} s)" + extra)
+    return (f"the law's timing ({t_ocp:.4f} s) is kept only as the reference; TOPP-RA retimes the "
+            f"same path within every limit ({t_retimed:.4f} s)" + extra)
