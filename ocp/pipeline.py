@@ -121,8 +121,14 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         return fail(f"post-processing failed: {exc}", ocp_limits_held=ocp_ok)
     retimed, smoothed = prof.retimed, prof.smoothed
     if law_timed is not None:
-        smoothed = law_timed
-        prof.status = "ok"
+        summary["law_timed_profile"] = {"cycle_time_s": law_timed.duration,
+                                        "max_gripper_deviation_mm":
+                                        law_timed.max_gripper_deviation_mm}
+        if prof.ok and law_timed.duration > smoothed.duration:
+            law_timed = None  # the retimed profile is faster and also verified: use it
+        else:
+            smoothed = law_timed
+            prof.status = "ok"
     summary["profile_timing"] = "law (OCP)" if law_timed is not None else "TOPP-RA"
     table = smoothed.trajectory
     q_end = res.q[-1]
