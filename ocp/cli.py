@@ -45,8 +45,11 @@ def _cmd_solve(args) -> int:
     job = load_job(args.job)
     out = Path(args.out) if args.out else Path("results") / job.name
     summary = run_job(job, out)
-    print(f"{job.name}: {summary['status']}  cycle {summary.get('cycle_time_s')} s "
-          f"(OCP {summary.get('ocp_cycle_time_s')} s)  -> {out}")
+    def fmt(v):
+        return "n/a" if v is None else f"{v:.4f}"
+
+    print(f"{job.name}: {summary['status']}  cycle {fmt(summary.get('cycle_time_s'))} s "
+          f"(OCP {fmt(summary.get('ocp_cycle_time_s'))} s)  -> {out}")
     if summary["status"] != "solved":
         print(f"{job.name}: failed: {summary.get('reason', '')}", file=sys.stderr)
         return 1

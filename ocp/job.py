@@ -195,6 +195,9 @@ def job_from_dict(data: dict, source: str) -> Job:
     if not isinstance(compare, list) or any(c not in COMPARE for c in compare):
         chk.fail("compare", compare, f"expected a list of {', '.join(COMPARE)}")
         compare = []
+    elif compare:
+        chk.fail("compare", compare, "strategy comparison is not implemented yet (issue 4, "
+                 "section 6): remove the key")
     plots = raw.get("plots", True)
     if not isinstance(plots, bool):
         chk.fail("plots", plots, "expected true or false")

@@ -1,0 +1,109 @@
+"""Every example job solves (coarse mesh); bad input exits 2 with one line; a failed solve
+exits 1 and leaves no setpoint table."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from models.errors import ConfigError
+from ocp.job import job_from_dict, read_job_dict
+from ocp.pipeline import run_job
+
+ROOT = Path(__file__).resolve().parents[2]
+JOBS = sorted(p for p in (ROOT / "configs").glob("*.yaml"))
+
+
+def coarse(path: Path, **over) -> dict:
+    data = read_job_dict(path)
+    data["transcription"] = {**(data.get("transcription") or {}), "intervals": 12}
+    data.update(over)
+    return data
+
+
+@pytest.mark.parametrize("path", JOBS, ids=[p.stem for p in JOBS])
+def test_example_job_solves(path, tmp_path):
+    job = job_from_dict(coarse(path), str(path))
+    summary = run_job(job, tmp_path, plots=False)
+    assert summary["status"] == "solved", summary.get("reason")
+    ver = summary["verification"]
+    assert ver["ok"]
+    assert ver["max_torque_ratio"] <= 1 + 1e-6
+    assert ver["max_velocity_ratio"] <= 1 + 1e-6
+    assert ver["max_jerk_ratio"] <= 1 + 1e-6
+    # the table is read back and its efforts recomputed independently of the exporter
+    with open(tmp_path / "setpoints.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    names = job.robot.joint_names
+    q = np.array([[float(r[f"{j}_position"]) for j in names] for r in rows])
+    qd = np.array([[float(r[f"{j}_velocity"]) for j in names] for r in rows])
+    qdd = np.array([[float(r[f"{j}_acceleration"]) for j in names] for r in rows])
+    tau = job.robot.inverse_dynamics(q, qd, qdd)
+    assert np.all(np.abs(tau) <= job.robot.limits.effort * job.torque_scale * (1 + 1e-6))
+    t = np.array([float(r["time"]) for r in rows])
+    assert np.array_equal(t, np.arange(len(rows)) * job.cycle)
+    assert summary["cycle_time_s"] == pytest.approx(t[-1])
+    js = json.loads((tmp_path / "setpoints.json").read_text())
+    assert js["joint_names"] == names and len(js["points"]) == len(rows)
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "ocp.cli", *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=600)
+
+
+def write_job(tmp_path, data) -> Path:
+    p = tmp_path / "job.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def test_unreachable_target_is_bad_input(tmp_path):
+    data = coarse(ROOT / "configs/paper_6dof.yaml", target={"position": [3.0, 0.0, 0.5]})
+    res = run_cli("solve", str(write_job(tmp_path, data)), "--out", str(tmp_path / "out"))
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "unreachable" in lines[0] and "target.position" in lines[0]
+    assert "Traceback" not in res.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_drive_too_weak_for_gravity_is_bad_input(tmp_path):
+    data = coarse(ROOT / "configs/paper_6dof.yaml", limits={"torque_scale": 0.05})
+    with pytest.raises(ConfigError, match=r"joint q\d needs .* to hold the pose"):
+        run_job(job_from_dict(data, "job.yaml"), tmp_path)
+    assert not any(tmp_path.iterdir())
+
+
+def test_solver_failure_exits_1_without_table(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "setpoints.csv").write_text("stale")
+    data = coarse(ROOT / "configs/paper_6dof.yaml", solver={"max_iter": 2})
+    res = run_cli("solve", str(write_job(tmp_path, data)), "--out", str(out))
+    assert res.returncode == 1, res.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "Maximum_Iterations" in summary["reason"]
+    assert not (out / "setpoints.csv").exists()
+
+
+@pytest.mark.parametrize("over, key", [
+    ({"transcription": {"intervals": 0}}, r"transcription\.intervals"),
+    ({"postprocess": {"cycle": -1}}, r"postprocess\.cycle"),
+    ({"limits": {"torque_scale": 0}}, r"limits\.torque_scale"),
+    ({"law": {"type": "warp"}}, r"law\.type"),
+    ({"start": {"joints": [0, 3.14, 4.71]}}, r"start\.joints"),
+    ({"start": {"joints": [0, 9.0, 4.71, 0, 0, 3.14]}}, r"start\.joints\[1\]"),
+    ({"bogus": 1}, r"bogus"),
+])
+def test_job_validation(tmp_path, over, key):
+    data = coarse(ROOT / "configs/paper_6dof.yaml", **over)
+    with pytest.raises(ConfigError, match=key):
+        job_from_dict(data, "job.yaml")
