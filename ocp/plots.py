@@ -1,0 +1,577 @@
+"""PNG figures of a job and of a study (DESIGN.md, "Outputs of solve": ``plots/``).
+
+``write_job_plots(out_dir, robot, ocp_traj, final_traj, effort_scale=, law_points=, title=)``
+writes into ``out_dir/plots/``:
+
+- ``joint_positions.png``: revolute joints [rad] in one panel, prismatic joints [m] in another
+  (the paper's Fig. 3, rotation angles, and Fig. 4, arm extension);
+- ``joint_velocities.png``, ``joint_accelerations.png``, ``joint_jerks.png``, ``efforts.png``:
+  one subplot per joint with the dotted limits (velocity; acceleration and jerk where finite;
+  ``±effort · effort_scale`` and, where the robot sets ``effort_at_max_velocity``, the
+  speed-dependent torque bound along the executable profile). Jerks are finite differences of the
+  accelerations;
+- ``gripper_xyz.png``: tool x, y, z over time (the paper's Fig. 6);
+- ``gripper_path_3d.png``: the 3-D tool path with start/target markers and the law points dashed
+  (the paper's Fig. 7).
+
+Every figure shows the executable profile (``final_traj``) solid and, when given, the OCP
+solution (``ocp_traj``) thin dashed with markers at its nodes. Efforts missing from a trajectory
+(``effort is None``) are computed with ``robot.inverse_dynamics``.
+
+``write_bar_chart(path, labels, values, title, ylabel)``: one bar per label (e.g. cycle time per
+strategy); a missing / non-finite value is drawn as a hatched "failed" marker.
+
+``write_study_plots(out_dir, rows, axes)`` writes into ``out_dir/plots/``: ``cycle_time_vs_<axis>
+.png`` per swept axis (failed cases marked), ``cycle_time_heatmap.png`` when the rows carry numeric
+``target_x`` and ``target_y`` columns, and ``solve_time_hist.png``.
+
+matplotlib is imported inside the functions (the Agg backend, only the object-oriented
+``Figure`` API: no pyplot state, so nothing is left open and concurrent threads do not share
+figures). Every PNG is written to a temporary name in the same directory and renamed with
+``os.replace``, so a reader never sees half a file.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import re
+import sys
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+PLOTS_DIR = "plots"
+DPI = 110
+FINAL_LABEL = "executable profile"
+OCP_LABEL = "OCP solution (nodes)"
+LIMIT_LABEL = "limit"
+MAX_NODE_MARKERS = 400  # above this many OCP nodes, draw the dashed line only
+
+
+# ------------------------------------------------------------------------------------------------
+# matplotlib plumbing
+# ------------------------------------------------------------------------------------------------
+def _mpl():
+    """Import matplotlib with the Agg backend; returns (Figure, FigureCanvasAgg)."""
+    import matplotlib
+
+    if "matplotlib.pyplot" not in sys.modules:
+        # Switching the backend after pyplot is imported would close the caller's figures;
+        # the Figure / FigureCanvasAgg pair below renders without any backend anyway.
+        matplotlib.use("Agg")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    return Figure, FigureCanvasAgg
+
+
+def _new_figure(figsize) -> Any:
+    Figure, FigureCanvasAgg = _mpl()
+    fig = Figure(figsize=figsize, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path: Path) -> Path:
+    """Render ``fig`` to ``path`` atomically (temporary name in the same directory, rename)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    try:
+        fig.savefig(tmp, dpi=DPI, format="png")
+        os.replace(tmp, path)
+    finally:
+        try:
+            tmp.unlink()
+        except FileNotFoundError:
+            pass
+        fig.clear()
+    return path
+
+
+def _safe_name(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", str(text)).strip("_") or "axis"
+
+
+def _suptitle(fig, what: str, title: str, final: Trajectory, ocp: Trajectory | None):
+    head = f"{title}: {what}" if title else what
+    times = f"executable T = {final.duration:.4g} s"
+    if ocp is not None:
+        times += f", OCP T = {ocp.duration:.4g} s"
+    fig.suptitle(f"{head}\n{times}", fontsize=10)
+
+
+def _joint_grid(fig, n: int):
+    ncols = 2 if n > 3 else 1
+    nrows = math.ceil(n / ncols)
+    axs = np.atleast_1d(fig.subplots(nrows, ncols, sharex=True, squeeze=False)).ravel()
+    for ax in axs[n:]:
+        ax.set_visible(False)
+    # x labels on the bottom visible axis of every column
+    for c in range(ncols):
+        col = [axs[r * ncols + c] for r in range(nrows) if r * ncols + c < n]
+        if col:
+            col[-1].set_xlabel("t [s]")
+            col[-1].xaxis.set_tick_params(labelbottom=True)
+    return axs[:n]
+
+
+def _ocp_style(n_nodes: int) -> dict:
+    style = {"ls": "--", "lw": 0.9, "alpha": 0.8}
+    if n_nodes <= MAX_NODE_MARKERS:
+        style.update(marker="o", ms=2.5)
+    return style
+
+
+def _color(i: int) -> str:
+    return f"C{i % 10}"
+
+
+# ------------------------------------------------------------------------------------------------
+# derived quantities
+# ------------------------------------------------------------------------------------------------
+def _finite_jerk(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Forward differences of the accelerations at interval midpoints; zero-length intervals
+    (repeated phase-boundary nodes) are dropped. Returns (t_mid (M,), jerk (M, n))."""
+    t = traj.time
+    dt = np.diff(t)
+    keep = dt > 1e-12
+    if t.size < 2 or not np.any(keep):
+        return np.zeros(0), np.zeros((0, traj.n_dof))
+    jerk = np.diff(traj.acceleration, axis=0)[keep] / dt[keep, None]
+    return 0.5 * (t[:-1] + t[1:])[keep], jerk
+
+
+def _effort(robot, traj: Trajectory) -> tuple[np.ndarray, bool]:
+    """(effort (N, n), computed?) — the stored effort, else inverse dynamics."""
+    if traj.effort is not None and np.shape(traj.effort) == traj.position.shape:
+        return np.asarray(traj.effort, float), False
+    return np.atleast_2d(robot.inverse_dynamics(traj.position, traj.velocity,
+                                                traj.acceleration)), True
+
+
+def _tool(robot, traj: Trajectory) -> np.ndarray:
+    return np.atleast_2d(np.asarray(robot.tool_position(traj.position), float))
+
+
+def _torque_speed_bound(robot, qd: np.ndarray, effort_scale: float) -> np.ndarray | None:
+    """tau_max - k |qd| along the profile (N, n), NaN where no torque-speed limit is set."""
+    lim = robot.limits
+    tv = np.asarray(getattr(lim, "effort_at_max_velocity", np.full(robot.n_dof, np.nan)), float)
+    if not np.any(np.isfinite(tv)):
+        return None
+    base = np.asarray(lim.effort, float) * effort_scale
+    k = (base - tv * effort_scale) / np.asarray(lim.velocity, float)
+    return np.where(np.isfinite(k), base - k * np.abs(qd), np.nan)
+
+
+# ------------------------------------------------------------------------------------------------
+# job figures
+# ------------------------------------------------------------------------------------------------
+def _per_joint_figure(robot, final, ocp, what, unit_of, series_final, series_ocp, limits,
+                      title, path, extra=None, clip_ocp=False):
+    """One subplot per joint: final solid, OCP dashed + nodes, ± limits dotted."""
+    n = robot.n_dof
+    fig = _new_figure((11.0, 1.0 + 2.2 * math.ceil(n / (2 if n > 3 else 1))))
+    axs = _joint_grid(fig, n)
+    tf, yf = series_final
+    for i, ax in enumerate(axs):
+        ax.plot(tf, yf[:, i], "-", color=_color(i), lw=1.6, label=FINAL_LABEL)
+        lim = limits[i] if limits is not None else np.inf
+        if series_ocp is not None and series_ocp[0].size:
+            to, yo = series_ocp
+            label = OCP_LABEL
+            if clip_ocp:
+                span = max(float(np.max(np.abs(yf[:, i]), initial=0.0)),
+                           float(lim) if np.isfinite(lim) else 0.0)
+                if span > 0:
+                    off = int(np.sum(np.abs(yo[:, i]) > 1.25 * span))
+                    if off:
+                        ax.set_ylim(-1.25 * span, 1.25 * span)
+                        label += f", {off} off scale"
+            ax.plot(to, yo[:, i], color="0.25", **_ocp_style(to.size), label=label)
+        if np.isfinite(lim):
+            ax.axhline(lim, ls=":", color="k", lw=1.1, label=f"±{LIMIT_LABEL} {lim:.4g}")
+            ax.axhline(-lim, ls=":", color="k", lw=1.1)
+        if extra is not None:
+            extra(ax, i)
+        ax.set_ylabel(f"{robot.joint_names[i]} [{unit_of(i)}]")
+        ax.set_title(f"{robot.joint_names[i]} ({'revolute' if robot.is_revolute[i] else 'prismatic'})",
+                     fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    _suptitle(fig, what, title, final, ocp)
+    return _save(fig, path)
+
+
+def _positions_figure(robot, final, ocp, title, path):
+    rev = np.flatnonzero(robot.is_revolute)
+    pri = np.flatnonzero(~robot.is_revolute)
+    groups = [(idx, unit, name) for idx, unit, name in
+              ((rev, "rad", "rotation angles (revolute joints)"),
+               (pri, "m", "extension (prismatic joints)")) if idx.size]
+    fig = _new_figure((10.0, 1.2 + 3.4 * len(groups)))
+    axs = np.atleast_1d(fig.subplots(len(groups), 1, sharex=True, squeeze=False)).ravel()
+    style = _ocp_style(ocp.time.size) if ocp is not None else {}
+    for ax, (idx, unit, name) in zip(axs, groups):
+        for i in idx:
+            ax.plot(final.time, final.position[:, i], "-", color=_color(i), lw=1.6,
+                    label=f"{robot.joint_names[i]}")
+            if ocp is not None:
+                ax.plot(ocp.time, ocp.position[:, i], color=_color(i), **style)
+        if ocp is not None:  # one style legend entry for the OCP
+            ax.plot([], [], color="0.3", **style, label=OCP_LABEL)
+        ax.plot([], [], "-", color="0.3", lw=1.6, label=f"{FINAL_LABEL} (solid)")
+        ax.set_ylabel(f"position [{unit}]")
+        ax.set_title(name, fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="best", ncol=2)
+    axs[-1].set_xlabel("t [s]")
+    _suptitle(fig, "joint positions", title, final, ocp)
+    return _save(fig, path)
+
+
+def _gripper_xyz_figure(p_final, final, p_ocp, ocp, title, path):
+    fig = _new_figure((10.0, 8.0))
+    axs = fig.subplots(3, 1, sharex=True)
+    style = _ocp_style(ocp.time.size) if ocp is not None else {}
+    for k, (ax, name) in enumerate(zip(axs, "xyz")):
+        ax.plot(final.time, p_final[:, k], "-", color=_color(k), lw=1.6, label=FINAL_LABEL)
+        if p_ocp is not None:
+            ax.plot(ocp.time, p_ocp[:, k], color="0.25", **style, label=OCP_LABEL)
+        ax.set_ylabel(f"{name} [m]")
+        ax.set_title(f"gripper {name}", fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    axs[-1].set_xlabel("t [s]")
+    _suptitle(fig, "gripper coordinates (base frame)", title, final, ocp)
+    return _save(fig, path)
+
+
+def _gripper_path_figure(p_final, final, p_ocp, ocp, law_points, title, path):
+    import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3-D projection)
+
+    fig = _new_figure((8.5, 7.5))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(p_final[:, 0], p_final[:, 1], p_final[:, 2], "-", color="C0", lw=1.8,
+            label=FINAL_LABEL)
+    pts = [p_final]
+    if p_ocp is not None:
+        ax.plot(p_ocp[:, 0], p_ocp[:, 1], p_ocp[:, 2], color="0.3",
+                **_ocp_style(ocp.time.size), label=OCP_LABEL)
+        pts.append(p_ocp)
+    if law_points is not None:
+        lp = np.atleast_2d(np.asarray(law_points, float))
+        if lp.size and lp.shape[1] == 3:
+            ax.plot(lp[:, 0], lp[:, 1], lp[:, 2], "--", color="C3", lw=1.2, marker="s", ms=4,
+                    label="law points")
+            pts.append(lp)
+    ax.scatter(*p_final[0], color="tab:green", marker="o", s=60, depthshade=False,
+               label="start", zorder=5)
+    ax.scatter(*p_final[-1], color="tab:red", marker="*", s=140, depthshade=False,
+               label="target", zorder=5)
+    ax.scatter(0.0, 0.0, 0.0, color="k", marker="^", s=30, depthshade=False, label="base origin")
+    pts.append(np.zeros((1, 3)))
+    allp = np.vstack(pts)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    # equal scale on the three axes; a thin axis is widened (limits and box alike) so that the
+    # box stays readable
+    span = 1.1 * np.maximum(hi - lo, 0.4 * max(float(np.max(hi - lo)), 1e-3))
+    mid = 0.5 * (lo + hi)
+    for setter, m, s in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid, span):
+        setter(m - 0.5 * s, m + 0.5 * s)
+    ax.set_box_aspect(tuple(span), zoom=0.85)
+    # shadow of the executable path on the floor of the box, for depth
+    ax.plot(p_final[:, 0], p_final[:, 1], np.full(len(p_final), mid[2] - 0.5 * span[2]), "-",
+            color="0.6", lw=0.8, alpha=0.7, label="floor projection")
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(5))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=7, loc="upper left")
+    _suptitle(fig, "gripper path", title, final, ocp)
+    return _save(fig, path)
+
+
+def write_job_plots(out_dir: Path, robot, ocp_traj: Trajectory | None, final_traj: Trajectory,
+                    *, effort_scale: float = 1.0, law_points: np.ndarray | None = None,
+                    title: str = "") -> list[Path]:
+    """Write the job figures into ``out_dir/plots`` (created); returns the written paths.
+
+    ``final_traj`` is the executable profile (solid), ``ocp_traj`` the OCP solution (dashed, nodes
+    marked) or None; ``law_points`` (M, 3) [m] the gripper law's points, drawn dashed in the 3-D
+    path. Limits are the robot's (efforts times ``effort_scale``).
+    """
+    n = robot.n_dof
+    for name, tr in (("final_traj", final_traj), ("ocp_traj", ocp_traj)):
+        if tr is not None and tr.n_dof != n:
+            raise ValueError(f"{name} has {tr.n_dof} joints, robot {robot.name!r} has {n}")
+    plots = Path(out_dir) / PLOTS_DIR
+    plots.mkdir(parents=True, exist_ok=True)
+    lim = robot.limits
+    rate_unit = {1: "/s", 2: "/s²", 3: "/s³"}
+
+    def unit(order):
+        return lambda i: f"{robot.unit(i)}{rate_unit[order]}"
+
+    written = [_positions_figure(robot, final_traj, ocp_traj, title,
+                                 plots / "joint_positions.png")]
+
+    def ocp_series(field):
+        return None if ocp_traj is None else (ocp_traj.time, getattr(ocp_traj, field))
+
+    written.append(_per_joint_figure(
+        robot, final_traj, ocp_traj, "joint velocities", unit(1),
+        (final_traj.time, final_traj.velocity),
+        ocp_series("velocity"),
+        np.asarray(lim.velocity, float), title, plots / "joint_velocities.png"))
+    written.append(_per_joint_figure(
+        robot, final_traj, ocp_traj, "joint accelerations", unit(2),
+        (final_traj.time, final_traj.acceleration),
+        ocp_series("acceleration"),
+        np.asarray(lim.acceleration, float), title, plots / "joint_accelerations.png"))
+    written.append(_per_joint_figure(
+        robot, final_traj, ocp_traj, "joint jerks (finite differences of acceleration)", unit(3),
+        _finite_jerk(final_traj), _finite_jerk(ocp_traj) if ocp_traj is not None else None,
+        np.asarray(lim.jerk, float), title, plots / "joint_jerks.png", clip_ocp=True))
+
+    tau_f, computed_f = _effort(robot, final_traj)
+    tau_o = _effort(robot, ocp_traj)[0] if ocp_traj is not None else None
+    bound = _torque_speed_bound(robot, final_traj.velocity, effort_scale)
+
+    def speed_bound(ax, i):
+        if bound is not None and np.any(np.isfinite(bound[:, i])):
+            ax.plot(final_traj.time, bound[:, i], ":", color="C3", lw=1.0,
+                    label="torque-speed bound")
+            ax.plot(final_traj.time, -bound[:, i], ":", color="C3", lw=1.0)
+
+    what = f"joint efforts, limits ±effort × {effort_scale:g}"
+    if computed_f:
+        what += " (executable effort from inverse dynamics)"
+    written.append(_per_joint_figure(
+        robot, final_traj, ocp_traj, what, robot.effort_unit, (final_traj.time, tau_f),
+        (ocp_traj.time, tau_o) if ocp_traj is not None else None,
+        np.asarray(lim.effort, float) * effort_scale, title, plots / "efforts.png",
+        extra=speed_bound))
+
+    p_final = _tool(robot, final_traj)
+    p_ocp = _tool(robot, ocp_traj) if ocp_traj is not None else None
+    written.append(_gripper_xyz_figure(p_final, final_traj, p_ocp, ocp_traj, title,
+                                       plots / "gripper_xyz.png"))
+    written.append(_gripper_path_figure(p_final, final_traj, p_ocp, ocp_traj, law_points, title,
+                                        plots / "gripper_path_3d.png"))
+    log.debug("wrote %d job plots to %s", len(written), plots)
+    return written
+
+
+# ------------------------------------------------------------------------------------------------
+# comparison and study figures
+# ------------------------------------------------------------------------------------------------
+def _number(v) -> float | None:
+    """A finite float, or None (for None, NaN, inf, bools, strings, lists)."""
+    if isinstance(v, (bool, np.bool_)) or v is None:
+        return None
+    if isinstance(v, (int, float, np.integer, np.floating)):
+        f = float(v)
+        return f if math.isfinite(f) else None
+    return None
+
+
+def _label(v) -> str:
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_label(x) for x in v) + "]"
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v):.4g}"
+    return str(v)
+
+
+def write_bar_chart(path, labels: Sequence[str], values: Sequence, title: str,
+                    ylabel: str) -> Path:
+    """One bar per label; a None / non-finite value is drawn as a hatched 'failed' stub."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    labels = [_label(x) for x in labels]
+    if len(labels) != len(values):
+        raise ValueError(f"{len(labels)} labels but {len(values)} values")
+    nums = [_number(v) for v in values]
+    fig = _new_figure((max(5.0, 1.0 + 0.9 * len(labels)), 4.5))
+    ax = fig.subplots()
+    x = np.arange(len(labels))
+    good = [v for v in nums if v is not None]
+    top = max(good) if good else 1.0
+    for k, v in enumerate(nums):
+        if v is None:
+            ax.bar(x[k], 0.04 * top, color="none", edgecolor="tab:red", hatch="xx")
+            ax.text(x[k], 0.05 * top, "failed", ha="center", va="bottom", color="tab:red",
+                    fontsize=8)
+        else:
+            ax.bar(x[k], v, color=_color(k), edgecolor="k", lw=0.5)
+            ax.text(x[k], v, f"{v:.4g}", ha="center", va="bottom", fontsize=8)
+    if good:
+        ax.axhline(min(good), ls=":", color="k", lw=1.0, label=f"best {min(good):.4g}")
+        ax.legend(fontsize=8, loc="lower right")
+    ax.set_ylim(0.0, 1.15 * top)
+    ax.set_xticks(x, labels, rotation=20 if max(map(len, labels), default=0) > 8 else 0,
+                  ha="right" if max(map(len, labels), default=0) > 8 else "center")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, axis="y", alpha=0.3)
+    return _save(fig, path)
+
+
+def _solved(row: dict) -> bool:
+    return row.get("status") == "solved" and _number(row.get("cycle_time_s")) is not None
+
+
+def _axis_figure(rows: list[dict], axis: str, path: Path) -> Path:
+    vals = [row.get(axis) for row in rows]
+    numeric = all(_number(v) is not None for v in vals)
+    fig = _new_figure((8.0, 4.8))
+    ax = fig.subplots()
+    if numeric:
+        xs = np.array([_number(v) for v in vals])
+    else:
+        cats: list[str] = []
+        for v in vals:
+            if _label(v) not in cats:
+                cats.append(_label(v))
+        xs = np.array([cats.index(_label(v)) for v in vals], float)
+    ok = np.array([_solved(r) for r in rows], bool)
+    ct = np.array([_number(r.get("cycle_time_s")) if _solved(r) else np.nan for r in rows])
+    if ok.any():
+        ax.scatter(xs[ok], ct[ok], color="C0", s=22, zorder=3, label=f"solved ({ok.sum()})")
+        ux = np.unique(xs[ok])
+        best = [np.nanmin(ct[ok][xs[ok] == u]) for u in ux]
+        if numeric and ux.size > 1:
+            ax.plot(ux, best, "-", color="C0", lw=1.2, alpha=0.7, label="best per value")
+        elif not numeric:
+            ax.scatter(ux, best, s=110, facecolors="none", edgecolors="k", lw=1.2, zorder=4,
+                       label="best per value")
+    if (~ok).any():
+        # failed cases at the bottom of the axes (x in data, y in axes coordinates)
+        ax.scatter(xs[~ok], np.full((~ok).sum(), 0.03), marker="x", color="tab:red", s=40,
+                   transform=ax.get_xaxis_transform(), zorder=4, clip_on=False,
+                   label=f"failed ({(~ok).sum()})")
+    if not numeric:
+        ax.set_xticks(np.arange(len(cats)), cats, rotation=20 if len(cats) > 4 else 0,
+                      ha="right" if len(cats) > 4 else "center", fontsize=8)
+        ax.set_xlim(-0.5, len(cats) - 0.5)
+    if ok.any():
+        lo, hi = float(np.nanmin(ct[ok])), float(np.nanmax(ct[ok]))
+        pad = 0.1 * (hi - lo) if hi > lo else 0.1 * max(abs(hi), 1e-3)
+        ax.set_ylim(lo - 1.5 * pad, hi + pad)
+    ax.set_xlabel(axis)
+    ax.set_ylabel("cycle time [s]")
+    ax.set_title(f"cycle time against {axis} ({len(rows)} cases)", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return _save(fig, path)
+
+
+def _edges(u: np.ndarray) -> np.ndarray:
+    if u.size == 1:
+        return np.array([u[0] - 0.05, u[0] + 0.05])
+    mid = 0.5 * (u[1:] + u[:-1])
+    return np.concatenate([[u[0] - (mid[0] - u[0])], mid, [u[-1] + (u[-1] - mid[-1])]])
+
+
+def _heatmap_figure(rows: list[dict], path: Path) -> Path | None:
+    cells = [(_number(r.get("target_x")), _number(r.get("target_y")), r) for r in rows]
+    cells = [(x, y, r) for x, y, r in cells if x is not None and y is not None]
+    if len(cells) < 2:
+        return None
+    ux = np.unique([c[0] for c in cells])
+    uy = np.unique([c[1] for c in cells])
+    best = np.full((uy.size, ux.size), np.nan)
+    tried = np.zeros((uy.size, ux.size), int)
+    for x, y, r in cells:
+        i, j = int(np.searchsorted(uy, y)), int(np.searchsorted(ux, x))
+        tried[i, j] += 1
+        if _solved(r):
+            v = _number(r["cycle_time_s"])
+            best[i, j] = v if np.isnan(best[i, j]) else min(best[i, j], v)
+    fig = _new_figure((8.0, 6.5))
+    ax = fig.subplots()
+    masked = np.ma.masked_invalid(best)
+    mesh = ax.pcolormesh(_edges(ux), _edges(uy), masked, cmap="viridis", shading="flat")
+    fig.colorbar(mesh, ax=ax, label="cycle time [s]")
+    fail_i, fail_j = np.nonzero((tried > 0) & np.isnan(best))
+    if fail_i.size:
+        ax.scatter(ux[fail_j], uy[fail_i], marker="x", color="tab:red", s=60,
+                   label=f"all failed ({fail_i.size} cells)")
+        ax.legend(fontsize=8, loc="upper right")
+    if ux.size * uy.size <= 150:
+        finite = best[np.isfinite(best)]
+        mid = 0.5 * (finite.min() + finite.max()) if finite.size else 0.0
+        for i in range(uy.size):
+            for j in range(ux.size):
+                if np.isfinite(best[i, j]):
+                    ax.text(ux[j], uy[i], f"{best[i, j]:.3g}", ha="center", va="center",
+                            fontsize=7, color="k" if best[i, j] > mid else "w")
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("target x [m]")
+    ax.set_ylabel("target y [m]")
+    multi = bool(np.any(tried > 1))
+    ax.set_title("cycle time over the workspace grid"
+                 + (" (best over the other swept axes)" if multi else ""), fontsize=10)
+    return _save(fig, path)
+
+
+def _solve_time_figure(rows: list[dict], path: Path) -> Path | None:
+    data = [(_number(r.get("solve_time_s")), r.get("status") == "solved") for r in rows]
+    data = [(t, s) for t, s in data if t is not None]
+    if not data:
+        return None
+    t = np.array([d[0] for d in data])
+    s = np.array([d[1] for d in data], bool)
+    fig = _new_figure((7.5, 4.5))
+    ax = fig.subplots()
+    bins = np.histogram_bin_edges(t, bins=min(30, max(5, int(np.sqrt(t.size)) + 1)))
+    ax.hist([t[s], t[~s]], bins=bins, stacked=True, color=["C0", "tab:red"],
+            label=[f"solved ({s.sum()})", f"failed ({(~s).sum()})"], edgecolor="k", lw=0.4)
+    ax.axvline(float(np.median(t)), ls=":", color="k", label=f"median {np.median(t):.3g} s")
+    ax.set_xlabel("solve time [s]")
+    ax.set_ylabel("cases")
+    ax.set_title(f"solve time ({t.size} cases, total {t.sum():.4g} s)", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def write_study_plots(out_dir, rows: list[dict], axes: list[str]) -> list[Path]:
+    """Write the study figures into ``out_dir/plots`` (created); returns the written paths.
+
+    ``rows``: one dict per case with ``status`` ('solved'/'failed'), ``cycle_time_s``,
+    ``solve_time_s`` and one key per swept axis (a number, string or list). An axis whose values
+    are all numbers is drawn on a numeric x axis, otherwise as categories.
+    """
+    plots = Path(out_dir) / PLOTS_DIR
+    plots.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    if not rows:
+        return written
+    used: set[str] = set()
+    for axis in axes:
+        name = f"cycle_time_vs_{_safe_name(axis)}"
+        while name in used:
+            name += "_"
+        used.add(name)
+        written.append(_axis_figure(rows, axis, plots / f"{name}.png"))
+    for maker, fname in ((_heatmap_figure, "cycle_time_heatmap.png"),
+                         (_solve_time_figure, "solve_time_hist.png")):
+        p = maker(rows, plots / fname)
+        if p is not None:
+            written.append(p)
+    log.debug("wrote %d study plots to %s", len(written), plots)
+    return written

@@ -1,0 +1,137 @@
+"""ocp.plots: every figure is written as a valid PNG, atomically, and no figure stays open."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from models import load_robot
+from ocp.plots import write_bar_chart, write_job_plots, write_study_plots
+from ocp.trajectory import Trajectory
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+MIN_BYTES = 10_000  # an empty 110-dpi canvas is a few kB; a drawn figure is tens of kB
+JOB_FILES = ("joint_positions.png", "joint_velocities.png", "joint_accelerations.png",
+             "joint_jerks.png", "efforts.png", "gripper_xyz.png", "gripper_path_3d.png")
+
+
+@pytest.fixture(scope="module")
+def robot(root):
+    return load_robot(root / "configs" / "robots" / "paper_6dof.yaml")
+
+
+def quintic(robot, duration: float, times: np.ndarray, with_effort: bool) -> Trajectory:
+    """Rest-to-rest quintic blend between two configurations inside the joint range."""
+    lo, hi = robot.limits.position_lower, robot.limits.position_upper
+    q0, q1 = lo + 0.3 * (hi - lo), lo + 0.6 * (hi - lo)
+    s = times / duration
+    blend = 10 * s**3 - 15 * s**4 + 6 * s**5
+    dblend = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration
+    ddblend = (60 * s - 180 * s**2 + 120 * s**3) / duration**2
+    d = q1 - q0
+    q = q0 + blend[:, None] * d
+    qd = dblend[:, None] * d
+    qdd = ddblend[:, None] * d
+    tau = robot.inverse_dynamics(q, qd, qdd) if with_effort else None
+    return Trajectory(times, q, qd, qdd, tau)
+
+
+def assert_png(path):
+    assert path.is_file(), path
+    data = path.read_bytes()
+    assert data[:8] == PNG_MAGIC, path
+    assert MIN_BYTES < len(data) < 3_000_000, (path, len(data))
+
+
+def assert_no_open_figures(directory):
+    import matplotlib.pyplot as plt
+
+    assert plt.get_fignums() == []
+    assert not [p for p in directory.rglob("*") if p.name.startswith(".")], "temporary files left"
+
+
+def test_job_plots_with_ocp_and_law_points(robot, tmp_path):
+    final = quintic(robot, 2.0, np.arange(501) * 0.004, with_effort=True)
+    # the OCP solution: coarser nodes, a repeated phase-boundary node, no stored effort
+    t_ocp = np.sort(np.concatenate([np.linspace(0.0, 1.9, 31), [0.95]]))
+    ocp = quintic(robot, 1.9, t_ocp, with_effort=False)
+    p0 = robot.tool_position(final.position[0])
+    p1 = robot.tool_position(final.position[-1])
+    law = np.vstack([p0, 0.5 * (p0 + p1) + [0.0, 0.0, 0.1], p1])
+    out = write_job_plots(tmp_path, robot, ocp, final, effort_scale=0.8, law_points=law,
+                          title="synthetic")
+    assert [p.name for p in out] == list(JOB_FILES)
+    for p in out:
+        assert p.parent == tmp_path / "plots"
+        assert_png(p)
+    assert_no_open_figures(tmp_path)
+
+
+def test_job_plots_without_ocp_overwrite(robot, tmp_path):
+    final = quintic(robot, 1.5, np.linspace(0.0, 1.5, 200), with_effort=False)
+    first = write_job_plots(tmp_path, robot, None, final)
+    second = write_job_plots(tmp_path, robot, None, final, title="again")  # replaces in place
+    assert first == second
+    for p in second:
+        assert_png(p)
+    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == sorted(JOB_FILES)
+    assert_no_open_figures(tmp_path)
+
+
+def test_job_plots_reject_wrong_joint_count(robot, tmp_path):
+    final = quintic(robot, 1.0, np.linspace(0.0, 1.0, 50), with_effort=False)
+    short = Trajectory(final.time, final.position[:, :3], final.velocity[:, :3],
+                       final.acceleration[:, :3])
+    with pytest.raises(ValueError, match="joints"):
+        write_job_plots(tmp_path, robot, None, short)
+
+
+def test_bar_chart(tmp_path):
+    path = write_bar_chart(tmp_path / "cmp" / "cycle_time.png",
+                           ["ocp", "topp-ra", "ruckig", "trapezoid"], [1.2, 1.35, None, 2.1],
+                           "cycle time per strategy", "cycle time [s]")
+    assert path == tmp_path / "cmp" / "cycle_time.png"
+    assert_png(path)
+    assert_no_open_figures(tmp_path)
+
+
+def study_rows():
+    rng = np.random.default_rng(0)
+    rows = []
+    for x in (0.3, 0.45, 0.6, 0.75):
+        for y in (-0.4, -0.2, 0.0, 0.2):
+            for law in ("straight", "accel_decel"):
+                failed = x == 0.75 and y == 0.2
+                rows.append({
+                    "status": "failed" if failed else "solved",
+                    "cycle_time_s": None if failed else 0.8 + x + abs(y) + 0.1 * (law == "straight"),
+                    "solve_time_s": float(rng.uniform(0.5, 4.0)),
+                    "target_x": x, "target_y": y, "law": law,
+                    "via": [x, y, 0.3],
+                })
+    return rows
+
+
+def test_study_plots(tmp_path):
+    rows = study_rows()
+    out = write_study_plots(tmp_path, rows, ["target_x", "law", "via", "task/weird name"])
+    names = [p.name for p in out]
+    assert names == ["cycle_time_vs_target_x.png", "cycle_time_vs_law.png",
+                     "cycle_time_vs_via.png", "cycle_time_vs_task_weird_name.png",
+                     "cycle_time_heatmap.png", "solve_time_hist.png"]
+    for p in out:
+        assert p.parent == tmp_path / "plots"
+        assert_png(p)
+    assert_no_open_figures(tmp_path)
+
+
+def test_study_plots_without_grid_or_rows(tmp_path):
+    rows = [{"status": "solved", "cycle_time_s": 1.0 + 0.1 * k, "solve_time_s": 2.0, "scale": k}
+            for k in range(5)] + [{"status": "failed", "cycle_time_s": None,
+                                   "solve_time_s": None, "scale": 5}]
+    out = write_study_plots(tmp_path, rows, ["scale"])
+    assert [p.name for p in out] == ["cycle_time_vs_scale.png", "solve_time_hist.png"]
+    for p in out:
+        assert_png(p)
+    assert write_study_plots(tmp_path / "empty", [], ["scale"]) == []
+    assert_no_open_figures(tmp_path)
