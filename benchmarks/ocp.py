@@ -13,10 +13,16 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+# this script is named like the package it measures: drop its own folder from the path
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != ROOT / "benchmarks"]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from _machine import markdown_header  # noqa: E402
+import importlib.util  # noqa: E402
+
+_spec = importlib.util.spec_from_file_location("_machine", ROOT / "benchmarks" / "_machine.py")
+_machine = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_machine)
+markdown_header = _machine.markdown_header
 
 from ocp.job import load_job  # noqa: E402
 from ocp.pipeline import build_problem  # noqa: E402
@@ -56,10 +62,10 @@ def main() -> None:
              "'fn eval' is IPOPT's time in function/derivative evaluations of the final solve; "
              "the rest of 'ipopt total' is linear algebra and IPOPT itself.", "",
              "| intervals | status | T [s] | solve median [s] | min | max | iterations | "
-             "set-up [s] | fn eval [s] | ipopt total [s] |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "set-up [s] | fn eval [s] |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r[0]} | {r[1]} | {r[2]:.5f} | {r[3]:.3f} | {r[4]:.3f} | {r[5]:.3f} | "
-                     f"{r[6]:.0f} | {r[7]:.2f} | {r[8]:.3f} | {r[9]:.3f} |")
+                     f"{r[6]:.0f} | {r[7]:.2f} | {r[8]:.3f} |")
     target = next(r for r in rows if r[0] == 50)[3]
     lines += ["", f"Target (issue 3): solve <= 0.5 s at 50 intervals: "
               f"{'met' if target <= 0.5 else 'NOT met'} ({target:.2f} s)."]
