@@ -1,0 +1,728 @@
+"""The minimum-time OCP (ocp.problem / ocp.transcription / ocp.solve) against answers it does not
+compute itself.
+
+References, none of them produced by the code under test:
+
+* closed-form minimum times of double integrators (one joint, no gravity, or a Cartesian gantry):
+  bang-bang T = 2 sqrt(d m / F), trapezoid T = d / v + v / a, and the forms of each gripper law
+  (tests/data/cases.yaml lists them with a remark each);
+* the paper arm's free-law move: the gripper's azimuth is q1 + const (every joint after q1 keeps
+  the tool in the y-z plane of frame 1), so q1 must turn by atan2(0.35, 0.25) and T >= the
+  velocity/acceleration trapezoid of q1; the other joints are not binding, so T* equals it;
+* TOPP-RA (ocp.retime, a second solver) on the OCP's own joint path;
+* for accel_decel, a brute-force reference: the law's timing has two parameters (T1, T2), so along
+  an IK path of the segment the minimum T follows from a bisection per T1 / T and a 1-D search,
+  with every limit checked on a dense grid (numpy / scipy only).
+
+Run ``python tests/ocp/test_ocp.py`` to measure the mesh-convergence tables and write
+results/bench/convergence.md (the tests themselves write nothing outside tmp_path).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from scipy.interpolate import CubicSpline
+from scipy.optimize import brentq, minimize_scalar
+
+from models import load_robot
+from models.errors import ConfigError
+from models.kinematics import inverse_kinematics
+from models.loader import robot_from_dict
+from ocp.job import job_from_dict, load_job
+from ocp.problem import MinTimeProblem
+from ocp.retime import retime
+from ocp.solve import solve_problem
+from ocp.transcription import Collocation
+
+ROOT = Path(__file__).resolve().parents[2]
+ROBOTS = ROOT / "configs" / "robots"
+CASES_FILE = ROOT / "tests" / "data" / "cases.yaml"
+
+# ----- named tolerances ---------------------------------------------------------------------------
+ANALYTIC_REL = 1e-3          # OCP T vs a closed form (brief)
+CONVERGED_REL = 1e-4         # paper free law at 80 intervals vs the q1 trapezoid
+TOPPRA_GAP_REL = 1e-2        # OCP path law vs TOPP-RA on the OCP's joint path (brief)
+ORDER_SLACK = 1e-3           # law ordering T_a <= T_b (1 + slack) (brief)
+REFERENCE_REL = 1e-2         # accel_decel OCP vs the exact two-parameter reference (PUMA)
+LAW_ABS_M = 1e-6             # gripper distance from where the law puts it, at nodes [m]
+
+SOLVER_TIGHT = {"name": "ipopt", "max_iter": 3000, "tol": 1e-10, "print_level": 0,
+                "max_cpu_time": 20.0}
+SOLVER = {"name": "ipopt", "max_iter": 3000, "tol": 1e-8, "print_level": 0, "max_cpu_time": 60.0}
+
+CONVERGENCE_MESHES = (10, 20, 40, 80)
+
+PAPER_Q0 = np.array([0.0, 3.14, 4.71, 0.0, 0.0, 3.14])
+PAPER_TARGET = np.array([0.35, -0.25, 0.75])
+PUMA_Q0 = np.array([0.0, -0.8, 1.2, 0.0, 0.5, 0.0])
+PUMA_STEP = np.array([0.05, 0.1, -0.05])
+
+HS_MIDPOINT_LAW_BUG = (
+    "ocp bug: the law is imposed at every collocation node (HS midpoints too), which fixes a "
+    "non-redundant arm's joint accelerations through sigma's discretisation; they zig-zag "
+    "(midpoints at the limit, interval ends below it) and T stays ~5 % above TOPP-RA at 10-80 "
+    "intervals (TOPP-RA finds a 5 % faster timing of the same path that keeps every limit).")
+ACCEL_DECEL_BUG = (
+    "ocp bug (same cause as the path-law gap): accel_decel on the paper arm converges to "
+    "T = 1.0330 s at 10-80 intervals, also when started from the reference motion, while a "
+    "dense-feasible accel_decel motion with T = 0.9432 s exists")
+
+
+# ------------------------------------------------------------------------------------------------
+# helpers
+# ------------------------------------------------------------------------------------------------
+def one_joint_robot(type, mass, effort, velocity=1e3, acceleration=None, inertia=None, com=None,
+                    armature=None, gravity=(0.0, 0.0, 0.0), position=(-10.0, 10.0), tool=None):
+    """A one-joint robot in the robot-file format (DESIGN.md), built by the real loader."""
+    limits = {"position": [float(x) for x in position], "velocity": float(velocity),
+              "effort": float(effort)}
+    if acceleration is not None:
+        limits["acceleration"] = float(acceleration)
+    link = {"mass": float(mass)}
+    if inertia is not None:
+        link["inertia"] = [float(x) for x in inertia]
+    if com is not None:
+        link["com"] = [float(x) for x in com]
+    joint = {"name": "j1", "type": type, "limits": limits, "link": link}
+    if armature is not None:
+        joint["armature"] = float(armature)
+    data = {"name": f"one-{type}", "gravity": [float(g) for g in gravity], "joints": [joint]}
+    if tool is not None:
+        data["tool"] = {"offset": [float(x) for x in tool]}
+    return robot_from_dict(data, "<test one-joint robot>")
+
+
+def solve_joint_move(robot, q0, q1, law="free", intervals=20, scheme="hermite_simpson",
+                     degree=3, solver=SOLVER_TIGHT, initial_velocity=None):
+    """Solve the move q0 -> q1 (target given in joints, gripper target = its tool position)."""
+    q0, q1 = np.atleast_1d(np.asarray(q0, float)), np.atleast_1d(np.asarray(q1, float))
+    problem = MinTimeProblem(robot, law, q0, robot.tool_position(q1), q_target=q1,
+                             initial_velocity=None if initial_velocity is None
+                             else np.asarray(initial_velocity, float))
+    return problem, solve_problem(problem, Collocation(intervals, scheme, degree), solver)
+
+
+def trapezoid_time(d: float, v: float, a: float) -> float:
+    """Minimum rest-to-rest time of a double integrator, |qd| <= v, |qdd| <= a."""
+    d = abs(d)
+    return d / v + v / a if d > v * v / a else 2.0 * math.sqrt(d / a)
+
+
+def rel(value: float, expected: float) -> float:
+    return (value - expected) / expected
+
+
+def paper_robot():
+    return load_robot(ROBOTS / "paper_6dof.yaml")
+
+
+def paper_free_law_time(robot) -> float:
+    """T* of the paper move, free law: q1's trapezoid through atan2(0.35, 0.25) (see docstring)."""
+    dq1 = math.atan2(PAPER_TARGET[0], -PAPER_TARGET[1]) - PAPER_Q0[0]
+    return trapezoid_time(dq1, robot.limits.velocity[0], robot.limits.acceleration[0])
+
+
+def reachable_end(robot, q0, target):
+    """IK joints of the target (the solver's end-point hint); the target must be reachable."""
+    q_end, dist = inverse_kinematics(robot, target, seed=q0)
+    assert dist <= 1e-9, f"{robot.name}: target {target} unreachable by {dist} m"
+    return q_end
+
+
+def puma_move():
+    robot = load_robot(ROBOTS / "puma560.yaml")
+    return robot, PUMA_Q0.copy(), robot.tool_position(PUMA_Q0) + PUMA_STEP
+
+
+def tool_velocity(robot, q, qd):
+    return robot.tool_jacobian(q) @ qd
+
+
+def convergence_rows(times: dict, exact: float | None):
+    """[(N, T, error vs exact, |T_N - T_N/2|, observed order)] for meshes 10, 20, 40, 80.
+
+    The observed order from three meshes is log2(|T_2N - T_N| / |T_4N - T_2N|)."""
+    meshes = sorted(times)
+    rows = []
+    for k, n in enumerate(meshes):
+        diff = abs(times[n] - times[meshes[k - 1]]) if k else None
+        prev = abs(times[meshes[k - 1]] - times[meshes[k - 2]]) if k >= 2 else None
+        order = math.log2(prev / diff) if diff and prev else None
+        err = rel(times[n], exact) if exact is not None else None
+        rows.append((n, times[n], err, diff, order))
+    return rows
+
+
+def format_rows(rows) -> str:
+    def f(x, spec):
+        return "-" if x is None else format(x, spec)
+    lines = ["| intervals | T [s] | (T - T*) / T* | abs(T_N - T_N/2) [s] | observed order |",
+             "|---:|---:|---:|---:|---:|"]
+    for n, t, err, diff, order in rows:
+        lines.append(f"| {n} | {t:.9f} | {f(err, '+.2e')} | {f(diff, '.2e')} | {f(order, '.2f')} |")
+    return "\n".join(lines)
+
+
+# ----- paper move, cached per (law, intervals, scheme) ------------------------------------------
+_PAPER: dict = {}
+
+
+def paper_solution(law: str, intervals: int = 20, scheme: str = "hermite_simpson"):
+    key = (law, intervals, scheme)
+    if key not in _PAPER:
+        robot = paper_robot()
+        problem = MinTimeProblem(robot, law, PAPER_Q0.copy(), PAPER_TARGET.copy())
+        hint = reachable_end(robot, PAPER_Q0, PAPER_TARGET)
+        t0 = time.perf_counter()
+        res = solve_problem(problem, Collocation(intervals, scheme, 3), SOLVER, q_end_hint=hint)
+        _PAPER[key] = (robot, problem, res, time.perf_counter() - t0)
+    return _PAPER[key]
+
+
+# ----- accel_decel reference: two parameters, brute force ---------------------------------------
+def ik_segment_path(robot, q0, p_target, samples: int = 401) -> CubicSpline:
+    """Joint path q(sigma) of the straight gripper segment: Newton steps with the Jacobian's
+    pseudo-inverse from the previous sample (the minimum-norm branch through q0); a C2 spline."""
+    p0 = robot.tool_position(q0)
+    sig = np.linspace(0.0, 1.0, samples)
+    q = np.zeros((samples, robot.n_dof))
+    qk = np.array(q0, float)
+    for k, s in enumerate(sig):
+        for _ in range(50):
+            err = p0 + (p_target - p0) * s - robot.tool_position(qk)
+            if np.linalg.norm(err) < 1e-13:
+                break
+            qk = qk + np.linalg.pinv(robot.tool_jacobian(qk), rcond=1e-10) @ err
+        q[k] = qk
+    return CubicSpline(sig, q, axis=0)
+
+
+def accel_decel_limit_ratio(robot, path: CubicSpline, t1: float, t2: float,
+                            samples: int = 1501) -> float:
+    """max |value| / limit (effort, velocity, acceleration) of the accel_decel motion (T1, T2)
+    along ``path``, on ``samples`` times plus both sides of the switch."""
+    T = t1 + t2
+    a1, a2 = 2.0 / (t1 * T), 2.0 / (t2 * T)
+    t = np.linspace(0.0, T, samples)
+    first = t <= t1
+    sig = np.where(first, 0.5 * a1 * t**2, 1.0 - 0.5 * a2 * (T - t) ** 2)
+    sd = np.where(first, a1 * t, a2 * (T - t))
+    sdd = np.where(first, a1, -a2)
+    sig, sd, sdd = (np.append(sig, t1 / T), np.append(sd, a1 * t1), np.append(sdd, -a2))
+    q1, q2 = path(sig, 1), path(sig, 2)
+    qd = q1 * sd[:, None]
+    qdd = q1 * sdd[:, None] + q2 * (sd**2)[:, None]
+    tau = robot.inverse_dynamics(path(sig), qd, qdd)
+    lim = robot.limits
+    return float(max(np.max(np.abs(tau) / lim.effort), np.max(np.abs(qd) / lim.velocity),
+                     np.max(np.abs(qdd) / lim.acceleration)))
+
+
+def accel_decel_reference(robot, q0, p_target):
+    """(T, T1 / T) of the fastest accel_decel motion along ``ik_segment_path``.
+
+    For a fixed split T1 / T, velocities scale as 1 / T and accelerations as 1 / T^2, and the
+    torque is a convex combination of the gravity torque and the torque at a shorter T, so the
+    feasible set in T is an interval [T_min, inf): bisection (brentq). Then a 1-D search over the
+    split. An upper bound on the law's optimum for a redundant arm (one IK branch), the optimum
+    itself for a non-redundant one."""
+    path = ik_segment_path(robot, q0, p_target)
+
+    def t_min(frac):
+        def excess(T):
+            return accel_decel_limit_ratio(robot, path, frac * T, (1 - frac) * T) - 1.0
+        hi = 0.1
+        while excess(hi) > 0:
+            hi *= 2
+        return brentq(excess, hi / 2 if hi > 0.1 else 1e-3, hi, xtol=1e-10)
+
+    fracs = np.linspace(0.05, 0.95, 19)
+    values = [t_min(f) for f in fracs]
+    i = int(np.argmin(values))
+    best = minimize_scalar(t_min, bounds=(fracs[max(i - 1, 0)], fracs[min(i + 1, 18)]),
+                           method="bounded", options={"xatol": 1e-5})
+    return float(best.fun), float(best.x)
+
+
+# ------------------------------------------------------------------------------------------------
+# 1. closed-form minimum times, one joint
+# ------------------------------------------------------------------------------------------------
+SCHEMES = ["hermite_simpson", "radau"]
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+@pytest.mark.parametrize("mass, effort, d", [(2.0, 10.0, 0.5), (30.0, 1500.0, 0.12)])
+def test_prismatic_bang_bang_matches_closed_form(scheme, mass, effort, d):
+    """Free law, no velocity limit that binds: T* = 2 sqrt(d m / F)."""
+    robot = one_joint_robot("prismatic_z", mass, effort)
+    _, res = solve_joint_move(robot, 0.0, d, scheme=scheme)
+    expected = 2.0 * math.sqrt(d * mass / effort)
+    assert res.success, res.status
+    assert abs(rel(res.cycle_time, expected)) <= ANALYTIC_REL, \
+        f"{scheme}: T = {res.cycle_time:.9f} vs 2 sqrt(d m / F) = {expected:.9f}"
+    # the effort limit is held at every control point and reached (bang-bang)
+    ratio = np.abs(res.tau_controls[:, 0]) / effort
+    assert ratio.max() <= 1 + 1e-6 and ratio.max() >= 1 - 1e-6
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_prismatic_velocity_limited_trapezoid(scheme):
+    """d > v^2 / a with a = F / m: T* = d / v + v / a, and the cruise is at exactly v."""
+    m, f, v, d = 1.0, 5.0, 1.0, 2.0
+    robot = one_joint_robot("prismatic_z", m, f, velocity=v)
+    _, res = solve_joint_move(robot, 0.0, d, intervals=40, scheme=scheme)
+    a = f / m
+    assert d > v * v / a
+    expected = d / v + v / a
+    assert res.success, res.status
+    assert abs(rel(res.cycle_time, expected)) <= ANALYTIC_REL, \
+        f"{scheme}: T = {res.cycle_time:.9f} vs d/v + v/a = {expected:.9f}"
+    assert np.max(np.abs(res.qd)) == pytest.approx(v, rel=1e-6)
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_revolute_z_inertia_bang_bang(scheme):
+    """revolute_z, inertia I about the axis (gravity acts along it, so it does no work):
+    T* = 2 sqrt(theta I / tau). Gravity is -9.81 z on purpose; the COM is on the axis."""
+    inertia, tau, theta = 0.5, 10.0, 1.0
+    robot = one_joint_robot("revolute_z", 3.0, tau, inertia=[0.2, 0.3, inertia, 0, 0, 0],
+                            gravity=(0, 0, -9.81), tool=(0.4, 0.0, 0.0))
+    _, res = solve_joint_move(robot, 0.0, theta, scheme=scheme)
+    expected = 2.0 * math.sqrt(theta * inertia / tau)
+    assert res.success, res.status
+    assert abs(rel(res.cycle_time, expected)) <= ANALYTIC_REL, \
+        f"{scheme}: T = {res.cycle_time:.9f} vs 2 sqrt(theta I / tau) = {expected:.9f}"
+
+
+# ------------------------------------------------------------------------------------------------
+# 2. mesh convergence (rockit's test_grid_convergence)
+# ------------------------------------------------------------------------------------------------
+def trapezoid_convergence(scheme):
+    m, f, v, d = 1.0, 5.0, 1.0, 2.0
+    robot = one_joint_robot("prismatic_z", m, f, velocity=v)
+    times = {n: solve_joint_move(robot, 0.0, d, intervals=n, scheme=scheme)[1]
+             for n in CONVERGENCE_MESHES}
+    return times, d / v + v * m / f
+
+
+def paper_free_convergence(scheme):
+    times = {n: paper_solution("free", n, scheme)[2] for n in CONVERGENCE_MESHES}
+    return times, paper_free_law_time(paper_robot())
+
+
+def check_convergence(label, results, exact, final_rel):
+    for n, res in results.items():
+        assert res.success, f"{label}: {n} intervals: {res.status}"
+    times = {n: r.cycle_time for n, r in results.items()}
+    rows = convergence_rows(times, exact)
+    table = format_rows(rows)
+    orders = [r[4] for r in rows if r[4] is not None]
+    print(f"\n{label}\n{table}\nobserved orders: {orders}")
+    d_coarse = abs(times[20] - times[10])
+    d_fine = abs(times[80] - times[40])
+    assert d_fine < d_coarse, \
+        f"{label}: differences do not decrease (observed orders {orders}):\n{table}"
+    assert abs(rel(times[80], exact)) <= final_rel, f"{label}: 80 intervals\n{table}"
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_mesh_convergence_trapezoid(scheme):
+    """Velocity-limited trapezoid (d = 2, v = 1, a = 5, T* = 2.2): the switches at t = 0.2 and
+    2.0 lie off the mesh, so the error is O(h) with mesh-alignment noise."""
+    results, exact = trapezoid_convergence(scheme)
+    check_convergence(f"trapezoid, {scheme}", results, exact, ANALYTIC_REL)
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_mesh_convergence_paper_free_law(scheme):
+    """Paper arm, free law, the README move: converges to q1's trapezoid T* and never goes below
+    it by more than the discretisation (limits hold at the collocation points only)."""
+    results, exact = paper_free_convergence(scheme)
+    check_convergence(f"paper free law, {scheme}", results, exact, CONVERGED_REL)
+    for n, res in results.items():
+        assert res.cycle_time >= exact * (1 - CONVERGED_REL), f"{n} intervals"
+
+
+# ------------------------------------------------------------------------------------------------
+# 3. path law vs TOPP-RA on the OCP's own joint path
+# ------------------------------------------------------------------------------------------------
+def path_case(name):
+    if name == "paper_6dof":
+        robot, problem, res, _ = paper_solution("path", 20)
+        return robot, res
+    robot, q0, target = puma_move()
+    problem = MinTimeProblem(robot, "path", q0, target)
+    return robot, solve_problem(problem, Collocation(20, "hermite_simpson", 3), SOLVER,
+                                q_end_hint=reachable_end(robot, q0, target))
+
+
+@pytest.mark.parametrize("name", [
+    "paper_6dof",
+    pytest.param("puma560", marks=pytest.mark.xfail(strict=True, reason=HS_MIDPOINT_LAW_BUG)),
+])
+def test_path_law_matches_toppra_on_its_path(name):
+    """TOPP-RA solves the same problem (effort, velocity, acceleration limits) along the OCP's
+    joint path: the two minimum times agree within 1 %."""
+    robot, res = path_case(name)
+    assert res.success, res.status
+    rt = retime(robot, res.trajectory)
+    assert rt.status == "ok", rt.message
+    gap = (res.cycle_time - rt.duration) / rt.duration
+    print(f"\n{name}: T_ocp = {res.cycle_time:.6f} s, T_toppra = {rt.duration:.6f} s, "
+          f"gap {gap:+.3%}")
+    assert abs(gap) <= TOPPRA_GAP_REL, \
+        f"{name}: T_ocp = {res.cycle_time:.6f} vs TOPP-RA {rt.duration:.6f} ({gap:+.2%})"
+
+
+def test_puma_path_is_on_the_segment_and_toppra_feasible():
+    """Supports the PUMA gap above: TOPP-RA's faster timing keeps the gripper on the segment and
+    every limit (checked here on 4001 samples of its exact interpolant), so T_toppra is a genuine
+    path-law motion and the OCP's T is not the path-law optimum."""
+    robot, res = path_case("puma560")
+    rt = retime(robot, res.trajectory)
+    t = np.linspace(0.0, rt.duration, 4001)
+    q, qd, qdd = rt.trajectory.sample(t)
+    lim = robot.limits
+    tau = robot.inverse_dynamics(q, qd, qdd)
+    assert np.max(np.abs(tau) / lim.effort) <= 1 + 1e-3
+    assert np.max(np.abs(qd) / lim.velocity) <= 1 + 1e-3
+    assert np.max(np.abs(qdd) / lim.acceleration) <= 1 + 1e-3
+    p0 = robot.tool_position(PUMA_Q0)
+    u = PUMA_STEP / np.linalg.norm(PUMA_STEP)
+    rel_p = robot.tool_position(q) - p0
+    off_line = np.linalg.norm(rel_p - np.outer(rel_p @ u, u), axis=1)
+    assert off_line.max() <= 1e-6
+    assert np.linalg.norm(rel_p[-1] - PUMA_STEP) <= 1e-9
+
+
+# ------------------------------------------------------------------------------------------------
+# 4. law ordering on the same move (paper arm)
+# ------------------------------------------------------------------------------------------------
+def test_law_ordering_on_the_paper_move():
+    """free (only the end points) is a relaxation of path (on the segment), and path of
+    accel_decel (on the segment with a fixed timing shape); all rest to rest:
+    T_free <= T_path <= T_accel_decel. constant_acceleration ends moving, so no ordering with the
+    others is implied (it is reported, not asserted)."""
+    times = {}
+    for law in ("free", "path", "accel_decel", "constant_acceleration"):
+        _, _, res, wall = paper_solution(law, 20)
+        assert res.success, f"{law}: {res.status}"
+        times[law] = res.cycle_time
+        print(f"\n{law:22s} T = {res.cycle_time:.6f} s ({wall:.1f} s wall)")
+    assert times["free"] <= times["path"] * (1 + ORDER_SLACK), times
+    assert times["path"] <= times["accel_decel"] * (1 + ORDER_SLACK), times
+
+
+def test_constant_acceleration_ends_moving_at_the_law_speed():
+    """Why constant_acceleration is outside the ordering: with v0 = 0 the law p0 + w t^2 / 2
+    reaches the target at velocity w T = 2 (p_T - p0) / T (not at rest); checked on the joint
+    solution (J(q_T) qd_T), not on the law's own states."""
+    robot, problem, res, _ = paper_solution("constant_acceleration", 20)
+    assert res.success, res.status
+    v_end = tool_velocity(robot, res.q[-1], res.qd[-1])
+    expected = 2.0 * (problem.p_target - problem.p_start) / res.cycle_time
+    assert np.linalg.norm(v_end - expected) <= 1e-3 * np.linalg.norm(expected), (v_end, expected)
+
+
+def test_accel_decel_switches_where_its_law_says():
+    """Rest to rest with constant sigma'' on each phase: sigma(T1) = T1 / (T1 + T2) by velocity
+    continuity; the gripper is there at the phase-boundary node."""
+    robot, problem, res, _ = paper_solution("accel_decel", 20)
+    assert res.success, res.status
+    t1, t2 = res.durations
+    k = int(np.argmin(np.abs(res.node_times - t1)))
+    assert res.node_times[k] == pytest.approx(t1, abs=1e-12)
+    p = robot.tool_position(res.q[k])
+    expected = problem.p_start + (problem.p_target - problem.p_start) * t1 / (t1 + t2)
+    assert np.linalg.norm(p - expected) <= LAW_ABS_M
+
+
+@pytest.fixture(scope="module")
+def paper_accel_decel_reference():
+    robot = paper_robot()
+    t0 = time.perf_counter()
+    T, frac = accel_decel_reference(robot, PAPER_Q0, PAPER_TARGET)
+    print(f"\npaper accel_decel reference: T = {T:.6f} s, T1/T = {frac:.4f} "
+          f"({time.perf_counter() - t0:.1f} s)")
+    return T, frac
+
+
+def test_accel_decel_reference_is_a_path_law_motion(paper_accel_decel_reference):
+    """The reference motion is rest to rest on the segment, so the path-law OCP cannot be slower
+    (independent of the accel_decel transcription)."""
+    T_ref, _ = paper_accel_decel_reference
+    _, _, res, _ = paper_solution("path", 20)
+    assert res.cycle_time <= T_ref * (1 + ORDER_SLACK)
+
+
+@pytest.mark.xfail(strict=True, reason=ACCEL_DECEL_BUG)
+def test_accel_decel_not_slower_than_reference_paper(paper_accel_decel_reference):
+    """A dense-feasible accel_decel motion of the paper move takes T_ref; the OCP's optimum must
+    not be slower (it may be faster: another IK branch, limits only at collocation points)."""
+    T_ref, _ = paper_accel_decel_reference
+    _, _, res, _ = paper_solution("accel_decel", 20)
+    assert res.success, res.status
+    assert res.cycle_time <= T_ref * (1 + ORDER_SLACK), \
+        f"T_ocp = {res.cycle_time:.6f} vs reference {T_ref:.6f} ({rel(res.cycle_time, T_ref):+.2%})"
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=HS_MIDPOINT_LAW_BUG + " (accel_decel: "
+                   "Infeasible_Problem_Detected / Maximum_CpuTime_Exceeded at 10-40 intervals)")
+def test_accel_decel_matches_reference_puma():
+    """PUMA with the tool at the wrist centre: q1..q3 are fixed by the gripper point, so the
+    two-parameter reference is the accel_decel optimum itself (T = 0.4569 s)."""
+    robot, q0, target = puma_move()
+    T_ref, _ = accel_decel_reference(robot, q0, target)
+    problem = MinTimeProblem(robot, "accel_decel", q0, target)
+    res = solve_problem(problem, Collocation(20, "hermite_simpson", 3),
+                        {**SOLVER, "max_cpu_time": 30.0},
+                        q_end_hint=reachable_end(robot, q0, target))
+    assert res.success, res.status
+    assert abs(rel(res.cycle_time, T_ref)) <= REFERENCE_REL, (res.cycle_time, T_ref)
+
+
+# ------------------------------------------------------------------------------------------------
+# 5. the cases file
+# ------------------------------------------------------------------------------------------------
+CASES_DATA = yaml.safe_load(CASES_FILE.read_text())
+CASES = CASES_DATA["cases"]
+CASE_KEYS = {"name", "remark", "robot", "start", "target", "law", "initial_velocity",
+             "transcription", "expected", "xfail"}
+EXPECTED_KEYS = {"cycle_time", "rel_tol", "status", "peak_velocity", "peak_velocity_rel",
+                 "final_tool_speed", "final_tool_speed_rel", "phase_durations",
+                 "phase_durations_rel"}
+
+
+def case_robot(spec):
+    if isinstance(spec, str):
+        return robot_from_dict(copy.deepcopy(CASES_DATA["robots"][spec]), f"cases.yaml: {spec}")
+    return one_joint_robot(**spec["one_joint"])
+
+
+def case_params():
+    out = []
+    for case in CASES:
+        marks = [pytest.mark.xfail(strict=True, reason=case["xfail"])] if "xfail" in case else []
+        out.append(pytest.param(case, id=case["name"], marks=marks))
+    return out
+
+
+def test_cases_file_is_well_formed():
+    names = [c["name"] for c in CASES]
+    assert len(set(names)) == len(names), "duplicate case names"
+    for case in CASES:
+        assert set(case) <= CASE_KEYS, (case["name"], set(case) - CASE_KEYS)
+        assert set(case["expected"]) <= EXPECTED_KEYS, (case["name"],
+                                                        set(case["expected"]) - EXPECTED_KEYS)
+        assert isinstance(case.get("remark"), str) and case["remark"].strip(), case["name"]
+        assert "cycle_time" in case["expected"] and "rel_tol" in case["expected"], case["name"]
+
+
+@pytest.mark.parametrize("case", case_params())
+def test_case(case):
+    robot = case_robot(case["robot"])
+    tr = case["transcription"]
+    _, res = solve_joint_move(robot, case["start"], case["target"], law=case["law"],
+                                    intervals=tr["intervals"], scheme=tr["scheme"],
+                                    degree=tr.get("degree", 3),
+                                    initial_velocity=case.get("initial_velocity"))
+    exp = dict(case["expected"])
+    checked = set()
+    msg = f"{case['name']} ({case['remark']}): status {res.status}, T = {res.cycle_time:.9f}"
+
+    def take(key):
+        checked.add(key)
+        return exp[key]
+
+    if "status" in exp:
+        assert res.status == take("status"), msg
+    assert abs(rel(res.cycle_time, take("cycle_time"))) <= take("rel_tol"), msg
+    if "peak_velocity" in exp:
+        peak = float(np.max(np.abs(res.qd)))
+        assert abs(rel(peak, take("peak_velocity"))) <= take("peak_velocity_rel"), \
+            f"{msg}, peak velocity {peak}"
+    if "final_tool_speed" in exp:
+        speed = float(np.linalg.norm(tool_velocity(robot, res.q[-1], res.qd[-1])))
+        assert abs(rel(speed, take("final_tool_speed"))) <= take("final_tool_speed_rel"), \
+            f"{msg}, final gripper speed {speed}"
+    if "phase_durations" in exp:
+        want = np.asarray(take("phase_durations"), float)
+        assert res.durations.shape == want.shape, msg
+        assert np.all(np.abs(res.durations - want) <= take("phase_durations_rel") * want), \
+            f"{msg}, phases {res.durations}"
+    assert checked == set(exp), f"{case['name']}: expected fields not asserted: {set(exp) - checked}"
+
+
+# ------------------------------------------------------------------------------------------------
+# 6. job validation (ocp.job)
+# ------------------------------------------------------------------------------------------------
+def paper_robot_mapping() -> dict:
+    return yaml.safe_load((ROBOTS / "paper_6dof.yaml").read_text())
+
+
+def base_job() -> dict:
+    return {"name": "t", "robot": paper_robot_mapping(),
+            "start": {"joints": PAPER_Q0.tolist()},
+            "target": {"position": PAPER_TARGET.tolist()},
+            "law": {"type": "free"}}
+
+
+def test_base_job_is_valid():
+    job = job_from_dict(base_job(), "job.yaml")
+    assert job.law == "free" and job.scheme == "hermite_simpson" and job.intervals == 50
+
+
+def _set(path, value):
+    def apply(d):
+        node = d
+        for key in path[:-1]:
+            node = node.setdefault(key, {})
+        node[path[-1]] = value
+    return apply
+
+
+@pytest.mark.parametrize("mutate, match", [
+    (_set(["targt"], {"position": [0, 0, 0]}),
+     r"job\.yaml: targt = .*unknown key \(allowed: name, robot, start, target"),
+    (_set(["law", "speed"], 1.0), r"law\.speed = 1\.0, unknown key \(allowed: type, "),
+    (_set(["transcription", "N"], 10), r"transcription\.N = 10, unknown key"),
+    (_set(["solver", "max_time"], 10), r"solver\.max_time = 10, unknown key"),
+    (_set(["start", "joints"], [0.0, 3.14, 4.71, 0.0, 0.0]),
+     r"start\.joints = \[.*\], expected 6 numbers, got 5"),
+    (_set(["target"], {"joints": [0.0] * 7}), r"target\.joints = .*expected 6 numbers, got 7"),
+    (_set(["start", "joints"], [0.0, 0.1, 4.71, 0.0, 0.0, 3.14]),
+     r"start\.joints\[1\] = 0\.1, \(joint q2\) outside its position limits \[0\.5, 5\.8\]"),
+    (_set(["target"], {"joints": [0.0, 3.14, 4.71, 0.0, 0.31, 3.14]}),
+     r"target\.joints\[4\] = 0\.31, \(joint q5\) outside its position limits \[0\.0, 0\.3\]"),
+    (_set(["transcription", "intervals"], 0), r"transcription\.intervals = 0, must be > 0"),
+    (_set(["transcription", "intervals"], -5), r"transcription\.intervals = -5, must be > 0"),
+    (_set(["transcription", "intervals"], 2.5),
+     r"transcription\.intervals = 2\.5, expected an integer"),
+    (_set(["postprocess", "cycle"], 0.0), r"postprocess\.cycle = 0\.0, must be > 0"),
+    (_set(["postprocess", "cycle"], -0.004), r"postprocess\.cycle = -0\.004, must be > 0"),
+    (_set(["limits", "torque_scale"], 0), r"limits\.torque_scale = 0, must be > 0"),
+    (_set(["limits", "torque_scale"], -1.0), r"limits\.torque_scale = -1\.0, must be > 0"),
+    (_set(["law", "type"], "linear"),
+     r"law\.type = 'linear', expected one of constant_acceleration, accel_decel, free, path"),
+    (_set(["law", "type"], 3), r"law\.type = 3, expected a non-empty string"),
+    (_set(["transcription", "scheme"], "euler"),
+     r"transcription\.scheme = 'euler', expected one of radau, hermite_simpson"),
+    (_set(["transcription", "degree"], 12),
+     r"transcription\.degree = 12, expected an integer in 1\.\.9"),
+    (_set(["law", "initial_velocity"], [0.1, 0, 0]),
+     r"law\.initial_velocity = .*only constant_acceleration takes an initial velocity"),
+])
+def test_job_validation_error(mutate, match):
+    data = base_job()
+    mutate(data)
+    with pytest.raises(ConfigError, match=match):
+        job_from_dict(data, "job.yaml")
+
+
+def test_job_collects_every_problem_in_one_error():
+    data = base_job()
+    data["law"]["type"] = "linear"
+    data["transcription"] = {"intervals": 0, "scheme": "euler"}
+    data["limits"] = {"torque_scale": 0}
+    with pytest.raises(ConfigError) as err:
+        job_from_dict(data, "job.yaml")
+    problems = err.value.problems
+    assert len(problems) == 4, problems
+    for key in ("law.type", "transcription.intervals", "transcription.scheme",
+                "limits.torque_scale"):
+        assert sum(p.startswith(f"job.yaml: {key} = ") for p in problems) == 1, (key, problems)
+
+
+def write_job_files(tmp_path, job: dict, robot: dict | None = None) -> Path:
+    if robot is not None:
+        (tmp_path / "robots").mkdir(exist_ok=True)
+        (tmp_path / "robots" / "arm.yaml").write_text(yaml.safe_dump(robot))
+    path = tmp_path / "job.yaml"
+    path.write_text(yaml.safe_dump(job))
+    return path
+
+
+def test_job_file_with_robot_file_next_to_it(tmp_path):
+    job = {**base_job(), "robot": "robots/arm.yaml"}
+    job = load_job(write_job_files(tmp_path, job, paper_robot_mapping()))
+    assert job.robot.n_dof == 6 and job.robot.joint_names[4] == "q5"
+
+
+def test_job_file_start_outside_limits(tmp_path):
+    job = {**base_job(), "robot": "robots/arm.yaml",
+           "start": {"joints": [0.0, 3.14, 6.3, 0.0, 0.0, 3.14]}}
+    path = write_job_files(tmp_path, job, paper_robot_mapping())
+    with pytest.raises(ConfigError, match=rf"{path}: start\.joints\[2\] = 6\.3, \(joint q3\) "
+                                          r"outside its position limits \[1\.5, 6\.2\]"):
+        load_job(path)
+
+
+def test_job_file_missing_robot_file(tmp_path):
+    job = {**base_job(), "robot": "robots/missing.yaml"}
+    path = write_job_files(tmp_path, job)
+    with pytest.raises(ConfigError, match=r"robots/missing\.yaml: robot file not found"):
+        load_job(path)
+
+
+def test_job_file_bad_robot_file_names_the_robot_key(tmp_path):
+    robot = paper_robot_mapping()
+    robot["joints"][2]["limits"]["velocity"] = -2.5
+    path = write_job_files(tmp_path, {**base_job(), "robot": "robots/arm.yaml"}, robot)
+    with pytest.raises(ConfigError, match=r"robots/arm\.yaml: joints\[2\]\.limits\.velocity = "
+                                          r"-2\.5, must be > 0"):
+        load_job(path)
+
+
+# ------------------------------------------------------------------------------------------------
+# the convergence table (not a test)
+# ------------------------------------------------------------------------------------------------
+def _write_convergence_report(out: Path) -> None:
+    import sys
+
+    sys.path.insert(0, str(ROOT))
+    from benchmarks._machine import markdown_header
+
+    sections = []
+    trapezoid = ("One prismatic joint, velocity-limited trapezoid (m = 1 kg, F = 5 N, v = 1 m/s, "
+                 "d = 2 m; T* = d/v + v m/F = 2.2 s)")
+    paper = ("Paper arm, free law, start [0, 3.14, 4.71, 0, 0, 3.14], target [0.35, -0.25, 0.75] "
+             "m (T* = q1's trapezoid through atan2(0.35, 0.25) = "
+             f"{paper_free_law_time(paper_robot()):.9f} s)")
+    for label, fn in ((trapezoid, trapezoid_convergence), (paper, paper_free_convergence)):
+        for scheme in SCHEMES:
+            t0 = time.perf_counter()
+            results, exact = fn(scheme)
+            wall = time.perf_counter() - t0
+            rows = convergence_rows({n: r.cycle_time for n, r in results.items()}, exact)
+            status = ", ".join(f"{n}: {r.status}" for n, r in results.items())
+            sections.append(f"### {label}: {scheme}\n\n{format_rows(rows)}\n\n"
+                            f"IPOPT status: {status}. Wall time of the four solves: {wall:.1f} s "
+                            f"(meshes above 20 intervals start from a 20-interval solve).\n")
+    text = (markdown_header("Mesh convergence of the minimum-time OCP") + "\n"
+            "Command: `python tests/ocp/test_ocp.py` (the same problems as "
+            "`tests/ocp/test_ocp.py::test_mesh_convergence_*`). IPOPT tol 1e-10 (one joint) / "
+            "1e-8 (paper arm); Radau degree 3. The observed order is log2(|T_2N - T_N| / "
+            "|T_4N - T_2N|). Both problems have bang-bang / saturated controls whose switch times "
+            "lie off the mesh, so the error depends on where the switches fall between nodes and "
+            "the observed orders are noisy (no asymptotic order can be read off four meshes); "
+            "what the tests assert is |T_80 - T_40| < |T_20 - T_10| and the error at 80 "
+            "intervals (<= 1e-3 trapezoid, <= 1e-4 paper arm). A (T - T*) below zero means the "
+            "discrete solution uses the limits between collocation points, where they are not "
+            "imposed.\n\n" + "\n".join(sections))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    tmp.replace(out)
+    print(text)
+
+
+if __name__ == "__main__":
+    _write_convergence_report(ROOT / "results" / "bench" / "convergence.md")
