@@ -43,11 +43,6 @@ def build_problem(job: Job, robot=None) -> tuple[MinTimeProblem, np.ndarray | No
         initial_velocity=job.initial_velocity, keep_orientation=job.keep_orientation,
         effort_scale=job.torque_scale, source=job.source)
     problem.check_feasible()
-    if job.target.joints is None:
-        # the IK pose at the target must be holdable too (the optimiser may choose another)
-        g = robot.gravity_torque(q_target)
-        if np.all(np.abs(g) <= problem.effort_limit):
-            pass
     return problem, q_target
 
 
