@@ -312,32 +312,60 @@ class TranscribedProblem:
                     add(expr, "ts")
 
         # ----- the law on the tool point --------------------------------------------------
-        q_sym = ca.SX.sym("q", n)
+        # Radau: the law's position at every node (the interpolating polynomial through the
+        # nodes then carries consistent velocities and accelerations). Hermite-Simpson: the
+        # law's position and velocity at the interval ends only; the midpoint state is the
+        # cubic Hermite midpoint of the ends, so it follows the law to O(h^4). Imposing the
+        # position at HS midpoints as well ties each interval's joint accelerations to
+        # sigma's second differences through an undamped recurrence: they zig-zag, and the
+        # torque peaks make T several per cent too long (tests/ocp/test_ocp.py).
+        q_sym, qd_sym = ca.SX.sym("q", n), ca.SX.sym("qd", n)
         pose = tool_pose(robot.geometry, q_sym)
-        pose_fn = ca.Function("pose", [q_sym], [pose[0:3, 3], ca.vec(pose[0:3, 0:3])])
-        law_nodes = list(range(1, mesh.n_nodes))
+        basis = motion_basis(robot)  # (3, r): the directions the tool can move in at all
+        self.law_rank = basis.shape[1]
+        p_sym = pose[0:3, 3]
+        r_sym = pose[0:3, 0:3]
+        pose_fn = ca.Function("pose", [q_sym], [p_sym, ca.vec(r_sym)])
+        rdot = ca.reshape(ca.jtimes(ca.vec(r_sym), q_sym, qd_sym), 3, 3)
+        wmat = ca.mtimes(r_sym.T, rdot)  # skew: the body angular velocity
+        vel_fn = ca.Function("tool_vel", [q_sym, qd_sym],
+                             [ca.jtimes(p_sym, q_sym, qd_sym),
+                              ca.vertcat(wmat[2, 1], wmat[0, 2], wmat[1, 0])])
+        hs = method.scheme != "radau"
+        last = mesh.n_nodes - 1
+        law_nodes = [i for i in range(1, mesh.n_nodes) if not hs or mesh.nodes[i][2] == 1.0]
         if self.target_joints:
-            law_nodes = law_nodes[:-1]  # the last node is fixed by bounds
+            law_nodes = [i for i in law_nodes if i != last]  # the last node is fixed by bounds
+        # velocity rows at the HS interval ends; the last one only where the end is not at
+        # rest by bounds (constant_acceleration ends moving)
+        vel_nodes = [i for i in range(1, mesh.n_nodes) if hs and mesh.nodes[i][2] == 1.0
+                     and (i != last or self.law == "constant_acceleration")]
+        self.law_nodes, self.vel_nodes = law_nodes, vel_nodes
+        bt = ca.DM(basis.T)
         pos_m = pose_fn.map(mesh.n_nodes)
         p_all, r_all = pos_m(q_nodes.T)  # (3, K), (9, K)
-        last = mesh.n_nodes - 1
+        v_all, w_all = vel_fn.map(mesh.n_nodes)(q_nodes.T, qd_nodes.T)
+        v_scale = l_ref / t_ref
         law_terms = []
         for node in law_nodes:
             pq = p_all[:, node]
             if self.law in ("path", "accel_decel"):
-                law_terms.append((pq - (p0 + (pT - p0) * y_nodes[node, n])) / l_ref)
+                law_terms.append(ca.mtimes(bt, pq - (p0 + (pT - p0) * y_nodes[node, n])) / l_ref)
             elif self.law == "constant_acceleration":
-                law_terms.append((pq - y_nodes[node, n:n + 3].T) / l_ref)
+                law_terms.append(ca.mtimes(bt, pq - y_nodes[node, n:n + 3].T) / l_ref)
             elif node == last:
-                law_terms.append((pq - pT) / l_ref)
+                law_terms.append(ca.mtimes(bt, pq - pT) / l_ref)
+        if self.law != "free":
+            for node in vel_nodes:
+                vq = v_all[:, node]
+                if self.law in ("path", "accel_decel"):
+                    law_terms.append(ca.mtimes(bt, vq - (pT - p0) * yd_nodes[node, n]) / v_scale)
+                else:
+                    law_terms.append(ca.mtimes(bt, vq - yd_nodes[node, n:n + 3].T) / v_scale)
         if law_terms:
             add(ca.vertcat(*law_terms), "eq")
         if self.law == "constant_acceleration" and self.v0_nonzero:
-            qs, qds = ca.SX.sym("q", n), ca.SX.sym("qd", n)
-            jac = ca.substitute(ca.jacobian(pose[0:3, 3], q_sym), q_sym, qs)
-            jf = ca.Function("jv", [qs, qds], [ca.mtimes(jac, qds)])
-            add((jf(q_nodes[0, :].T, qd_nodes[0, :].T) - v0) / ca.fmax(ca.norm_2(v0), 1e-3),
-                "eq")
+            add(ca.mtimes(bt, v_all[:, 0] - v0) / ca.fmax(ca.norm_2(v0), 1e-3), "eq")
         if self.keep_orientation:
             r0 = ca.reshape(col(pv["R0"]), 3, 3)
             terms = []
@@ -346,6 +374,8 @@ class TranscribedProblem:
                 mm = ca.mtimes(r0.T, rq)
                 terms.append(ca.vertcat(mm[2, 1] - mm[1, 2], mm[0, 2] - mm[2, 0],
                                         mm[1, 0] - mm[0, 1]))
+            for node in vel_nodes:
+                terms.append(w_all[:, node])
             add(ca.vertcat(*terms), "eq")
 
         g = ca.vertcat(*g_list)
@@ -558,6 +588,21 @@ class TranscribedProblem:
 
 _CACHE: dict = {}
 REGULARISATION = 1e-6
+
+
+def motion_basis(robot, samples: int = 24, tol: float = 1e-9) -> np.ndarray:
+    """(3, r) orthonormal basis of every direction the tool point can ever move in.
+
+    A tool confined to a line or a plane (few joints, or axes all parallel) makes some law
+    rows 0 = 0 for every move; they are projected out, else IPOPT counts more equality rows
+    than degrees of freedom. Depends on the geometry only (sampled over joint space)."""
+    rng = np.random.default_rng(0)
+    n = robot.n_dof
+    qs = rng.uniform(-np.pi, np.pi, size=(samples, n))
+    jac = np.hstack([np.reshape(robot.tool_jacobian(q), (3, n)) for q in qs])  # (3, samples n)
+    u, s, _ = np.linalg.svd(jac)
+    rank = int(np.sum(s > tol * max(s.max(), 1.0)))
+    return u[:, :max(rank, 1)]
 
 
 def transcribe(problem: MinTimeProblem, method: Collocation, solver: dict) -> TranscribedProblem:

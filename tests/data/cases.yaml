@@ -8,7 +8,7 @@
 #   peak_velocity (+ peak_velocity_rel)  max |qd| over the nodes and joints [m/s or rad/s]
 #   final_tool_speed (+ final_tool_speed_rel)  |gripper velocity| at T [m/s] (constant_acceleration)
 #   phase_durations (+ phase_durations_rel)    [T1, T2] of accel_decel [s]
-# `xfail: <reason>` marks a case that fails today because of a known bug (strict: it must fail;
+# `xfail: <reason>` marks a case that fails because of a known bug (strict: it must fail;
 # when the bug is fixed, delete the key).
 #
 # Robots: a name from `robots:` below, or {one_joint: {...}} = a single joint (gravity 0 unless
@@ -150,10 +150,10 @@ cases:
 
   - name: single_joint_path_law
     remark: >-
-      a tool that can only move along z makes the law's x and y rows identically 0 = 0; with one
-      joint there are then more equality rows than variables and IPOPT stops at once
-      (Not_Enough_Degrees_Of_Freedom) although the answer is the bang-bang T = 2 sqrt(0.5 * 2 / 10)
-    xfail: "ocp: the law adds structurally zero rows (tool confined to a line); IPOPT returns Not_Enough_Degrees_Of_Freedom"
+      a tool that can only move along z made the law's x and y rows identically 0 = 0; with one
+      joint there were more equality rows than variables and IPOPT stopped at once
+      (Not_Enough_Degrees_Of_Freedom). The law is now projected on the directions the tool can
+      move in (transcription.motion_basis); the answer is the bang-bang T = 2 sqrt(0.5 * 2 / 10)
     robot: {one_joint: {type: prismatic_z, mass: 2.0, effort: 10.0}}
     start: [0.0]
     target: [0.5]
@@ -184,11 +184,9 @@ cases:
 
   - name: gantry_A_path_hermite_simpson
     remark: >-
-      same as gantry_A_path_radau with Hermite-Simpson; found failing (IPOPT Error_In_Step_Computation
-      at 10, 16 and 20 intervals, solved at 21 and 40; with the law dropped at the HS midpoints it
-      solves), so most likely the law at every node makes the active constraints dependent once the
-      velocity bound is active
-    xfail: "ocp: HS path law, IPOPT Error_In_Step_Computation on the velocity-limited gantry move at 20 intervals"
+      same as gantry_A_path_radau with Hermite-Simpson; failed (IPOPT Error_In_Step_Computation
+      at 10, 16 and 20 intervals) while the law was imposed at the HS midpoints too; HS now
+      imposes the law's position and velocity at the interval ends
     robot: gantry
     start: [0.0, 0.0, 0.0]
     target: [1.0, 1.0, 0.0]

@@ -64,15 +64,10 @@ PAPER_TARGET = np.array([0.35, -0.25, 0.75])
 PUMA_Q0 = np.array([0.0, -0.8, 1.2, 0.0, 0.5, 0.0])
 PUMA_STEP = np.array([0.05, 0.1, -0.05])
 
-HS_MIDPOINT_LAW_BUG = (
-    "ocp bug: the law is imposed at every collocation node (HS midpoints too), which fixes a "
-    "non-redundant arm's joint accelerations through sigma's discretisation; they zig-zag "
-    "(midpoints at the limit, interval ends below it) and T stays ~5 % above TOPP-RA at 10-80 "
-    "intervals (TOPP-RA finds a 5 % faster timing of the same path that keeps every limit).")
-ACCEL_DECEL_BUG = (
-    "ocp bug (same cause as the path-law gap): accel_decel on the paper arm converges to "
-    "T = 1.0330 s at 10-80 intervals, also when started from the reference motion, while a "
-    "dense-feasible accel_decel motion with T = 0.9432 s exists")
+# Fixed bug, kept as the reason these tests exist: the law used to be imposed at every HS node
+# (midpoints too). On a non-redundant arm that ties the joint accelerations to sigma's second
+# differences through an undamped recurrence; they zig-zagged and T stayed ~5 % above TOPP-RA
+# (PUMA path law) and 9.5 % above a feasible accel_decel motion (paper arm, 1.0330 s vs 0.9432 s).
 
 
 # ------------------------------------------------------------------------------------------------
@@ -365,7 +360,7 @@ def path_case(name):
 
 @pytest.mark.parametrize("name", [
     "paper_6dof",
-    pytest.param("puma560", marks=pytest.mark.xfail(strict=True, reason=HS_MIDPOINT_LAW_BUG)),
+    "puma560",
 ])
 def test_path_law_matches_toppra_on_its_path(name):
     """TOPP-RA solves the same problem (effort, velocity, acceleration limits) along the OCP's
@@ -462,7 +457,6 @@ def test_accel_decel_reference_is_a_path_law_motion(paper_accel_decel_reference)
     assert res.cycle_time <= T_ref * (1 + ORDER_SLACK)
 
 
-@pytest.mark.xfail(strict=True, reason=ACCEL_DECEL_BUG)
 def test_accel_decel_not_slower_than_reference_paper(paper_accel_decel_reference):
     """A dense-feasible accel_decel motion of the paper move takes T_ref; the OCP's optimum must
     not be slower (it may be faster: another IK branch, limits only at collocation points)."""
@@ -474,8 +468,6 @@ def test_accel_decel_not_slower_than_reference_paper(paper_accel_decel_reference
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=HS_MIDPOINT_LAW_BUG + " (accel_decel: "
-                   "Infeasible_Problem_Detected / Maximum_CpuTime_Exceeded at 10-40 intervals)")
 def test_accel_decel_matches_reference_puma():
     """PUMA with the tool at the wrist centre: q1..q3 are fixed by the gripper point, so the
     two-parameter reference is the accel_decel optimum itself (T = 0.4569 s)."""
