@@ -82,6 +82,10 @@ def read_job_dict(path) -> dict:
     robot = data.get("robot")
     if isinstance(robot, str):
         rpath = (path.parent / robot).resolve()
+        if not rpath.is_file():
+            what = "is a directory" if rpath.is_dir() else "not found"
+            raise ConfigError(f"{path}: robot: {robot!r}: robot file {rpath} {what} (the path "
+                              f"is relative to the job file's folder)")
         data["robot"] = read_yaml(rpath, "robot file")
         data["_robot_source"] = str(Path(path.parent, robot))
     return data
@@ -192,12 +196,16 @@ def job_from_dict(data: dict, source: str) -> Job:
         if not isinstance(val, bool):
             chk.fail(f"postprocess.{key}", val, "expected true or false")
     compare = raw.get("compare", []) or []
-    if not isinstance(compare, list) or any(c not in COMPARE for c in compare):
-        chk.fail("compare", compare, f"expected a list of {', '.join(COMPARE)}")
+    if not isinstance(compare, list):
+        chk.fail("compare", compare, f"expected a list of strategies ({', '.join(COMPARE)})")
         compare = []
-    elif compare:
-        chk.fail("compare", compare, "strategy comparison is not implemented yet (issue 4, "
-                 "section 6): remove the key")
+    else:
+        for i, c in enumerate(compare):
+            if c not in COMPARE:
+                chk.fail(f"compare[{i}]", c, f"expected one of {', '.join(COMPARE)}")
+        if len(set(map(str, compare))) != len(compare):
+            chk.fail("compare", compare, "lists a strategy twice")
+        compare = [c for c in compare if c in COMPARE]
     plots = raw.get("plots", True)
     if not isinstance(plots, bool):
         chk.fail("plots", plots, "expected true or false")

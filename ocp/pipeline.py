@@ -149,9 +149,16 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         return fail("the setpoint table failed row-by-row verification: "
                     + "; ".join(ver.get("violations", [])[:3]))
     summary["status"] = "solved"
+    if job.compare:
+        _compare(job, summary)
     summary["wall_time_s"] = time.perf_counter() - t_start
     if write:
         write_outputs(out, robot, table, summary, retimed=retimed, settings=prof.settings)
+        if summary.get("compare") and (job.plots if plots is None else plots):
+            from .compare import write_compare_chart
+
+            write_compare_chart(Path(out) / "plots" / "compare.png", summary["compare"],
+                                f"{job.name}: cycle time per strategy")  # never raises
         if job.plots if plots is None else plots:
             from .verify import law_points
 
@@ -167,6 +174,24 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
             except ImportError:  # plots module not available
                 log.warning("plots skipped")
     return summary
+
+
+def _compare(job: Job, summary: dict) -> None:
+    """summary["compare"]: the job's ``compare:`` strategies (ocp.compare). A failure of the
+    comparison is recorded in summary["compare_error"]; it never fails the job."""
+    from .compare import compare_strategies
+
+    t0 = time.perf_counter()
+    try:
+        res = compare_strategies(job, base_summary=summary)
+    except Exception as exc:  # any failure here: the job itself is solved, keep it
+        log.warning("compare failed: %s", exc, exc_info=True)
+        summary["compare_error"] = f"{type(exc).__name__}: {exc}"
+        return
+    finally:
+        summary["compare_wall_time_s"] = time.perf_counter() - t0
+    summary["compare"] = res["entries"]
+    summary["compare_best"] = res["best"]
 
 
 def _explain(job: Job, t_ocp: float, t_retimed: float, ocp_ok: bool,

@@ -1,0 +1,431 @@
+"""What optimal control buys: the job key ``compare:`` (issue 4, section 6).
+
+For the start and target of a job, ``compare_strategies`` computes the cycle time of other ways to
+make the same move and tabulates them with the job's own result (``summary.json`` ->
+``compare``, bar chart ``plots/compare.png``):
+
+``ptp``
+    What a conventional controller runs: one Ruckig state-to-state move in joint space, rest to
+    rest, every joint time-synchronised (Ruckig's default ``Synchronization.Time``, no
+    intermediate waypoints), with the limits s * (v_max, a_max, j_max) of the robot file (after
+    the job's ``limits.*_scale``). s in (0, 1] is the largest common scaling for which every
+    effort stays within its limit along the move (``ptp_move``).
+``path``
+    The same job with ``law: path`` (straight gripper line, timing free) through the whole
+    pipeline: OCP, TOPP-RA retiming, Ruckig smoothing, row-by-row verification.
+``law``
+    The same job with ``law: constant_acceleration`` (the paper's uniformly variable motion).
+    The OCP ends at the target with non-zero speed; the pipeline follows its path rest to rest
+    (TOPP-RA + Ruckig), and that executable table's time is what is compared.
+``free``
+    The same job with ``law: free`` (only the end points fixed): the free-path optimum.
+
+Every entry has ``strategy``, ``law``, ``cycle_time_s`` (the executable table, a whole number of
+controller cycles), ``ocp_cycle_time_s`` (the OCP's T; None for ptp), ``status`` ("solved" or
+"failed"), ``reason`` and ``ratio_to_best`` (cycle time / the smallest solved cycle time; None
+for a failed strategy). The job's own result is the entry ``strategy: "job"``. A strategy that
+fails is recorded, never fatal.
+
+The ptp move (``ptp_move``)
+---------------------------
+Limits: v_max, a_max, j_max of the (scaled) robot file. A joint without an acceleration limit
+gets a_j = effort_j * torque_scale / max(M_jj(q_start), M_jj(q_target)) (the acceleration its
+drive alone gives it at the end poses, gravity ignored): a common scaling of an "unlimited"
+acceleration (``smooth`` gives Ruckig 1e6 there and lets the torque-limited reference set the
+pace) would make s, and with it the velocity, vanish. A joint without a jerk limit gets the
+default ``smooth`` uses (``tables.jerk_limits``: DEFAULT_JERK_PER_ACCELERATION x a_j). Both are
+listed in the entry (``defaults``).
+
+The target joints: ``{joints: ...}`` as given; for ``{position: ...}`` the IK solution the
+pipeline seeds the OCP with (``pipeline.build_problem``, seeded at the start joints).
+
+The move is computed with ``Ruckig(n, cycle)`` and ``DurationDiscretization.Discrete``, so its
+duration is a whole number of cycles, as a controller running Ruckig at that cycle would
+execute it. Effort check of a candidate s: the trajectory is sampled at every controller cycle,
+on a CHECK_STEP grid and at every switching time of every joint's jerk profile (where the
+acceleration, and so mostly the effort, peaks); tau = robot.inverse_dynamics (one batch) must
+satisfy |tau| <= effort * torque_scale, or the torque-speed line where
+``effort_at_max_velocity`` is set (``tables.effort_limits``, as ``verify_table`` checks it).
+
+Effort is not monotone in s in general (gravity, and the profile shape of each joint changes
+with s), so the search first scans s = 1, SCAN_FACTOR, SCAN_FACTOR^2, ... down to S_MIN for the
+largest feasible value, then bisects between it and the next larger (infeasible) one to
+BISECTION_REL_TOL. If even S_MIN is infeasible (the drives cannot carry the arm along the move,
+typically gravity), the strategy fails with the worst joint named. The final s is checked again
+on a DENSE_STEP grid; if that check fails the search is repeated with dense sampling. The
+controller table (rows at k * cycle) is then built and must pass ``verify_table`` (jerk checked
+against s * j_max).
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import ruckig
+
+from models.errors import ConfigError, CycleoptError
+from models.robot import Robot
+
+from .tables import effort_limits, jerk_limits, verify_table
+from .trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+STRATEGIES = ("ptp", "path", "law", "free")
+STRATEGY_LAW = {"path": "path", "law": "constant_acceleration", "free": "free"}
+S_MIN = 1e-3                 # smallest limit scaling tried for ptp
+SCAN_FACTOR = 0.8            # coarse scan s = 1, 0.8, 0.64, ... before bisection
+BISECTION_REL_TOL = 1e-4     # bisection stops when (s_hi - s_lo) <= tol * s_lo
+CHECK_STEP = 1e-3            # [s] sampling of the effort check during the search
+DENSE_STEP = 1e-4            # [s] sampling of the final check
+
+
+# ------------------------------------------------------------------------------------------------
+# ptp: Ruckig in joint space, limits scaled until every effort holds
+# ------------------------------------------------------------------------------------------------
+@dataclass
+class PtpResult:
+    """What ``ptp_move`` returns.
+
+    scale : s, the common factor of the velocity, acceleration and jerk limits (None if
+        infeasible)
+    duration : [s] the move at the controller cycle (a whole number of cycles); None if failed
+    continuous_duration : [s] Ruckig's duration at the same limits without discretisation
+    velocity_limit, acceleration_limit, jerk_limit : (n,) the unscaled limits s multiplies
+    max_torque_ratio : max over the dense check of |tau| / effort limit at s
+    limiting : "joint <name> at t = ... s" where that ratio is largest
+    table : the controller table (rows at k * cycle), None if failed
+    verification : ``verify_table`` of the table
+    evaluations : number of Ruckig trajectories checked
+    defaults : which limits were not in the robot file, and what was used
+    status : "solved" or "failed"; reason : why it failed
+    """
+
+    status: str
+    reason: str = ""
+    scale: float | None = None
+    duration: float | None = None
+    continuous_duration: float | None = None
+    velocity_limit: np.ndarray | None = None
+    acceleration_limit: np.ndarray | None = None
+    jerk_limit: np.ndarray | None = None
+    max_torque_ratio: float | None = None
+    limiting: str = ""
+    table: Trajectory | None = field(default=None, repr=False)
+    verification: dict = field(default_factory=dict, repr=False)
+    evaluations: int = 0
+    defaults: list[str] = field(default_factory=list)
+    wall_time_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "solved"
+
+
+def ptp_limits(robot: Robot, q_start, q_target, effort_scale: float = 1.0):
+    """(v_max, a_max, j_max, defaults) for the ptp move (see the module docstring)."""
+    lim = robot.limits
+    n = robot.n_dof
+    vel = np.asarray(lim.velocity, float).copy()
+    acc = np.asarray(lim.acceleration, float).copy()
+    defaults = []
+    missing = ~np.isfinite(acc)
+    if missing.any():
+        m = np.maximum(np.diagonal(robot.mass_matrix(np.asarray(q_start, float))),
+                       np.diagonal(robot.mass_matrix(np.asarray(q_target, float))))
+        a_def = np.asarray(lim.effort, float) * effort_scale / m
+        for j in np.flatnonzero(missing):
+            acc[j] = a_def[j]
+            defaults.append(f"acceleration of joint {robot.joint_names[j]}: {acc[j]:.6g} "
+                            f"{robot.unit(j)}/s^2 (effort / M_jj at the end poses)")
+    jerk = np.asarray(lim.jerk, float).copy()
+    missing_j = ~np.isfinite(jerk)
+    if missing_j.any():
+        import dataclasses
+
+        filled = dataclasses.replace(robot, limits=dataclasses.replace(lim, acceleration=acc))
+        filled._wrapped = robot._wrapped
+        jerk = jerk_limits(filled)[0]
+        for j in np.flatnonzero(missing_j):
+            defaults.append(f"jerk of joint {robot.joint_names[j]}: {jerk[j]:.6g} "
+                            f"{robot.unit(j)}/s^3 (tables.jerk_limits default)")
+    if vel.shape != (n,) or np.any(~(vel > 0)) or np.any(~(acc > 0)) or np.any(~(jerk > 0)):
+        raise ConfigError(f"ptp: limits must be positive: velocity {vel.tolist()}, "
+                          f"acceleration {acc.tolist()}, jerk {jerk.tolist()}")
+    return vel, acc, jerk, defaults
+
+
+def ruckig_move(q_start, q_target, vel, acc, jerk, cycle: float | None = None,
+                position_limits=None) -> ruckig.Trajectory:
+    """Ruckig's time-synchronised rest-to-rest move (offline ``calculate``). With ``cycle`` the
+    duration is a whole number of cycles (``DurationDiscretization.Discrete``)."""
+    n = len(q_start)
+    otg = ruckig.Ruckig(n, cycle) if cycle else ruckig.Ruckig(n)
+    inp = ruckig.InputParameter(n)
+    inp.current_position = [float(x) for x in q_start]
+    inp.current_velocity = [0.0] * n
+    inp.current_acceleration = [0.0] * n
+    inp.target_position = [float(x) for x in q_target]
+    inp.target_velocity = [0.0] * n
+    inp.target_acceleration = [0.0] * n
+    inp.max_velocity = [float(x) for x in vel]
+    inp.max_acceleration = [float(x) for x in acc]
+    inp.max_jerk = [float(x) for x in jerk]
+    if position_limits is not None:
+        inp.min_position = [float(x) for x in position_limits[0]]
+        inp.max_position = [float(x) for x in position_limits[1]]
+    if cycle:
+        inp.duration_discretization = ruckig.DurationDiscretization.Discrete
+    traj = ruckig.Trajectory(n)
+    try:
+        res = otg.calculate(inp, traj)
+    except ruckig.RuckigError as exc:
+        raise CycleoptError(f"ptp: Ruckig failed: {str(exc).strip()}") from exc
+    if res not in (ruckig.Result.Working, ruckig.Result.Finished):
+        raise CycleoptError(f"ptp: Ruckig returned {res}")
+    return traj
+
+
+def sample_move(traj: ruckig.Trajectory, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, qd, qdd) of a Ruckig trajectory at ``times`` (M,), each (M, n)."""
+    out = [traj.at_time(float(t)) for t in times]
+    q = np.array([o[0] for o in out], float)
+    qd = np.array([o[1] for o in out], float)
+    qdd = np.array([o[2] for o in out], float)
+    return q, qd, qdd
+
+
+def switching_times(traj: ruckig.Trajectory) -> np.ndarray:
+    """Every joint's jerk-switching times (the 7 phases of each profile; from rest there is no
+    brake pre-trajectory)."""
+    ts = [np.concatenate([[0.0], np.cumsum(p.t)]) for p in traj.profiles[0]]
+    return np.unique(np.concatenate(ts)).clip(0.0, traj.duration)
+
+
+def check_times(traj: ruckig.Trajectory, cycle: float | None, step: float) -> np.ndarray:
+    T = float(traj.duration)
+    parts = [np.linspace(0.0, T, max(int(np.ceil(T / step)), 1) + 1), switching_times(traj)]
+    if cycle:
+        parts.append(np.arange(int(np.floor(T / cycle + 1e-9)) + 1) * cycle)
+    return np.unique(np.concatenate(parts).clip(0.0, T))
+
+
+def effort_ratio(robot: Robot, q, qd, qdd, effort_scale: float = 1.0):
+    """(R, n) |tau| / effort limit (torque-speed line where set; inf where the limit <= 0)."""
+    tau = robot.inverse_dynamics(q, qd, qdd)
+    lim = effort_limits(robot, qd, effort_scale)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.abs(tau) / lim
+    return np.where(lim > 0, r, np.inf)
+
+
+def ptp_move(robot: Robot, q_start, q_target, cycle: float = 0.004, *,
+             effort_scale: float = 1.0) -> PtpResult:
+    """The effort-limited Ruckig point-to-point move (see the module docstring)."""
+    t0 = _time.perf_counter()
+    q_start = np.asarray(q_start, float)
+    q_target = np.asarray(q_target, float)
+    vel, acc, jerk, defaults = ptp_limits(robot, q_start, q_target, effort_scale)
+    pos = (robot.limits.position_lower, robot.limits.position_upper)
+    evaluations = 0
+    base = {"velocity_limit": vel, "acceleration_limit": acc, "jerk_limit": jerk,
+            "defaults": defaults}
+
+    def check(s: float, step: float):
+        nonlocal evaluations
+        evaluations += 1
+        traj = ruckig_move(q_start, q_target, s * vel, s * acc, s * jerk, cycle, pos)
+        t = check_times(traj, cycle, step)
+        r = effort_ratio(robot, *sample_move(traj, t), effort_scale)
+        k, j = np.unravel_index(int(np.argmax(r)), r.shape)
+        return float(r[k, j]), f"joint {robot.joint_names[j]} at t = {t[k]:.4f} s", traj
+
+    def largest(step: float):
+        """(s, ratio, where) of the largest feasible s, or (None, ratio, where) at S_MIN."""
+        s_hi, s = None, 1.0
+        while True:
+            ratio, where, _ = check(s, step)
+            if ratio <= 1.0:
+                break
+            s_hi = s
+            if s <= S_MIN:
+                return None, ratio, where
+            s = max(s * SCAN_FACTOR, S_MIN)
+        if s_hi is None:
+            return s, ratio, where
+        s_lo = s
+        while s_hi - s_lo > BISECTION_REL_TOL * s_lo:
+            mid = 0.5 * (s_lo + s_hi)
+            r_mid, w_mid, _ = check(mid, step)
+            if r_mid <= 1.0:
+                s_lo, ratio, where = mid, r_mid, w_mid
+            else:
+                s_hi = mid
+        return s_lo, ratio, where
+
+    try:
+        if np.allclose(q_start, q_target, rtol=0.0, atol=0.0):
+            return PtpResult("failed", "start and target joints are equal: nothing to move",
+                             evaluations=0, wall_time_s=_time.perf_counter() - t0, **base)
+        s, ratio, where = largest(CHECK_STEP)
+        if s is not None:
+            ratio, where, _ = check(s, DENSE_STEP)
+            if ratio > 1.0:
+                log.info("ptp: s = %.6g fails the dense check (%.6g); searching densely", s,
+                         ratio)
+                s, ratio, where = largest(DENSE_STEP)
+        if s is None:
+            return PtpResult(
+                "failed", f"infeasible: even at {S_MIN:g} x the kinematic limits an effort "
+                f"exceeds its limit (ratio {ratio:.4g}, {where}): the drives cannot carry the "
+                "arm along this joint-space move", max_torque_ratio=ratio, limiting=where,
+                evaluations=evaluations, wall_time_s=_time.perf_counter() - t0, **base)
+        traj = ruckig_move(q_start, q_target, s * vel, s * acc, s * jerk, cycle, pos)
+        cont = ruckig_move(q_start, q_target, s * vel, s * acc, s * jerk, None, pos)
+    except CycleoptError as exc:
+        return PtpResult("failed", str(exc), evaluations=evaluations,
+                         wall_time_s=_time.perf_counter() - t0, **base)
+    K = round(traj.duration / cycle)
+    times = np.arange(K + 1) * cycle
+    q, qd, qdd = sample_move(traj, times)
+    q[-1], qd[-1], qdd[-1] = q_target, 0.0, 0.0
+    q[0], qd[0], qdd[0] = q_start, 0.0, 0.0
+    table = Trajectory(times, q, qd, qdd, robot.inverse_dynamics(q, qd, qdd), label="ptp")
+    ver = verify_table(robot, table, cycle, start_q=q_start, target_q=q_target,
+                       effort_scale=effort_scale, jerk_limit=s * jerk)
+    status = "solved" if ver["ok"] else "failed"
+    reason = "" if ver["ok"] else ("the ptp table failed row-by-row verification: "
+                                   + "; ".join(ver["violations"][:3]))
+    return PtpResult(status, reason, float(s), float(times[-1]), float(cont.duration),
+                     max_torque_ratio=float(ratio), limiting=where, table=table,
+                     verification={k: v for k, v in ver.items() if k != "violations"},
+                     evaluations=evaluations, wall_time_s=_time.perf_counter() - t0, **base)
+
+
+# ------------------------------------------------------------------------------------------------
+# the comparison
+# ------------------------------------------------------------------------------------------------
+def _entry(strategy: str, law: str | None, summary: dict | None = None, **extra) -> dict:
+    e = {"strategy": strategy, "law": law, "cycle_time_s": None, "ocp_cycle_time_s": None,
+         "status": "failed", "reason": "", "ratio_to_best": None}
+    if summary is not None:
+        e.update(cycle_time_s=summary.get("cycle_time_s"),
+                 ocp_cycle_time_s=summary.get("ocp_cycle_time_s"),
+                 status=summary.get("status", "failed"), reason=summary.get("reason", ""),
+                 retimed_cycle_time_s=summary.get("retimed_cycle_time_s"),
+                 solve_time_s=summary.get("solve_time_s"),
+                 max_torque_ratio=(summary.get("verification") or {}).get("max_torque_ratio"))
+    e.update(extra)
+    return e
+
+
+def strategy_job_dict(job, law: str) -> dict:
+    """The resolved job dict of ``job`` with ``law.type = law`` and no ``compare`` key."""
+    raw = copy.deepcopy(job.raw)
+    raw.pop("compare", None)
+    raw["plots"] = False
+    law_d = dict(raw.get("law") or {})
+    law_d["type"] = law
+    if law != "constant_acceleration":
+        law_d.pop("initial_velocity", None)
+    raw["law"] = law_d
+    return raw
+
+
+def _ptp_entry(job) -> dict:
+    from .pipeline import build_problem
+
+    problem, q_hint = build_problem(job)
+    q_target = problem.q_target if problem.q_target is not None else q_hint
+    res = ptp_move(problem.robot, problem.q_start, q_target, job.cycle,
+                   effort_scale=job.torque_scale)
+    return {"strategy": "ptp", "law": "joint-space Ruckig", "cycle_time_s": res.duration,
+            "ocp_cycle_time_s": None, "status": res.status, "reason": res.reason,
+            "ratio_to_best": None, "limit_scale": res.scale,
+            "continuous_duration_s": res.continuous_duration,
+            "max_torque_ratio": res.max_torque_ratio, "limiting": res.limiting,
+            "evaluations": res.evaluations, "defaults": res.defaults,
+            "target_joints": np.asarray(q_target).tolist(), "wall_time_s": res.wall_time_s}
+
+
+def compare_strategies(job, base_summary: dict | None = None, strategies=None,
+                       run=None) -> dict:
+    """Cycle times of the requested strategies for the job's move (module docstring).
+
+    Parameters
+    ----------
+    job : the ``Job`` (its ``raw`` dict is copied for the OCP strategies).
+    base_summary : the job's own summary (``run_job``); None runs the job first (without
+        ``compare``).
+    strategies : names from STRATEGIES; default ``job.compare``.
+    run : ``run_job``-like callable (job, out, write=, plots=) -> summary; default
+        ``pipeline.run_job``.
+
+    Returns ``{"entries": [...], "best": strategy or None, "wall_time_s": ...}``; entries in
+    the order job, then the requested strategies.
+    """
+    from .job import job_from_dict
+    from .pipeline import run_job
+
+    t0 = _time.perf_counter()
+    run = run or run_job
+    strategies = list(job.compare if strategies is None else strategies)
+    for s in strategies:
+        if s not in STRATEGIES:
+            raise ConfigError(f"{job.source}: compare: {s!r} is not one of "
+                              f"{', '.join(STRATEGIES)}")
+    if base_summary is None:
+        base_job = job_from_dict(strategy_job_dict(job, job.law), job.source)
+        try:
+            base_summary = run(base_job, Path("."), write=False, plots=False)
+        except CycleoptError as exc:
+            base_summary = {"status": "failed", "reason": str(exc)}
+    entries = [_entry("job", job.law, base_summary)]
+    for name in strategies:
+        t_s = _time.perf_counter()
+        try:
+            if name == "ptp":
+                entry = _ptp_entry(job)
+            elif STRATEGY_LAW[name] == job.law:
+                entry = _entry(name, job.law, base_summary, reason=(
+                    base_summary.get("reason") or "the job itself (same law)"))
+            else:
+                sub = job_from_dict(strategy_job_dict(job, STRATEGY_LAW[name]),
+                                    f"{job.source} (compare: {name})")
+                entry = _entry(name, STRATEGY_LAW[name], run(sub, Path("."), write=False,
+                                                            plots=False))
+        except CycleoptError as exc:  # ConfigError, SolveError, ...: recorded, not fatal
+            entry = _entry(name, STRATEGY_LAW.get(name, "joint-space Ruckig"),
+                           reason=f"{type(exc).__name__}: {exc}")
+        entry["wall_time_s"] = _time.perf_counter() - t_s
+        log.info("compare %s: %s %s", name, entry["status"], entry["cycle_time_s"])
+        entries.append(entry)
+    times = [e["cycle_time_s"] for e in entries
+             if e["status"] == "solved" and e["cycle_time_s"] is not None]
+    best = min(times) if times else None
+    best_name = None
+    for e in entries:
+        if best is not None and e["status"] == "solved" and e["cycle_time_s"] is not None:
+            e["ratio_to_best"] = float(e["cycle_time_s"]) / best
+            if best_name is None and e["cycle_time_s"] == best:
+                best_name = e["strategy"]
+    return {"entries": entries, "best": best_name, "wall_time_s": _time.perf_counter() - t0}
+
+
+def write_compare_chart(path, entries: list[dict], title: str) -> Path | None:
+    """Bar chart of the entries' cycle times (failed strategies as hatched stubs). A chart that
+    cannot be drawn is logged and skipped (None): it must not fail a solved job."""
+    labels = [e["strategy"] if e["strategy"] != "job" else f"job ({e['law']})" for e in entries]
+    values = [e["cycle_time_s"] if e["status"] == "solved" else None for e in entries]
+    try:
+        from .plots import write_bar_chart
+
+        return write_bar_chart(path, labels, values, title, "cycle time [s]")
+    except (ImportError, OSError, ValueError, RuntimeError) as exc:
+        log.warning("compare chart %s skipped: %s", path, exc)
+        return None
