@@ -56,23 +56,82 @@ def _cmd_solve(args) -> int:
     return 0
 
 
+def _progress_bar(quiet: bool):
+    """An on_progress callback for run_study: a tqdm bar on stderr (cases done, failed, running,
+    ETA), disabled with --quiet or when stderr is not a terminal."""
+    state: dict = {}
+
+    def update(ev: dict) -> None:
+        if ev["phase"] == "start":
+            where = (f"{ev['workers']} local worker{'s' if ev['workers'] != 1 else ''}"
+                     if ev["workers"] else "the Dask cluster")
+            print(f"{ev['cases']} cases: {ev['skipped']} finished earlier (skipped), "
+                  f"{ev['total']} to run on {where}", file=sys.stderr)
+            if quiet or not sys.stderr.isatty() or not ev["total"]:
+                return
+            from tqdm import tqdm
+
+            state["bar"] = tqdm(total=ev["total"], file=sys.stderr, unit="case",
+                                dynamic_ncols=True, desc="cases")
+            state["bar"].set_postfix(failed=0, running=ev["running"])
+            return
+        bar = state.get("bar")
+        if bar is None:
+            return
+        if ev["phase"] == "end":
+            bar.close()
+            return
+        bar.update(ev["done"] - bar.n)
+        bar.set_postfix(failed=ev["failed"], running=ev["running"])
+
+    return update
+
+
 def _cmd_study(args) -> int:
-    try:
-        from .study import load_study, run_study
-    except ImportError:
-        print("error: studies are not implemented yet (issue 5)", file=sys.stderr)
-        return 1
+    from .study import StudyInterrupted, finished, load_study, run_study, variant_label
 
     study = load_study(args.study)
-    if args.dry_run:
-        for case in study.cases:
-            print(case.label)
-        print(f"{len(study.cases)} cases")
-        return 0
     out = Path(args.out) if args.out else Path("results") / study.name
-    summary = run_study(study, out, workers=args.workers, scheduler=args.scheduler)
-    print(f"{study.name}: {summary['solved']} solved, {summary['failed']} failed, "
-          f"{summary['skipped']} reused -> {out}")
+    if args.scheduler and args.workers:
+        raise ConfigError("--workers sets the number of local worker processes; with "
+                          "--scheduler the cluster's workers run the cases (drop --workers)")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers = {args.workers}, must be >= 1")
+    if args.dry_run:
+        done = finished(study, out)
+        for case in study.cases:
+            rec = done.get(case.digest)
+            print(case.label + (f"  [finished: {rec['status']}]" if rec else ""))
+        n_done = sum(1 for c in study.cases if c.digest in done)
+        print(f"{len(study.cases)} cases ({study.mode} of "
+              f"{' x '.join(str(len(a.values)) for a in study.axes) or '1'}"
+              f"{f' x {len(study.line.operations)} operations' if study.line else ''}); "
+              f"{n_done} finished in {out}, {len(study.cases) - n_done} to run")
+        return 0
+    try:
+        summary = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
+                            retry_failed=args.retry_failed,
+                            on_progress=_progress_bar(args.quiet))
+    except StudyInterrupted as exc:
+        s = exc.summary
+        print(f"{study.name}: interrupted; {s['cases'] - s['not_run']} of {s['cases']} cases "
+              f"finished and kept in {out / 'cases'} (rerun the same command to resume)",
+              file=sys.stderr)
+        return 130
+    fails = (f"{summary['failed']} failed, {summary['infeasible']} infeasible, "
+             f"{summary['error']} errors")
+    print(f"{study.name}: {summary['cases']} cases: {summary['solved']} solved, {fails}; "
+          f"{summary['skipped']} reused, {summary['ran']} run in {summary['wall_time_s']:.1f} s"
+          + (f", {summary['lost']} lost (not recorded, rerun to retry)" if summary["lost"]
+             else "") + f" -> {out}")
+    line = summary.get("line")
+    if line:
+        print(f"line sizing (takt {line['takt_time_s']:g} s per part):")
+        for e in line["variants"]:
+            what = (f"cycle per part {e['cycle_per_part_s']:.3f} s -> {e['robots']} robot"
+                    f"{'s' if e['robots'] != 1 else ''}" if e["robots"] else
+                    f"infeasible ({e['reason']})")
+            print(f"  {variant_label(e['values'])}: {what}")
     return 0
 
 
@@ -107,9 +166,13 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("study", help="run a study (sweep of jobs)")
     s.add_argument("study")
     s.add_argument("--out", default=None)
-    s.add_argument("--workers", type=int, default=None)
+    s.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: one per usable core)")
     s.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
     s.add_argument("--dry-run", action="store_true", help="list the cases and stop")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--retry-failed", action="store_true",
+                   help="run again the cases recorded as failed, infeasible or error")
     s.set_defaults(func=_cmd_study)
     s = sub.add_parser("paper", help="reproduce the paper's Cauchy problem")
     s.add_argument("--out", default=None)

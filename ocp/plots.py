@@ -21,9 +21,10 @@ solution (``ocp_traj``) thin dashed with markers at its nodes. Efforts missing f
 ``write_bar_chart(path, labels, values, title, ylabel)``: one bar per label (e.g. cycle time per
 strategy); a missing / non-finite value is drawn as a hatched "failed" marker.
 
-``write_study_plots(out_dir, rows, axes)`` writes into ``out_dir/plots/``: ``cycle_time_vs_<axis>
-.png`` per swept axis (failed cases marked), ``cycle_time_heatmap.png`` when the rows carry numeric
-``target_x`` and ``target_y`` columns, and ``solve_time_hist.png``.
+``write_study_plots(out_dir, rows, axes, heatmap=None)`` writes into ``out_dir/plots/``:
+``cycle_time_vs_<axis>.png`` per swept axis (failed cases marked), ``cycle_time_heatmap.png``
+when the rows carry the two numeric ``heatmap`` columns (default ``target_x`` and ``target_y``;
+a study over a workspace plane passes its in-plane coordinates), and ``solve_time_hist.png``.
 
 matplotlib is imported inside the functions (the Agg backend, only the object-oriented
 ``Figure`` API: no pyplot state, so nothing is left open and concurrent threads do not share
@@ -486,8 +487,10 @@ def _edges(u: np.ndarray) -> np.ndarray:
     return np.concatenate([[u[0] - (mid[0] - u[0])], mid, [u[-1] + (u[-1] - mid[-1])]])
 
 
-def _heatmap_figure(rows: list[dict], path: Path) -> Path | None:
-    cells = [(_number(r.get("target_x")), _number(r.get("target_y")), r) for r in rows]
+def _heatmap_figure(rows: list[dict], path: Path,
+                    columns: tuple[str, str] = ("target_x", "target_y")) -> Path | None:
+    cx, cy = columns
+    cells = [(_number(r.get(cx)), _number(r.get(cy)), r) for r in rows]
     cells = [(x, y, r) for x, y, r in cells if x is not None and y is not None]
     if len(cells) < 2:
         return None
@@ -520,12 +523,22 @@ def _heatmap_figure(rows: list[dict], path: Path) -> Path | None:
                     ax.text(ux[j], uy[i], f"{best[i, j]:.3g}", ha="center", va="center",
                             fontsize=7, color="k" if best[i, j] > mid else "w")
     ax.set_aspect("equal", adjustable="box")
-    ax.set_xlabel("target x [m]")
-    ax.set_ylabel("target y [m]")
+    ax.set_xlabel(_coordinate_label(cx))
+    ax.set_ylabel(_coordinate_label(cy))
     multi = bool(np.any(tried > 1))
     ax.set_title("cycle time over the workspace grid"
                  + (" (best over the other swept axes)" if multi else ""), fontsize=10)
     return _save(fig, path)
+
+
+def _coordinate_label(column: str) -> str:
+    """``target_x`` -> ``target x [m]``; ``target_u`` -> ``target u (along the plane) [m]``."""
+    end, _, c = column.rpartition("_")
+    if end and c in ("x", "y", "z"):
+        return f"{end} {c} [m]"
+    if end and c in ("u", "v"):
+        return f"{end} {c} (along the plane's {c} edge) [m]"
+    return column
 
 
 def _solve_time_figure(rows: list[dict], path: Path) -> Path | None:
@@ -549,12 +562,14 @@ def _solve_time_figure(rows: list[dict], path: Path) -> Path | None:
     return _save(fig, path)
 
 
-def write_study_plots(out_dir, rows: list[dict], axes: list[str]) -> list[Path]:
+def write_study_plots(out_dir, rows: list[dict], axes: list[str],
+                      heatmap: tuple[str, str] | None = None) -> list[Path]:
     """Write the study figures into ``out_dir/plots`` (created); returns the written paths.
 
     ``rows``: one dict per case with ``status`` ('solved'/'failed'), ``cycle_time_s``,
     ``solve_time_s`` and one key per swept axis (a number, string or list). An axis whose values
-    are all numbers is drawn on a numeric x axis, otherwise as categories.
+    are all numbers is drawn on a numeric x axis, otherwise as categories. ``heatmap``: the two
+    numeric columns of the workspace map (default ``target_x``, ``target_y``).
     """
     plots = Path(out_dir) / PLOTS_DIR
     plots.mkdir(parents=True, exist_ok=True)
@@ -568,9 +583,9 @@ def write_study_plots(out_dir, rows: list[dict], axes: list[str]) -> list[Path]:
             name += "_"
         used.add(name)
         written.append(_axis_figure(rows, axis, plots / f"{name}.png"))
-    for maker, fname in ((_heatmap_figure, "cycle_time_heatmap.png"),
-                         (_solve_time_figure, "solve_time_hist.png")):
-        p = maker(rows, plots / fname)
+    for p in (_heatmap_figure(rows, plots / "cycle_time_heatmap.png",
+                              heatmap or ("target_x", "target_y")),
+              _solve_time_figure(rows, plots / "solve_time_hist.png")):
         if p is not None:
             written.append(p)
     log.debug("wrote %d study plots to %s", len(written), plots)

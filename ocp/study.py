@@ -1,0 +1,976 @@
+"""Studies (``configs/study_*.yaml``): a base job plus sweep axes, run case by case.
+
+A study file (README, "Studies"; DESIGN.md, "Study file")::
+
+    name: payload-sweep
+    base: paper_6dof.yaml              # a job file, relative to the study file
+    mode: grid                         # grid (every combination) | zip (element-wise)
+    set: {transcription.intervals: 20} # optional: overrides of the base job, by key path
+    axes:
+      - key: robot.joints[5].link.mass # key path into the resolved job (robot file in `robot`)
+        values: [10, 20, 30]
+      - key: target.position           # a workspace grid: points of a box or of a plane
+        workspace: {box: {min: [0.3, -0.3, 0.7], max: [0.4, -0.2, 0.7]}, spacing: 0.05}
+    line:                              # optional line sizing
+      takt_time: 6.0                   # s per part
+      operations:                      # the moves one part needs (each a job override)
+        - {name: pick, target: [0.35, -0.25, 0.75]}
+        - {name: place, set: {target.position: [0.2, -0.4, 0.6]}, count: 2}
+    plots: true
+
+Key paths are dotted names with ``[i]`` list indices. Every segment but the last must exist in the
+base job (the job sections ``law``, ``limits``, ``transcription``, ``solver``, ``postprocess`` may
+be absent); the last may be a key the job schema allows but the base leaves out. Setting
+``start``/``target`` ``.position`` or ``.joints`` replaces the whole endpoint; a string value of the
+key ``robot`` is a robot file relative to the study file. Every case job is validated up front
+(``ocp.job.job_from_dict``): schema errors stop the study before anything runs. Reachability and
+gravity feasibility are per-case outcomes (status ``infeasible``).
+
+A case is identified by ``Job.digest`` (a hash of its resolved job). ``run_study`` stores each
+finished case as ``<out>/cases/<digest>.json`` (atomically, as it finishes), skips cases whose file
+exists, and writes ``study.csv``, ``study.json``, ``line.csv`` (with ``line``) and ``plots/``.
+
+Execution: local worker processes (``concurrent.futures.ProcessPoolExecutor``, spawn context, one
+per usable core by default) or a Dask cluster (``scheduler=ADDRESS``). Workers are long-lived: the
+NLP of a problem structure is built once per worker process (``ocp.transcription``'s cache) and the
+numbers that vary (payload, limits, targets) are NLP parameters and bounds. Cases are dispatched
+grouped by structure. A case that fails, is infeasible or raises is recorded with its reason; a
+lost worker leaves its case unrecorded (it runs again next time). Ctrl-C cancels what has not
+started, stops the local workers, writes the tables of the finished cases and raises
+``StudyInterrupted``.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import datetime as _dt
+import io
+import itertools
+import json
+import logging
+import math
+import os
+import platform
+import re
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import ConfigError, CycleoptError
+from models.validate import Checker, read_yaml
+
+from .job import job_from_dict, read_job_dict
+
+log = logging.getLogger(__name__)
+
+STUDY_KEYS = ("name", "base", "mode", "set", "axes", "line", "plots", "description")
+MODES = ("grid", "zip")
+AXIS_KEYS = ("key", "values", "workspace", "name")
+WORKSPACE_KEYS = ("box", "plane", "spacing")
+BOX_KEYS = ("min", "max")
+PLANE_KEYS = ("origin", "u", "v")
+LINE_KEYS = ("takt_time", "operations")
+OPERATION_KEYS = ("name", "set", "target", "count")
+JOB_SECTIONS = ("law", "limits", "transcription", "solver", "postprocess")
+ENDPOINTS = ("start", "target")
+MAX_CASES = 100_000
+ROUND = 9  # workspace points are rounded to 1e-9 m, so their labels and digests are stable
+CASES_DIR = "cases"
+STATUSES = ("solved", "failed", "infeasible", "error")
+VERIFICATION_COLUMNS = ("max_torque_ratio", "max_velocity_ratio", "max_acceleration_ratio",
+                        "max_jerk_ratio", "law_residual_m")
+RESULT_COLUMNS = ("status", "reason", "cycle_time_s", "ocp_cycle_time_s", "solve_time_s",
+                  "setup_time_s", "iterations", *VERIFICATION_COLUMNS, "case_wall_s",
+                  "finished_at")
+_KEY_RE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a study; ``summary`` is what was written for the finished cases."""
+
+    def __init__(self, summary: dict):
+        super().__init__("study interrupted")
+        self.summary = summary
+
+
+# ------------------------------------------------------------------------------------------------
+# key paths
+# ------------------------------------------------------------------------------------------------
+class _PathError(Exception):
+    pass
+
+
+def parse_key(key) -> tuple:
+    """``'robot.joints[5].link.mass'`` -> ``('robot', 'joints', 5, 'link', 'mass')``."""
+    if not isinstance(key, str) or not key:
+        raise _PathError("expected a key path such as robot.joints[5].link.mass")
+    tokens: list = []
+    for part in key.split("."):
+        m = _KEY_RE.match(part)
+        if m is None:
+            raise _PathError("expected a key path such as robot.joints[5].link.mass "
+                             "(dotted names, [i] list indices)")
+        tokens.append(m.group(1))
+        tokens.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
+    return tuple(tokens)
+
+
+def format_key(tokens) -> str:
+    out = ""
+    for t in tokens:
+        out += f"[{t}]" if isinstance(t, int) else (f".{t}" if out else t)
+    return out
+
+
+def assign(doc: dict, tokens: tuple, value, base_dir: Path | None = None) -> None:
+    """Set ``doc[tokens] = value`` in a resolved job dict; _PathError if the path names nothing."""
+    if tokens[0] in ENDPOINTS and len(tokens) == 2 and tokens[1] in ("position", "joints"):
+        doc[tokens[0]] = {tokens[1]: copy.deepcopy(value)}  # the endpoint is one or the other
+        return
+    if tokens == ("robot",) and isinstance(value, str):
+        path = (Path(base_dir or ".") / value).resolve()
+        doc["robot"] = read_yaml(path, "robot file")
+        return
+    node = doc
+    for i, tok in enumerate(tokens):
+        where = format_key(tokens[:i]) or "the job"
+        last = i == len(tokens) - 1
+        if isinstance(tok, int):
+            if not isinstance(node, list):
+                raise _PathError(f"{where} is a {type(node).__name__}, not a list")
+            if not 0 <= tok < len(node):
+                raise _PathError(f"{where} has {len(node)} entries (index 0..{len(node) - 1})")
+        else:
+            if not isinstance(node, dict):
+                raise _PathError(f"{where} is a {type(node).__name__}, not a mapping")
+            if tok not in node and not last:
+                if i == 0 and tok in JOB_SECTIONS:
+                    node[tok] = {}
+                else:
+                    keys = ", ".join(map(str, node)) or "none"
+                    raise _PathError(f"{where} has no key {tok!r} (its keys: {keys})")
+            if i == 0 and tok in JOB_SECTIONS and node.get(tok) is None:
+                node[tok] = {}
+        if last:
+            node[tok] = copy.deepcopy(value)
+        else:
+            node = node[tok]
+
+
+def lookup(doc, tokens):
+    node = doc
+    for tok in tokens:
+        node = node[tok]
+    return node
+
+
+# ------------------------------------------------------------------------------------------------
+# the study
+# ------------------------------------------------------------------------------------------------
+@dataclass
+class Axis:
+    """One sweep axis: ``values`` (one per point) at key path ``key``, column ``name``."""
+
+    key: str
+    tokens: tuple
+    values: list
+    name: str
+    workspace: str | None = None  # "box" | "plane" | None
+    coords: list[dict] | None = None  # per value: extra columns (target_x, ..., target_u, ...)
+
+
+@dataclass
+class Operation:
+    name: str
+    overrides: list  # [(key, tokens, value)]
+    count: int = 1
+
+
+@dataclass
+class Line:
+    takt_time: float
+    operations: list[Operation]
+
+
+@dataclass
+class Case:
+    index: int
+    variant: int
+    operation: str | None
+    values: dict  # column -> value (axis names, "operation")
+    extra: dict  # workspace coordinate columns
+    job: dict  # the resolved job (plain data, as a job file with the robot read in)
+    digest: str
+    group: str  # problem-structure key: cases of one group reuse one NLP
+
+    @property
+    def label(self) -> str:
+        parts = [f"{k}={_text(v)}" for k, v in self.values.items()]
+        return f"{self.index:4d}  {self.digest}  " + "  ".join(parts)
+
+
+@dataclass
+class Study:
+    name: str
+    source: str
+    base: str
+    mode: str
+    axes: list[Axis]
+    line: Line | None
+    plots: bool
+    cases: list[Case] = field(default_factory=list)
+    variants: list[dict] = field(default_factory=list)  # axis name -> value, per variant
+
+    @property
+    def columns(self) -> list[str]:
+        cols = (["operation"] if self.line else []) + [a.name for a in self.axes]
+        for a in self.axes:
+            if a.coords:
+                cols += [c for c in a.coords[0] if c not in cols]
+        return cols
+
+    @property
+    def plot_axes(self) -> list[str]:
+        """Columns to plot cycle time against: plain axes, and each varying workspace coordinate."""
+        out = ["operation"] if self.line and len(self.line.operations) > 1 else []
+        for a in self.axes:
+            if a.coords is None:
+                out.append(a.name)
+                continue
+            for col in a.coords[0]:
+                if col.endswith(("_u", "_v")) and a.workspace == "box":
+                    continue
+                if len({c[col] for c in a.coords}) > 1:
+                    out.append(col)
+        return out
+
+    @property
+    def heatmap(self) -> tuple[str, str] | None:
+        for a in self.axes:
+            if a.workspace == "plane":
+                end = a.tokens[0]
+                return f"{end}_u", f"{end}_v"
+            if a.workspace == "box":
+                end = a.tokens[0]
+                return f"{end}_x", f"{end}_y"
+        return None
+
+
+def _text(v) -> str:
+    if isinstance(v, str):
+        return v
+    return json.dumps(v, separators=(", ", ": "))
+
+
+def _workspace(chk: Checker, spec, path: str, endpoint: str) -> tuple[str, list, list] | None:
+    """(kind, points, coordinate columns per point) of a workspace spec, or None after chk.fail."""
+    if chk.mapping(spec, path, WORKSPACE_KEYS, required=("spacing",)) is None:
+        return None
+    kinds = [k for k in ("box", "plane") if k in spec]
+    if len(kinds) != 1:
+        chk.fail(path, spec, "expected exactly one of box: {min, max} or plane: {origin, u, v}")
+        return None
+    kind = kinds[0]
+    dims = 3 if kind == "box" else 2
+    sp = spec.get("spacing")
+    if isinstance(sp, (list, tuple)):
+        spacing = chk.vector(sp, f"{path}.spacing", dims, positive=True)
+    else:
+        s = chk.number(sp, f"{path}.spacing", positive=True)
+        spacing = None if s is None else [s] * dims
+    if spacing is None:
+        return None
+    body = spec[kind]
+    e = endpoint
+    if kind == "box":
+        if chk.mapping(body, f"{path}.box", BOX_KEYS, required=BOX_KEYS) is None:
+            return None
+        lo = chk.vector(body.get("min"), f"{path}.box.min", 3)
+        hi = chk.vector(body.get("max"), f"{path}.box.max", 3)
+        if lo is None or hi is None:
+            return None
+        lo, hi = np.array(lo), np.array(hi)
+        if np.any(hi < lo):
+            chk.fail(f"{path}.box.max", hi.tolist(), f"must be >= box.min {lo.tolist()} "
+                     "in every coordinate")
+            return None
+        counts = [int(math.floor((hi[k] - lo[k]) / spacing[k] + 1e-9)) + 1 for k in range(3)]
+        if math.prod(counts) > MAX_CASES:
+            chk.fail(f"{path}.spacing", sp, f"gives {math.prod(counts)} points, more than "
+                     f"{MAX_CASES}")
+            return None
+        axes = [lo[k] + spacing[k] * np.arange(counts[k]) for k in range(3)]
+        pts = [[round(float(x), ROUND), round(float(y), ROUND), round(float(z), ROUND)]
+               for z in axes[2] for y in axes[1] for x in axes[0]]
+        coords = [{f"{e}_x": p[0], f"{e}_y": p[1], f"{e}_z": p[2]} for p in pts]
+        return kind, pts, coords
+    if chk.mapping(body, f"{path}.plane", PLANE_KEYS, required=PLANE_KEYS) is None:
+        return None
+    o = chk.vector(body.get("origin"), f"{path}.plane.origin", 3)
+    u = chk.vector(body.get("u"), f"{path}.plane.u", 3)
+    v = chk.vector(body.get("v"), f"{path}.plane.v", 3)
+    if o is None or u is None or v is None:
+        return None
+    o, u, v = np.array(o), np.array(u), np.array(v)
+    lu, lv = float(np.linalg.norm(u)), float(np.linalg.norm(v))
+    if lu == 0.0 or lv == 0.0:
+        chk.fail(f"{path}.plane.{'u' if lu == 0.0 else 'v'}", [0.0, 0.0, 0.0],
+                 "expected a non-zero edge vector")
+        return None
+    if np.linalg.norm(np.cross(u, v)) < 1e-9 * lu * lv:
+        chk.fail(f"{path}.plane.v", v.tolist(), f"is parallel to plane.u {u.tolist()}, "
+                 "expected two independent edge vectors")
+        return None
+    nu = int(math.floor(lu / spacing[0] + 1e-9)) + 1
+    nv = int(math.floor(lv / spacing[1] + 1e-9)) + 1
+    if nu * nv > MAX_CASES:
+        chk.fail(f"{path}.spacing", sp, f"gives {nu * nv} points, more than {MAX_CASES}")
+        return None
+    pts, coords = [], []
+    for j in range(nv):
+        for i in range(nu):
+            su, sv = i * spacing[0], j * spacing[1]
+            p = o + u / lu * su + v / lv * sv
+            p = [round(float(c), ROUND) for c in p]
+            pts.append(p)
+            coords.append({f"{e}_x": p[0], f"{e}_y": p[1], f"{e}_z": p[2],
+                           f"{e}_u": round(su, ROUND), f"{e}_v": round(sv, ROUND)})
+    return kind, pts, coords
+
+
+def _axis(chk: Checker, spec, i: int) -> Axis | None:
+    path = f"axes[{i}]"
+    if chk.mapping(spec, path, AXIS_KEYS, required=("key",)) is None:
+        return None
+    try:
+        tokens = parse_key(spec.get("key"))
+    except _PathError as exc:
+        chk.fail(f"{path}.key", spec.get("key"), str(exc))
+        return None
+    key = spec["key"]
+    name = chk.string(spec.get("name"), f"{path}.name", default=key)
+    if ("values" in spec) == ("workspace" in spec):
+        chk.fail(path, spec, "expected exactly one of values: [...] or workspace: {box|plane, "
+                 "spacing}")
+        return None
+    if "values" in spec:
+        values = spec["values"]
+        if not isinstance(values, list) or not values:
+            chk.fail(f"{path}.values", values, "expected a non-empty list")
+            return None
+        return Axis(key, tokens, list(values), name)
+    if not (len(tokens) == 2 and tokens[0] in ENDPOINTS and tokens[1] == "position"):
+        chk.fail(f"{path}.key", key, "a workspace axis sets a gripper point: expected "
+                 "target.position or start.position")
+        return None
+    ws = _workspace(chk, spec["workspace"], f"{path}.workspace", tokens[0])
+    if ws is None:
+        return None
+    kind, pts, coords = ws
+    return Axis(key, tokens, pts, name, workspace=kind, coords=coords)
+
+
+def _overrides(chk: Checker, spec, path: str) -> list:
+    if spec is None:
+        return []
+    if not isinstance(spec, dict):
+        chk.fail(path, spec, "expected a mapping of key path: value")
+        return []
+    out = []
+    for key, value in spec.items():
+        try:
+            out.append((key, parse_key(key), value))
+        except _PathError as exc:
+            chk.fail(f"{path}.{key}", value, str(exc))
+    return out
+
+
+def _line(chk: Checker, spec, axis_tokens: list) -> Line | None:
+    if chk.mapping(spec, "line", LINE_KEYS, required=LINE_KEYS) is None:
+        return None
+    takt = chk.number(spec.get("takt_time"), "line.takt_time", positive=True)
+    ops_spec = spec.get("operations")
+    if not isinstance(ops_spec, list) or not ops_spec:
+        chk.fail("line.operations", ops_spec, "expected a non-empty list of moves "
+                 "({name, set: {key path: value}} or {name, target: [x, y, z]})")
+        return None
+    ops, names = [], set()
+    for k, op in enumerate(ops_spec):
+        path = f"line.operations[{k}]"
+        if chk.mapping(op, path, OPERATION_KEYS, required=("name",)) is None:
+            continue
+        name = chk.string(op.get("name"), f"{path}.name")
+        if name in names:
+            chk.fail(f"{path}.name", name, "duplicate operation name")
+        names.add(name)
+        over = _overrides(chk, op.get("set"), f"{path}.set")
+        if "target" in op:
+            t = chk.vector(op["target"], f"{path}.target", 3)
+            if t is not None:
+                over.append(("target.position", ("target", "position"), t))
+        if not over:
+            chk.fail(path, op, "expected set: {key path: value} or target: [x, y, z]")
+        for key, tokens, _ in over:
+            for ax in axis_tokens:
+                same_endpoint = (tokens[0] in ENDPOINTS and ax[0] == tokens[0]
+                                 and len(ax) == 2 and len(tokens) == 2)
+                if tokens == ax or same_endpoint:
+                    chk.fail(f"{path}.set.{key}", op.get("set", {}).get(key, key),
+                             f"{format_key(ax)} is also swept by an axis: an operation and an "
+                             "axis must not set the same value")
+        count = chk.number(op.get("count"), f"{path}.count", positive=True, integer=True,
+                           default=1)
+        ops.append(Operation(name or f"op{k}", over, count or 1))
+    if takt is None:
+        return None
+    return Line(takt, ops)
+
+
+def load_study(path) -> Study:
+    """Read and validate a study file and every case job; ConfigError (all problems) if bad."""
+    path = Path(path)
+    src = str(path)
+    data = read_yaml(path, "study file")
+    chk = Checker(src)
+    chk.mapping(data, "", STUDY_KEYS, required=("name", "base"))
+    name = chk.string(data.get("name"), "name")
+    if name is not None and ("/" in name or name.startswith(".")):
+        chk.fail("name", name, "must not contain '/' or start with '.' (used as a folder name)")
+    mode = chk.string(data.get("mode"), "mode", MODES, default="grid")
+    plots = data.get("plots", True)
+    if not isinstance(plots, bool):
+        chk.fail("plots", plots, "expected true or false")
+    base_rel = data.get("base")
+    base_doc = None
+    if isinstance(base_rel, str) and base_rel.strip():
+        base_path = path.parent / base_rel
+        try:
+            base_doc = read_job_dict(base_path)
+        except ConfigError as exc:
+            chk.fail("base", base_rel, f"cannot be read: {exc}")
+    elif "base" in data:
+        chk.fail("base", base_rel, "expected a job file path (relative to the study file)")
+    sets = _overrides(chk, data.get("set"), "set")
+    axes_spec = data.get("axes", [])
+    axes: list[Axis] = []
+    if axes_spec is None:
+        axes_spec = []
+    if not isinstance(axes_spec, list):
+        chk.fail("axes", axes_spec, "expected a list of {key, values} or {key, workspace}")
+        axes_spec = []
+    for i, spec in enumerate(axes_spec):
+        ax = _axis(chk, spec, i)
+        if ax is not None:
+            if any(a.key == ax.key for a in axes):
+                chk.fail(f"axes[{i}].key", ax.key, "is swept by an earlier axis too")
+            elif any(a.name == ax.name for a in axes):
+                chk.fail(f"axes[{i}].name", ax.name, "is the name of an earlier axis too")
+            axes.append(ax)
+    line = _line(chk, data["line"], [a.tokens for a in axes]) if "line" in data else None
+    if not axes_spec and "line" not in data:
+        chk.fail("axes", axes_spec, "expected at least one axis (or a line: with operations)")
+    if mode == "zip" and axes:
+        n0 = len(axes[0].values)
+        for i, a in enumerate(axes[1:], 1):
+            if len(a.values) != n0:
+                chk.fail(f"axes[{i}]", a.key, f"has {len(a.values)} values but axes[0] "
+                         f"({axes[0].key}) has {n0}: mode zip needs axes of equal length")
+    chk.raise_if()
+
+    # the base job with the study's overrides; every key path must name something in it
+    base = copy.deepcopy(base_doc)
+    for key, tokens, value in sets:
+        try:
+            assign(base, tokens, value, path.parent)
+        except (_PathError, ConfigError) as exc:
+            chk.fail(f"set.{key}", value, f"names nothing in the base job {base_rel}: {exc}")
+    probe = copy.deepcopy(base)
+    for i, ax in enumerate(axes):
+        try:
+            assign(copy.deepcopy(probe), ax.tokens, ax.values[0], path.parent)
+        except (_PathError, ConfigError) as exc:
+            chk.fail(f"axes[{i}].key", ax.key, f"names nothing in the base job {base_rel}: {exc}")
+    for op in line.operations if line else []:
+        for key, tokens, value in op.overrides:
+            try:
+                assign(copy.deepcopy(probe), tokens, value, path.parent)
+            except (_PathError, ConfigError) as exc:
+                chk.fail(f"line.operations[{op.name}].set.{key}", value,
+                         f"names nothing in the base job {base_rel}: {exc}")
+    chk.raise_if()
+
+    if mode == "grid":
+        n_var = math.prod(len(a.values) for a in axes) if axes else 1
+    else:
+        n_var = len(axes[0].values) if axes else 1
+    n_cases = n_var * (len(line.operations) if line else 1)
+    if n_cases > MAX_CASES:
+        raise ConfigError(f"{src}: axes = {n_cases} cases, more than {MAX_CASES}", src)
+    if mode == "grid":
+        combos = itertools.product(*[range(len(a.values)) for a in axes])
+    else:
+        combos = ((k,) * len(axes) for k in range(n_var))
+    study = Study(name=name, source=src, base=str(base_rel), mode=mode, axes=axes, line=line,
+                  plots=plots)
+    ops = line.operations if line else [None]
+    problems: dict[str, list[int]] = {}
+    robot_files: dict = {}
+    for v, combo in enumerate(combos):
+        values = {a.name: a.values[k] for a, k in zip(axes, combo)}
+        extra = {}
+        for a, k in zip(axes, combo):
+            if a.coords:
+                extra.update(a.coords[k])
+        study.variants.append(values)
+        for op in ops:
+            doc = copy.deepcopy(base)
+            for a, k in zip(axes, combo):
+                if a.tokens == ("robot",) and isinstance(a.values[k], str):
+                    if a.values[k] not in robot_files:
+                        robot_files[a.values[k]] = read_yaml(path.parent / a.values[k],
+                                                             "robot file")
+                    doc["robot"] = copy.deepcopy(robot_files[a.values[k]])
+                    doc.pop("_robot_source", None)
+                else:
+                    assign(doc, a.tokens, a.values[k], path.parent)
+            for _, tokens, value in op.overrides if op else []:
+                assign(doc, tokens, value, path.parent)
+            doc.pop("_robot_source", None)
+            index = len(study.cases)
+            try:
+                job = job_from_dict(doc, src)
+            except ConfigError as exc:
+                for p in exc.problems:
+                    problems.setdefault(p, []).append(index)
+                continue
+            cv = ({"operation": op.name} if op else {}) | values
+            study.cases.append(Case(index=index, variant=v, operation=op.name if op else None,
+                                    values=cv, extra=extra, job=job.raw, digest=job.digest,
+                                    group=_group(job)))
+    if problems:
+        lines = []
+        for p, idx in problems.items():
+            which = ", ".join(map(str, idx[:5])) + (", ..." if len(idx) > 5 else "")
+            lines.append(f"{p} (case{'s' if len(idx) > 1 else ''} {which})")
+        raise ConfigError(lines, src)
+    return study
+
+
+def _group(job) -> str:
+    """The problem structure of a case (what one cached NLP serves)."""
+    return repr((job.robot.geometry, job.law, job.target.joints is not None,
+                 job.keep_orientation, bool(np.any(job.initial_velocity != 0)), job.intervals,
+                 job.scheme, job.degree if job.scheme == "radau" else None,
+                 tuple(sorted(job.solver.items()))))
+
+
+# ------------------------------------------------------------------------------------------------
+# one case (runs in a worker process)
+# ------------------------------------------------------------------------------------------------
+_RUN_LOCK = threading.Lock()  # a Dask worker with several threads must not share an NLP at once
+
+
+def _worker_init() -> None:
+    """Local worker processes: Ctrl-C goes to the parent, which stops them."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+
+
+def run_case(job: dict, source: str) -> dict:
+    """Run one case job (a resolved job dict); returns its record (plain JSON data)."""
+    with _RUN_LOCK:
+        return _run_case(job, source)
+
+
+def _run_case(job_dict: dict, source: str) -> dict:
+    from .export import _jsonable
+    from .pipeline import run_job
+    from .transcription import _CACHE
+
+    t0 = time.perf_counter()
+    before = set(_CACHE)
+    rec: dict = {"status": "error", "reason": "", "summary": None}
+    try:
+        job = job_from_dict(job_dict, source)
+        summary = run_job(job, Path("."), write=False)
+        rec["status"] = summary.get("status", "failed")
+        rec["reason"] = summary.get("reason", "") or ""
+        rec["summary"] = summary
+    except ConfigError as exc:  # unreachable target, gravity: this case cannot be run
+        rec["status"], rec["reason"] = "infeasible", str(exc)
+    except Exception as exc:  # noqa: BLE001 - a case's failure must never stop the study
+        log.debug("case raised", exc_info=True)
+        rec["status"], rec["reason"] = "error", f"{type(exc).__name__}: {exc}"
+    built = [tp for key, tp in _CACHE.items() if key not in before]
+    s = rec["summary"] or {}
+    ver = s.get("verification") or {}
+    rec.update({
+        "cycle_time_s": s.get("cycle_time_s"),
+        "ocp_cycle_time_s": s.get("ocp_cycle_time_s"),
+        "solve_time_s": s.get("solve_time_s"),
+        # NLP set-up paid by this case: 0 when the worker's cached NLP was reused
+        "setup_time_s": float(sum(getattr(tp, "setup_time", 0.0) for tp in built)),
+        "nlp_built": len(built),
+        "iterations": s.get("iterations"),
+        **{k: ver.get(k) for k in VERIFICATION_COLUMNS},
+        "case_wall_s": time.perf_counter() - t0,
+        "worker": f"{platform.node()}:{os.getpid()}",
+        "finished_at": _now(),
+    })
+    return _jsonable(rec)
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+# ------------------------------------------------------------------------------------------------
+# runners: yield (digest, record) as cases finish; (digest, None) for a case lost by the cluster
+# ------------------------------------------------------------------------------------------------
+def usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def _local_runner(tasks: list[tuple[str, dict]], source: str, workers: int):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_worker_init)
+    clean = False
+    try:
+        futs = {ex.submit(run_case, job, source): digest for digest, job in tasks}
+        for fut in as_completed(futs):
+            try:
+                yield futs[fut], fut.result()
+            except BrokenProcessPool as exc:
+                log.warning("a worker process died (%s): case %s not recorded", exc, futs[fut])
+                yield futs[fut], None
+        clean = True
+    finally:
+        if clean:
+            ex.shutdown(wait=True)
+        else:  # Ctrl-C or an error: drop what has not started, stop the running workers
+            procs = list(getattr(ex, "_processes", {}).values())
+            ex.shutdown(wait=False, cancel_futures=True)
+            for p in procs:
+                if p.is_alive():
+                    p.terminate()
+            for p in procs:
+                p.join(timeout=10)
+
+
+def _dask_runner(tasks: list[tuple[str, dict]], source: str, scheduler: str):
+    try:
+        from distributed import Client, as_completed
+    except ImportError as exc:
+        raise CycleoptError("--scheduler needs Dask: pip install 'cycleopt[dask]'") from exc
+    import uuid
+
+    try:
+        client = Client(scheduler, timeout="20s")
+    except (OSError, TimeoutError) as exc:
+        raise CycleoptError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
+    run_id = uuid.uuid4().hex[:8]
+    futs = {}
+    try:
+        for digest, job in tasks:
+            f = client.submit(run_case, job, source, key=f"cycleopt-case-{digest}-{run_id}",
+                              pure=False)
+            futs[f] = digest
+        for fut in as_completed(list(futs)):
+            try:
+                yield futs[fut], fut.result()
+            except Exception as exc:  # noqa: BLE001 - KilledWorker, comm errors: not recorded
+                log.warning("case %s lost on the cluster (%s: %s)", futs[fut],
+                            type(exc).__name__, exc)
+                yield futs[fut], None
+    finally:
+        try:
+            client.cancel(list(futs), force=True)
+        except Exception:  # noqa: BLE001 - best effort on the way out
+            pass
+        client.close()
+
+
+def _cluster_info(scheduler: str) -> dict:
+    try:
+        from distributed import Client
+
+        with Client(scheduler, timeout="20s") as c:
+            return {"scheduler": scheduler, "workers": dict(c.nthreads())}
+    except Exception as exc:  # noqa: BLE001 - informational only
+        return {"scheduler": scheduler, "error": str(exc)}
+
+
+# ------------------------------------------------------------------------------------------------
+# the study run
+# ------------------------------------------------------------------------------------------------
+def case_file(out: Path, digest: str) -> Path:
+    return Path(out) / CASES_DIR / f"{digest}.json"
+
+
+def read_record(out: Path, digest: str) -> dict | None:
+    """The stored record of a finished case, or None (missing or unreadable: run it again)."""
+    p = case_file(out, digest)
+    try:
+        rec = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(rec, dict) or rec.get("digest") != digest or rec.get("status") not in \
+            STATUSES:
+        return None
+    return rec
+
+
+def finished(study: Study, out) -> dict[str, dict]:
+    """digest -> stored record, for the study's cases already finished in ``out``."""
+    got = {}
+    for c in study.cases:
+        if c.digest not in got:
+            rec = read_record(out, c.digest)
+            if rec is not None:
+                got[c.digest] = rec
+    return got
+
+
+def run_study(study: Study, out, *, workers: int | None = None, scheduler: str | None = None,
+              retry_failed: bool = False,
+              on_progress: Callable[[dict], None] | None = None) -> dict:
+    """Run the cases not finished in ``out``; write the tables; return the study summary.
+
+    ``on_progress`` is called with ``{"phase": "start"|"case"|"end", "total", "done", "failed",
+    "running", "skipped", "workers"}`` (``total``/``done`` count the cases to run this time).
+    """
+    from .export import atomic_write, summary_json
+
+    out = Path(out)
+    (out / CASES_DIR).mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    started = _now()
+    records = finished(study, out)
+    if retry_failed:
+        records = {d: r for d, r in records.items() if r["status"] == "solved"}
+    skipped = sum(1 for c in study.cases if c.digest in records)
+    # one task per distinct digest, dispatched grouped by problem structure
+    order: dict[str, int] = {}
+    tasks: list[tuple[str, dict, str]] = []
+    seen = set()
+    for c in study.cases:
+        if c.digest in records or c.digest in seen:
+            continue
+        seen.add(c.digest)
+        order.setdefault(c.group, len(order))
+        tasks.append((c.digest, c.job, c.group))
+    tasks.sort(key=lambda t: order[t[2]])  # stable: case order within a group
+    if scheduler:
+        n_workers = None
+        runner = _dask_runner([(d, j) for d, j, _ in tasks], study.source, scheduler)
+    else:
+        n_workers = max(1, min(workers or usable_cpus(), len(tasks) or 1))
+        runner = _local_runner([(d, j) for d, j, _ in tasks], study.source, n_workers)
+    state = {"phase": "start", "total": len(tasks), "done": 0, "failed": 0, "skipped": skipped,
+             "running": min(n_workers or len(tasks), len(tasks)), "workers": n_workers,
+             "cases": len(study.cases)}
+    if on_progress:
+        on_progress(dict(state))
+    lost = 0
+    interrupted = False
+    try:
+        if tasks:
+            for digest, rec in runner:
+                state["done"] += 1
+                if rec is None:
+                    lost += 1
+                    state["failed"] += 1
+                else:
+                    rec["digest"] = digest
+                    atomic_write(case_file(out, digest), summary_json(rec))
+                    records[digest] = rec
+                    if rec["status"] != "solved":
+                        state["failed"] += 1
+                left = state["total"] - state["done"]
+                state["running"] = min(n_workers or left, left)
+                state["phase"] = "case"
+                if on_progress:
+                    on_progress(dict(state))
+    except KeyboardInterrupt:
+        interrupted = True
+        runner.close()
+    wall = time.perf_counter() - t0
+    summary = write_tables(study, out, records, skipped=skipped, wall=wall, started=started,
+                           workers=n_workers, scheduler=scheduler, lost=lost,
+                           complete=not interrupted, plots=study.plots and not interrupted)
+    state["phase"] = "end"
+    if on_progress:
+        on_progress(dict(state))
+    if interrupted:
+        raise StudyInterrupted(summary)
+    return summary
+
+
+def _row(case: Case, rec: dict | None) -> dict:
+    row = {"case": case.index, "digest": case.digest, **case.values, **case.extra}
+    if rec is None:
+        row.update({k: None for k in RESULT_COLUMNS})
+        row["status"] = "not_run"
+        return row
+    row.update({k: rec.get(k) for k in RESULT_COLUMNS})
+    return row
+
+
+def _cell(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, (list, dict)):
+        return json.dumps(v, separators=(", ", ": "))
+    return str(v)
+
+
+def rows_csv(rows: list[dict], columns: list[str]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for r in rows:
+        w.writerow([_cell(r.get(c)) for c in columns])
+    return buf.getvalue()
+
+
+def line_sizing(study: Study, rows: list[dict]) -> dict | None:
+    """Per variant: each operation's cycle time, the cycle per part and the robots for the takt.
+
+    cycle per part = sum over operations of count x cycle_time_s (one robot does every move of a
+    part); robots = ceil(cycle per part / takt time): n robots in parallel finish n parts per
+    cycle. A variant with an operation that did not solve has no robot count.
+    """
+    if study.line is None:
+        return None
+    takt = study.line.takt_time
+    out = []
+    for v, values in enumerate(study.variants):
+        mine = {r["operation"]: r for r in rows if r["_variant"] == v}
+        times, bad = {}, []
+        for op in study.line.operations:
+            r = mine.get(op.name)
+            t = r.get("cycle_time_s") if r else None
+            times[op.name] = t
+            if r is None or r.get("status") != "solved" or t is None:
+                bad.append(f"{op.name}: {r.get('status') if r else 'missing'}"
+                           + (f" ({r.get('reason')})" if r and r.get("reason") else ""))
+        entry = {"variant": v, "values": values, "operation_cycle_s": times}
+        if bad:
+            entry.update({"status": "infeasible", "reason": "; ".join(bad),
+                          "cycle_per_part_s": None, "robots": None, "utilisation": None})
+        else:
+            cpp = sum(op.count * times[op.name] for op in study.line.operations)
+            robots = max(1, math.ceil(cpp / takt - 1e-9))
+            entry.update({"status": "ok", "reason": "", "cycle_per_part_s": cpp,
+                          "robots": robots, "utilisation": cpp / (robots * takt)})
+        out.append(entry)
+    return {"takt_time_s": takt,
+            "operations": [{"name": op.name, "count": op.count} for op in study.line.operations],
+            "variants": out}
+
+
+def variant_label(values: dict) -> str:
+    return ", ".join(f"{k}={_text(v)}" for k, v in values.items()) or "base"
+
+
+def write_tables(study: Study, out: Path, records: dict, *, skipped: int, wall: float,
+                 started: str, workers, scheduler, lost: int = 0, complete: bool = True,
+                 plots: bool = True) -> dict:
+    """study.csv, study.json, line.csv and plots/ from the records (digest -> record)."""
+    from .export import atomic_write, summary_json
+    from .pipeline import _versions
+
+    rows = []
+    for c in study.cases:
+        r = _row(c, records.get(c.digest))
+        r["_variant"] = c.variant
+        rows.append(r)
+    columns = ["case", "digest", *study.columns, *RESULT_COLUMNS]
+    atomic_write(out / "study.csv", rows_csv(rows, columns))
+    counts = {s: sum(1 for r in rows if r["status"] == s) for s in (*STATUSES, "not_run")}
+    ran = sum(1 for c in study.cases if c.digest in records) - skipped
+    line = line_sizing(study, rows)
+    if line is not None:
+        lcols = ["variant", *[a.name for a in study.axes],
+                 *[f"{op.name}_cycle_s" for op in study.line.operations],
+                 "cycle_per_part_s", "takt_time_s", "robots", "utilisation", "status", "reason"]
+        lrows = [{"variant": e["variant"], **e["values"],
+                  **{f"{k}_cycle_s": t for k, t in e["operation_cycle_s"].items()},
+                  "takt_time_s": line["takt_time_s"],
+                  **{k: e[k] for k in ("cycle_per_part_s", "robots", "utilisation", "status",
+                                       "reason")}} for e in line["variants"]]
+        atomic_write(out / "line.csv", rows_csv(lrows, lcols))
+    versions = _versions()
+    try:
+        import distributed
+
+        versions["distributed"] = distributed.__version__
+    except ImportError:
+        pass
+    summary = {
+        "name": study.name, "source": study.source, "base": study.base, "mode": study.mode,
+        "axes": [{"key": a.key, "name": a.name, "points": len(a.values),
+                  "workspace": a.workspace} for a in study.axes],
+        "complete": complete, "cases": len(rows), **counts,
+        "failed_total": counts["failed"] + counts["infeasible"] + counts["error"],
+        "skipped": skipped, "ran": ran, "lost": lost,
+        "started_at": started, "finished_at": _now(), "wall_time_s": wall,
+        "cases_per_minute": (60.0 * ran / wall) if ran and wall > 0 else None,
+        "execution": ({"scheduler": scheduler, **_cluster_info(scheduler)} if scheduler else
+                      {"local_workers": workers}),
+        "nlp_builds": sum(int(records[d].get("nlp_built", 0)) for d in
+                          {c.digest for c in study.cases} if d in records),
+        "versions": versions, "machine": _machine(), "line": line,
+    }
+    if plots:
+        try:
+            from .plots import write_bar_chart, write_study_plots
+
+            write_study_plots(out, rows, study.plot_axes, heatmap=study.heatmap)
+            if line is not None:
+                labels = [variant_label(e["values"]) for e in line["variants"]]
+                write_bar_chart(out / "plots" / "line_robots.png", labels,
+                                [e["robots"] for e in line["variants"]],
+                                f"robots needed for a takt of {line['takt_time_s']:g} s",
+                                "robots")
+                write_bar_chart(out / "plots" / "line_cycle_per_part.png", labels,
+                                [e["cycle_per_part_s"] for e in line["variants"]],
+                                "cycle per part (one robot)", "cycle per part [s]")
+        except ImportError:
+            log.warning("matplotlib not available: study plots skipped")
+    atomic_write(out / "study.json", summary_json(summary))
+    return summary
+
+
+def _machine() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for ln in fh:
+                if ln.lower().startswith("model name"):
+                    cpu = ln.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"host": platform.node(), "os": platform.platform(), "cpu": cpu,
+            "logical_cpus": os.cpu_count(), "usable_cpus": usable_cpus()}
+
+
+__all__ = ["Study", "Case", "Axis", "Line", "Operation", "StudyInterrupted", "load_study",
+           "run_study", "run_case", "line_sizing", "parse_key", "assign", "finished"]
