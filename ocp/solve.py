@@ -45,21 +45,34 @@ def guess_from_result(problem: MinTimeProblem, res: OcpResult, tp: TranscribedPr
 
 def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
                   q_end_hint=None) -> OcpResult:
-    """Solve; meshes finer than COARSE_INTERVALS start from a coarse solution."""
+    """Solve on the requested mesh from the IK guess; if that fails and the mesh is finer than
+    COARSE_INTERVALS, solve a coarse mesh first and start the fine one from its solution.
+
+    Measured on the example jobs (50 intervals), the direct solve takes 13-27 iterations, the
+    coarse-to-fine route 50-190 in total, so continuation is the fallback, not the default.
+    ``iterations`` and ``solve_time`` count every attempt; ``stats["attempts"]`` lists them."""
     t0 = time.perf_counter()
     tp = transcribe(problem, method, solver)
-    coarse = None
-    if method.intervals > COARSE_INTERVALS:
+    res = tp.solve(problem, initial_guess(problem, tp, q_end_hint))
+    attempts = [{"intervals": method.intervals, "start": "ik", "status": res.status,
+                 "iterations": res.iterations}]
+    if not res.success and method.intervals > COARSE_INTERVALS:
+        log.info("direct solve failed (%s); trying coarse-to-fine continuation", res.status)
         ctp = transcribe(problem, Collocation(COARSE_INTERVALS, method.scheme, method.degree),
                          solver)
         coarse = ctp.solve(problem, initial_guess(problem, ctp, q_end_hint))
+        attempts.append({"intervals": COARSE_INTERVALS, "start": "ik", "status": coarse.status,
+                         "iterations": coarse.iterations})
         log.info("coarse solve (%d intervals): %s, T = %.4f s", COARSE_INTERVALS, coarse.status,
                  coarse.cycle_time)
-    if coarse is not None and coarse.success:
-        res = tp.solve(problem, guess_from_result(problem, coarse, tp))
-        res.iterations += coarse.iterations
-        res.solve_time += coarse.solve_time
-    else:
-        res = tp.solve(problem, initial_guess(problem, tp, q_end_hint))
+        spent_iter = res.iterations + coarse.iterations
+        spent_time = res.solve_time + coarse.solve_time
+        if coarse.success:
+            res = tp.solve(problem, guess_from_result(problem, coarse, tp))
+            attempts.append({"intervals": method.intervals, "start": "coarse",
+                             "status": res.status, "iterations": res.iterations})
+        res.iterations += spent_iter
+        res.solve_time += spent_time
+    res.stats["attempts"] = attempts
     res.stats["wall_time_s"] = time.perf_counter() - t0
     return res

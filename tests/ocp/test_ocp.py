@@ -660,8 +660,12 @@ def test_job_file_start_outside_limits(tmp_path):
 def test_job_file_missing_robot_file(tmp_path):
     job = {**base_job(), "robot": "robots/missing.yaml"}
     path = write_job_files(tmp_path, job)
-    with pytest.raises(ConfigError, match=r"robots/missing\.yaml: robot file not found"):
+    with pytest.raises(ConfigError) as err:
         load_job(path)
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert msg.startswith(f"{path}: robot: 'robots/missing.yaml': robot file "), msg
+    assert msg.endswith("missing.yaml not found (the path is relative to the job file's folder)")
 
 
 def test_job_file_bad_robot_file_names_the_robot_key(tmp_path):
