@@ -62,7 +62,7 @@ from pathlib import Path
 import numpy as np
 
 from models.errors import ConfigError, CycleoptError
-from models.validate import Checker, read_yaml
+from models.validate import Checker, read_yaml, short
 
 from .job import job_from_dict, read_job_dict
 
@@ -142,12 +142,12 @@ def assign(doc: dict, tokens: tuple, value, base_dir: Path | None = None) -> Non
         last = i == len(tokens) - 1
         if isinstance(tok, int):
             if not isinstance(node, list):
-                raise _PathError(f"{where} is a {type(node).__name__}, not a list")
+                raise _PathError(f"{where} = {short(node)} is not a list")
             if not 0 <= tok < len(node):
                 raise _PathError(f"{where} has {len(node)} entries (index 0..{len(node) - 1})")
         else:
             if not isinstance(node, dict):
-                raise _PathError(f"{where} is a {type(node).__name__}, not a mapping")
+                raise _PathError(f"{where} = {short(node)} is not a mapping")
             if tok not in node and not last:
                 if i == 0 and tok in JOB_SECTIONS:
                     node[tok] = {}
