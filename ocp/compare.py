@@ -43,9 +43,10 @@ The move is computed with ``Ruckig(n, cycle)`` and ``DurationDiscretization.Disc
 duration is a whole number of cycles, as a controller running Ruckig at that cycle would
 execute it. Effort check of a candidate s: the trajectory is sampled at every controller cycle,
 on a CHECK_STEP grid and at every switching time of every joint's jerk profile (where the
-acceleration, and so mostly the effort, peaks); tau = robot.inverse_dynamics (one batch) must
-satisfy |tau| <= effort * torque_scale, or the torque-speed line where
-``effort_at_max_velocity`` is set (``tables.effort_limits``, as ``verify_table`` checks it).
+acceleration, and so mostly the effort, peaks); a very slow move (small s) is sampled at
+duration / MAX_CHECK_SAMPLES instead (its efforts change slowly, and are then mostly gravity).
+tau = robot.inverse_dynamics (one batch) must satisfy |tau| <= effort * torque_scale, or the
+torque-speed line where ``effort_at_max_velocity`` is set (``tables.effort_limits``, as ``verify_table`` checks it).
 
 Effort is not monotone in s in general (gravity, and the profile shape of each joint changes
 with s), so the search first scans s = 1, SCAN_FACTOR, SCAN_FACTOR^2, ... down to S_MIN for the
@@ -83,6 +84,8 @@ SCAN_FACTOR = 0.8            # coarse scan s = 1, 0.8, 0.64, ... before bisectio
 BISECTION_REL_TOL = 1e-4     # bisection stops when (s_hi - s_lo) <= tol * s_lo
 CHECK_STEP = 1e-3            # [s] sampling of the effort check during the search
 DENSE_STEP = 1e-4            # [s] sampling of the final check
+MAX_CHECK_SAMPLES = 20000    # per check in the search (slow moves: duration / this)
+MAX_DENSE_SAMPLES = 200000   # per final check
 
 
 # ------------------------------------------------------------------------------------------------
@@ -136,8 +139,10 @@ def ptp_limits(robot: Robot, q_start, q_target, effort_scale: float = 1.0):
     defaults = []
     missing = ~np.isfinite(acc)
     if missing.any():
-        m = np.maximum(np.diagonal(robot.mass_matrix(np.asarray(q_start, float))),
-                       np.diagonal(robot.mass_matrix(np.asarray(q_target, float))))
+        def m_diag(q):
+            return np.diagonal(np.reshape(robot.mass_matrix(np.asarray(q, float)), (n, n)))
+
+        m = np.maximum(m_diag(q_start), m_diag(q_target))
         a_def = np.asarray(lim.effort, float) * effort_scale / m
         for j in np.flatnonzero(missing):
             acc[j] = a_def[j]
@@ -207,10 +212,15 @@ def switching_times(traj: ruckig.Trajectory) -> np.ndarray:
     return np.unique(np.concatenate(ts)).clip(0.0, traj.duration)
 
 
-def check_times(traj: ruckig.Trajectory, cycle: float | None, step: float) -> np.ndarray:
+def check_times(traj: ruckig.Trajectory, cycle: float | None, step: float,
+                max_samples: int = MAX_CHECK_SAMPLES) -> np.ndarray:
+    """Times of the effort check: a ``step`` grid (at most ``max_samples`` points: a very slow
+    move is sampled at duration / max_samples), the controller cycles (if not more than
+    max_samples) and every switching time."""
     T = float(traj.duration)
-    parts = [np.linspace(0.0, T, max(int(np.ceil(T / step)), 1) + 1), switching_times(traj)]
-    if cycle:
+    count = min(max(int(np.ceil(T / step)), 1), max_samples)
+    parts = [np.linspace(0.0, T, count + 1), switching_times(traj)]
+    if cycle and T / cycle <= max_samples:
         parts.append(np.arange(int(np.floor(T / cycle + 1e-9)) + 1) * cycle)
     return np.unique(np.concatenate(parts).clip(0.0, T))
 
@@ -240,7 +250,8 @@ def ptp_move(robot: Robot, q_start, q_target, cycle: float = 0.004, *,
         nonlocal evaluations
         evaluations += 1
         traj = ruckig_move(q_start, q_target, s * vel, s * acc, s * jerk, cycle, pos)
-        t = check_times(traj, cycle, step)
+        t = check_times(traj, cycle, step,
+                        MAX_DENSE_SAMPLES if step < CHECK_STEP else MAX_CHECK_SAMPLES)
         r = effort_ratio(robot, *sample_move(traj, t), effort_scale)
         k, j = np.unravel_index(int(np.argmax(r)), r.shape)
         return float(r[k, j]), f"joint {robot.joint_names[j]} at t = {t[k]:.4f} s", traj
