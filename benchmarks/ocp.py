@@ -57,10 +57,11 @@ def main() -> None:
                      statistics.median(iters), setup, fn, total))
         print(rows[-1], flush=True)
     lines = [markdown_header("OCP benchmark: paper job (accel_decel, Hermite-Simpson)"), "",
-             f"Warm solve = coarse (20 intervals) + fine solve, NLPs already built; median of "
-             f"{RUNS} runs. Set-up = symbolic build + IPOPT set-up of both NLPs (first run).",
-             "'fn eval' is IPOPT's time in function/derivative evaluations of the final solve; "
-             "the rest of 'ipopt total' is linear algebra and IPOPT itself.", "",
+             f"Warm solve = `solve_problem` with the NLP already built (a direct solve from the "
+             f"IK guess; coarse-to-fine continuation only if that fails); median of {RUNS} runs. "
+             "Set-up = symbolic build + IPOPT set-up (first run in the process).",
+             "'fn eval' is IPOPT's time in function/derivative evaluations (median run); "
+             "the rest of the solve time is linear algebra (MUMPS) and IPOPT itself.", "",
              "| intervals | status | T [s] | solve median [s] | min | max | iterations | "
              "set-up [s] | fn eval [s] |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
