@@ -58,8 +58,11 @@ def inverse_kinematics(robot, position, seed=None, rotation=None, restarts: int 
     ng = 3 + (9 if rotation is not None else 0)
     for s in seeds:
         par = np.concatenate([target, seeds[0], rot])
-        sol = eq_solver(x0=s, p=par, lbx=lo, ubx=hi, lbg=np.zeros(ng), ubg=np.zeros(ng))
-        if not eq_solver.stats()["success"]:
+        # fewer joints than equations: the equality form is overconstrained, least squares only
+        sol = None
+        if robot.n_dof >= ng:
+            sol = eq_solver(x0=s, p=par, lbx=lo, ubx=hi, lbg=np.zeros(ng), ubg=np.zeros(ng))
+        if sol is None or not eq_solver.stats()["success"]:
             sol = ls_solver(x0=s, p=par, lbx=lo, ubx=hi)
         q = np.array(sol["x"]).ravel()
         dist = float(np.linalg.norm(robot.tool_position(q) - target))

@@ -93,6 +93,40 @@ class MinTimeProblem:
                     f"gravity, its effort limit (x torque_scale) is {lim[i]:.1f}")
         if problems:
             raise ConfigError(problems, src)
+        self.check_law_path(src)
+
+    def check_law_path(self, source: str | None = None, samples: int = 41,
+                       tol: float = 1e-3) -> None:
+        """Reject a straight-line law whose segment leaves the workspace (a point of it farther
+        than ``tol`` [m] from every reachable point, within the joint limits).
+
+        Cheap first: damped least squares along the segment from the start pose; only points it
+        does not reach are checked by the full IK (with restarts), so a singular or
+        branch-switching stretch is not mistaken for an unreachable one."""
+        if self.law not in ("path", "accel_decel") and not (
+                self.law == "constant_acceleration" and not np.any(self.v0 != 0)):
+            return
+        from .guess import follow_path
+
+        src = source or self.source
+        p0, p1 = self.p_start, self.p_target
+        s = np.linspace(0.0, 1.0, samples)
+        pts = p0 + np.outer(s, p1 - p0)
+        qs = follow_path(self.robot, self.q_start, pts, iterations=20)
+        gaps = np.linalg.norm(self.robot.tool_position(qs) - pts, axis=1)
+        worst = (0.0, None)
+        for k in np.flatnonzero(gaps > tol):
+            _, dist = inverse_kinematics(self.robot, pts[k], seed=qs[k])
+            if dist > worst[0]:
+                worst = (dist, k)
+        if worst[0] > tol:
+            k = worst[1]
+            raise ConfigError(
+                f"{src}: law.type = {self.law}: the straight line from the start to the target "
+                f"leaves the workspace of {self.robot.name}: at {100 * s[k]:.0f} % of the way, "
+                f"{np.round(pts[k], 4).tolist()} is {worst[0] * 1000:.1f} mm from the nearest "
+                f"reachable point (within the joint limits); use law free or move the target",
+                src)
 
 
 def resolve_endpoint(robot: Robot, endpoint, label: str, source: str, seed=None,

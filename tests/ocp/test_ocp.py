@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import time
 from pathlib import Path
 
@@ -722,3 +723,30 @@ def _write_convergence_report(out: Path) -> None:
 
 if __name__ == "__main__":
     _write_convergence_report(ROOT / "results" / "bench" / "convergence.md")
+
+
+# ------------------------------------------------------------------------------------------------
+# a straight-line law that leaves the workspace is reported before solving
+# ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("law", ["path", "accel_decel", "constant_acceleration"])
+def test_straight_law_off_the_workspace_is_reported(law):
+    """One revolute joint with the tool at radius r: the tool lives on a circle, so the chord
+    between two of its points leaves the workspace; farthest at the chord's middle, by the
+    sagitta r (1 - cos(delta / 2)) (independent closed form)."""
+    r, delta = 0.4, 1.2
+    robot = one_joint_robot("revolute_z", 2.0, 10.0, tool=(r, 0.0, 0.0))
+    problem = MinTimeProblem(robot, law, np.array([0.0]),
+                             robot.tool_position(np.array([delta])), q_target=np.array([delta]),
+                             source="job.yaml")
+    with pytest.raises(ConfigError) as err:
+        problem.check_feasible()
+    msg = str(err.value)
+    sagitta_mm = 1000 * r * (1 - math.cos(delta / 2))
+    m = re.search(r"at (\d+) % of the way, .* is ([0-9.]+) mm from the nearest reachable", msg)
+    assert m, msg
+    assert msg.startswith(f"job.yaml: law.type = {law}: the straight line"), msg
+    assert int(m.group(1)) == 50
+    assert float(m.group(2)) == pytest.approx(sagitta_mm, abs=0.06), (msg, sagitta_mm)
+    # the free law has no line to follow: accepted
+    MinTimeProblem(robot, "free", np.array([0.0]), robot.tool_position(np.array([delta])),
+                   q_target=np.array([delta])).check_feasible()
