@@ -25,6 +25,8 @@ HINTS = {
     "(transcription.intervals)",
     "Maximum_CpuTime_Exceeded": "raise solver.max_cpu_time or reduce transcription.intervals",
     "Restoration_Failed": "the solver got stuck: try another scheme or fewer intervals",
+    "Not_Enough_Degrees_Of_Freedom": "the law leaves the robot no freedom to move (more law "
+    "equations than joints can satisfy): use law free, or a robot with more joints",
 }
 
 
