@@ -2,6 +2,8 @@
 
 Exit codes: 0 success; 1 the job ran but failed (infeasible, solver failure, verification);
 2 bad input (file, schema, values). Errors print one line, no traceback unless ``--debug``.
+``study``: 0 when every case has a recorded outcome (failed and infeasible cases included, counted
+in the summary line); 1 the Dask scheduler cannot be reached; 130 on Ctrl-C (finished cases kept).
 """
 
 from __future__ import annotations

@@ -81,6 +81,7 @@ ENDPOINTS = ("start", "target")
 MAX_CASES = 100_000
 ROUND = 9  # workspace points are rounded to 1e-9 m, so their labels and digests are stable
 CASES_DIR = "cases"
+CONNECT_TIMEOUT = "10s"  # to the Dask scheduler
 STATUSES = ("solved", "failed", "infeasible", "error")
 VERIFICATION_COLUMNS = ("max_torque_ratio", "max_velocity_ratio", "max_acceleration_ratio",
                         "max_jerk_ratio", "law_residual_m")
@@ -242,10 +243,10 @@ class Study:
             if a.coords is None:
                 out.append(a.name)
                 continue
+            # a plane is swept along its edges (u, v); a box along x, y, z
+            keep = ("_u", "_v") if a.workspace == "plane" else ("_x", "_y", "_z")
             for col in a.coords[0]:
-                if col.endswith(("_u", "_v")) and a.workspace == "box":
-                    continue
-                if len({c[col] for c in a.coords}) > 1:
+                if col.endswith(keep) and len({c[col] for c in a.coords}) > 1:
                     out.append(col)
         return out
 
@@ -527,21 +528,25 @@ def load_study(path) -> Study:
             if a.coords:
                 extra.update(a.coords[k])
         study.variants.append(values)
-        for op in ops:
+        for oi, op in enumerate(ops):
             doc = copy.deepcopy(base)
-            for a, k in zip(axes, combo):
-                if a.tokens == ("robot",) and isinstance(a.values[k], str):
-                    if a.values[k] not in robot_files:
-                        robot_files[a.values[k]] = read_yaml(path.parent / a.values[k],
-                                                             "robot file")
-                    doc["robot"] = copy.deepcopy(robot_files[a.values[k]])
-                    doc.pop("_robot_source", None)
-                else:
-                    assign(doc, a.tokens, a.values[k], path.parent)
-            for _, tokens, value in op.overrides if op else []:
-                assign(doc, tokens, value, path.parent)
+            index = v * len(ops) + oi
+            try:
+                for a, k in zip(axes, combo):
+                    if a.tokens == ("robot",) and isinstance(a.values[k], str):
+                        if a.values[k] not in robot_files:
+                            robot_files[a.values[k]] = read_yaml(path.parent / a.values[k],
+                                                                 "robot file")
+                        doc["robot"] = copy.deepcopy(robot_files[a.values[k]])
+                    else:
+                        assign(doc, a.tokens, a.values[k], path.parent)
+                for key, tokens, value in op.overrides if op else []:
+                    assign(doc, tokens, value, path.parent)
+            except _PathError as exc:  # an earlier value changed the shape (e.g. a robot file)
+                problems.setdefault(f"{src}: a key path names nothing in this case: {exc}",
+                                    []).append(index)
+                continue
             doc.pop("_robot_source", None)
-            index = len(study.cases)
             try:
                 job = job_from_dict(doc, src)
             except ConfigError as exc:
@@ -671,17 +676,23 @@ def _local_runner(tasks: list[tuple[str, dict]], source: str, workers: int):
                 p.join(timeout=10)
 
 
-def _dask_runner(tasks: list[tuple[str, dict]], source: str, scheduler: str):
+def _connect(scheduler: str):
+    """A Dask client of the scheduler at ``scheduler``; CycleoptError if Dask or it is missing."""
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError as exc:
         raise CycleoptError("--scheduler needs Dask: pip install 'cycleopt[dask]'") from exc
+    try:
+        return Client(scheduler, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise CycleoptError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
+
+
+def _dask_runner(tasks: list[tuple[str, dict]], source: str, client):
     import uuid
 
-    try:
-        client = Client(scheduler, timeout="20s")
-    except (OSError, TimeoutError) as exc:
-        raise CycleoptError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
+    from distributed import as_completed
+
     run_id = uuid.uuid4().hex[:8]
     futs = {}
     try:
@@ -704,14 +715,11 @@ def _dask_runner(tasks: list[tuple[str, dict]], source: str, scheduler: str):
         client.close()
 
 
-def _cluster_info(scheduler: str) -> dict:
+def _cluster_info(client) -> dict:
     try:
-        from distributed import Client
-
-        with Client(scheduler, timeout="20s") as c:
-            return {"scheduler": scheduler, "workers": dict(c.nthreads())}
+        return {"workers": dict(client.nthreads())}
     except Exception as exc:  # noqa: BLE001 - informational only
-        return {"scheduler": scheduler, "error": str(exc)}
+        return {"error": str(exc)}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -756,7 +764,6 @@ def run_study(study: Study, out, *, workers: int | None = None, scheduler: str |
     from .export import atomic_write, summary_json
 
     out = Path(out)
-    (out / CASES_DIR).mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     started = _now()
     records = finished(study, out)
@@ -774,21 +781,27 @@ def run_study(study: Study, out, *, workers: int | None = None, scheduler: str |
         order.setdefault(c.group, len(order))
         tasks.append((c.digest, c.job, c.group))
     tasks.sort(key=lambda t: order[t[2]])  # stable: case order within a group
+    cluster, n_workers, runner, slots = None, None, None, len(tasks)
+    jobs = [(d, j) for d, j, _ in tasks]
     if scheduler:
-        n_workers = None
-        runner = _dask_runner([(d, j) for d, j, _ in tasks], study.source, scheduler)
+        cluster = {"scheduler": scheduler}
+        if tasks:  # a rerun with nothing left to do does not need the cluster
+            client = _connect(scheduler)
+            cluster.update(_cluster_info(client))
+            slots = sum(cluster.get("workers", {}).values()) or len(tasks)
+            runner = _dask_runner(jobs, study.source, client)
     else:
-        n_workers = max(1, min(workers or usable_cpus(), len(tasks) or 1))
-        runner = _local_runner([(d, j) for d, j, _ in tasks], study.source, n_workers)
+        n_workers = slots = max(1, min(workers or usable_cpus(), len(tasks) or 1))
+        runner = _local_runner(jobs, study.source, n_workers) if tasks else None
+    (out / CASES_DIR).mkdir(parents=True, exist_ok=True)
     state = {"phase": "start", "total": len(tasks), "done": 0, "failed": 0, "skipped": skipped,
-             "running": min(n_workers or len(tasks), len(tasks)), "workers": n_workers,
-             "cases": len(study.cases)}
+             "running": min(slots, len(tasks)), "workers": n_workers, "cases": len(study.cases)}
     if on_progress:
         on_progress(dict(state))
     lost = 0
     interrupted = False
     try:
-        if tasks:
+        if runner is not None:
             for digest, rec in runner:
                 state["done"] += 1
                 if rec is None:
@@ -801,16 +814,17 @@ def run_study(study: Study, out, *, workers: int | None = None, scheduler: str |
                     if rec["status"] != "solved":
                         state["failed"] += 1
                 left = state["total"] - state["done"]
-                state["running"] = min(n_workers or left, left)
+                state["running"] = min(slots, left)
                 state["phase"] = "case"
                 if on_progress:
                     on_progress(dict(state))
     except KeyboardInterrupt:
         interrupted = True
-        runner.close()
+        if runner is not None:
+            runner.close()
     wall = time.perf_counter() - t0
     summary = write_tables(study, out, records, skipped=skipped, wall=wall, started=started,
-                           workers=n_workers, scheduler=scheduler, lost=lost,
+                           workers=n_workers, cluster=cluster, lost=lost,
                            complete=not interrupted, plots=study.plots and not interrupted)
     state["phase"] = "end"
     if on_progress:
@@ -890,7 +904,8 @@ def variant_label(values: dict) -> str:
 
 
 def write_tables(study: Study, out: Path, records: dict, *, skipped: int, wall: float,
-                 started: str, workers, scheduler, lost: int = 0, complete: bool = True,
+                 started: str, workers, cluster: dict | None = None, lost: int = 0,
+                 complete: bool = True,
                  plots: bool = True) -> dict:
     """study.csv, study.json, line.csv and plots/ from the records (digest -> record)."""
     from .export import atomic_write, summary_json
@@ -932,8 +947,7 @@ def write_tables(study: Study, out: Path, records: dict, *, skipped: int, wall: 
         "skipped": skipped, "ran": ran, "lost": lost,
         "started_at": started, "finished_at": _now(), "wall_time_s": wall,
         "cases_per_minute": (60.0 * ran / wall) if ran and wall > 0 else None,
-        "execution": ({"scheduler": scheduler, **_cluster_info(scheduler)} if scheduler else
-                      {"local_workers": workers}),
+        "execution": cluster if cluster else {"local_workers": workers},
         "nlp_builds": sum(int(records[d].get("nlp_built", 0)) for d in
                           {c.digest for c in study.cases} if d in records),
         "versions": versions, "machine": _machine(), "line": line,

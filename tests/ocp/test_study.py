@@ -208,6 +208,7 @@ def test_plane_workspace_points(tmp_path):
     np.testing.assert_allclose((pts - o) @ normal, 0.0, atol=1e-9)
     assert [c.extra["target_u"] for c in study.cases[:4]] == pytest.approx([0, 0.1, 0.2, 0.3])
     assert study.heatmap == ("target_u", "target_v")
+    assert study.plot_axes == ["target_u", "target_v"]
 
 
 def test_dry_run_lists_the_cases(tmp_path):
@@ -418,8 +419,8 @@ def test_workspace_study_writes_a_heat_map(tmp_path):
     assert sorted((float(r["target_u"]), float(r["target_v"])) for r in rows) == \
         [(0.0, 0.0), (0.0, 0.05), (0.05, 0.0), (0.05, 0.05)]
     plots = tmp_path / "out" / "plots"
-    for name in ("cycle_time_heatmap.png", "solve_time_hist.png", "cycle_time_vs_target_x.png",
-                 "cycle_time_vs_target_y.png"):
+    for name in ("cycle_time_heatmap.png", "solve_time_hist.png", "cycle_time_vs_target_u.png",
+                 "cycle_time_vs_target_v.png"):
         assert (plots / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
 
 
