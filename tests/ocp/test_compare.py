@@ -146,6 +146,28 @@ def test_ptp_vertical_prismatic_closed_form(d, cycle):
     assert res.verification["ok"] and res.verification["max_torque_ratio"] <= 1 + 1e-6
 
 
+def test_ptp_torque_speed_line_closed_form():
+    """A drive with a torque-speed line: limit F - k |v|, k = (F - F_vmax) / v_max = 40 N s/m.
+    The excess m |a| - (F - k |v|) is largest at the end of the acceleration plateau (and the
+    start of the deceleration one), where a = s a_max and v = s (v_max - a_max^2 / (2 j_max))
+    (its derivative along the ramp-down, s (k a_max - m j_max), is negative), so
+    s* = F / (m a_max + k (v_max - a_max^2 / (2 j_max))) = 100 / (50 + 40 * 1.5) = 10 / 11."""
+    m, F, Fv, v, a, j = 5.0, 100.0, 20.0, 2.0, 10.0, 100.0
+    joint = prismatic("x", "prismatic_x", m, F, v, a, j)
+    joint["limits"]["effort_at_max_velocity"] = Fv
+    robot = robot_from_dict(robot_dict([joint]), "<torque-speed>")
+    res = cmp.ptp_move(robot, [0.0], [3.0], 1e-4)
+    k = (F - Fv) / v
+    s_ref = F / (m * a + k * (v - a * a / (2 * j)))
+    assert res.ok, res.reason
+    assert res.scale == pytest.approx(s_ref, rel=SCALE_REL)
+    # the line by hand (no model) on the table rows: held, and touched
+    tab = res.table
+    ratio = np.abs(m * tab.acceleration[:, 0]) / (F - k * np.abs(tab.velocity[:, 0]))
+    assert ratio.max() <= 1 + 1e-6
+    assert ratio.max() >= 1 - 5 * SCALE_REL
+
+
 def test_ptp_gantry_closed_form_three_axes():
     """Cartesian gantry (z carries x and y, x carries y): M = diag(20, 10, 5) kg, no gravity.
     z moves farthest and sets the time; x and y are synchronised to it and stay below their
