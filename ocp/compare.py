@@ -97,7 +97,8 @@ class PtpResult:
 
     scale : s, the common factor of the velocity, acceleration and jerk limits (None if
         infeasible)
-    duration : [s] the move at the controller cycle (a whole number of cycles); None if failed
+    duration : [s] the move at the controller cycle (a whole number of cycles); None if no
+        feasible s was found (set, for the report, when only the table's verification failed)
     continuous_duration : [s] Ruckig's duration at the same limits without discretisation
     velocity_limit, acceleration_limit, jerk_limit : (n,) the unscaled limits s multiplies
     max_torque_ratio : max over the dense check of |tau| / effort limit at s
@@ -280,7 +281,7 @@ def ptp_move(robot: Robot, q_start, q_target, cycle: float = 0.004, *,
         return s_lo, ratio, where
 
     try:
-        if np.allclose(q_start, q_target, rtol=0.0, atol=0.0):
+        if np.array_equal(q_start, q_target):
             return PtpResult("failed", "start and target joints are equal: nothing to move",
                              evaluations=0, wall_time_s=_time.perf_counter() - t0, **base)
         s, ratio, where = largest(CHECK_STEP)
