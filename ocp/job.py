@@ -31,7 +31,7 @@ TOP_KEYS = ("name", "robot", "start", "target", "law", "limits", "transcription"
 LAW_KEYS = ("type", "initial_velocity", "orientation")
 LIMIT_KEYS = ("torque_scale", "velocity_scale", "acceleration_scale", "jerk_scale")
 TRANSCRIPTION_KEYS = ("intervals", "scheme", "degree")
-SOLVER_KEYS = ("name", "max_iter", "tol", "print_level", "max_cpu_time")
+SOLVER_KEYS = ("name", "max_iter", "tol", "print_level", "max_cpu_time", "codegen")
 POST_KEYS = ("cycle", "retime", "smooth", "gridpoints")
 
 
@@ -187,7 +187,10 @@ def job_from_dict(data: dict, source: str) -> Job:
                                   integer=True, default=0),
         "max_cpu_time": chk.number(sv.get("max_cpu_time"), "solver.max_cpu_time",
                                    positive=True, default=300.0),
+        "codegen": sv.get("codegen", False),
     }
+    if not isinstance(solver["codegen"], bool):
+        chk.fail("solver.codegen", solver["codegen"], "expected true or false")
     pp = section("postprocess", POST_KEYS)
     cycle = chk.number(pp.get("cycle"), "postprocess.cycle", positive=True, default=0.004)
     retime = pp.get("retime", True)

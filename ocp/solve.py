@@ -45,8 +45,9 @@ def guess_from_result(problem: MinTimeProblem, res: OcpResult, tp: TranscribedPr
 
 def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
                   q_end_hint=None) -> OcpResult:
-    """Solve on the requested mesh from the IK guess; if that fails and the mesh is finer than
-    COARSE_INTERVALS, solve a coarse mesh first and start the fine one from its solution.
+    """Solve on the requested mesh from the IK guess; if that fails, solve a coarser mesh
+    (COARSE_INTERVALS, or half the requested one if that is not finer) and start the requested
+    mesh from its solution.
 
     Measured on the example jobs (50 intervals), the direct solve takes 13-27 iterations, the
     coarse-to-fine route 50-190 in total, so continuation is the fallback, not the default.
@@ -56,14 +57,15 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
     res = tp.solve(problem, initial_guess(problem, tp, q_end_hint))
     attempts = [{"intervals": method.intervals, "start": "ik", "status": res.status,
                  "iterations": res.iterations}]
-    if not res.success and method.intervals > COARSE_INTERVALS:
+    n_coarse = COARSE_INTERVALS if method.intervals > COARSE_INTERVALS else \
+        max(method.intervals // 2, 2 * problem.n_phases)
+    if not res.success and n_coarse < method.intervals:
         log.info("direct solve failed (%s); trying coarse-to-fine continuation", res.status)
-        ctp = transcribe(problem, Collocation(COARSE_INTERVALS, method.scheme, method.degree),
-                         solver)
+        ctp = transcribe(problem, Collocation(n_coarse, method.scheme, method.degree), solver)
         coarse = ctp.solve(problem, initial_guess(problem, ctp, q_end_hint))
-        attempts.append({"intervals": COARSE_INTERVALS, "start": "ik", "status": coarse.status,
+        attempts.append({"intervals": n_coarse, "start": "ik", "status": coarse.status,
                          "iterations": coarse.iterations})
-        log.info("coarse solve (%d intervals): %s, T = %.4f s", COARSE_INTERVALS, coarse.status,
+        log.info("coarse solve (%d intervals): %s, T = %.4f s", n_coarse, coarse.status,
                  coarse.cycle_time)
         spent_iter = res.iterations + coarse.iterations
         spent_time = res.solve_time + coarse.solve_time

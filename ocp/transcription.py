@@ -18,8 +18,17 @@ Decision vector, in this order (unpacked by ``Layout.unpack``, never by index ar
     w      (3,)      constant_acceleration only: gripper acceleration [m/s^2]
 
 Constraints (scaled to order one): collocation defects, efforts tau/tau_ref at the control
-points (bounds = +-effort limit / tau_ref at solve time), the law at every node after the
-first, boundary conditions (bounds), the law's own end condition.
+points (bounds = +-effort limit / tau_ref at solve time), the law (Radau: position at every
+node after the first; Hermite-Simpson: position and velocity at the interval ends, see the law
+section), boundary conditions (bounds), the law's own end condition. The law rows are
+projected on the directions the tool can move in (``motion_basis``).
+
+Each constraint group is one mapped SX function (of an interval, a control point or a node), so
+the MX graph stays small. By default IPOPT gets it expanded to one SX graph (fastest to
+evaluate; ~2 s of set-up per structure and process). ``solver["codegen"] = True`` compiles the
+NLP's functions to C once per structure and caches the library on disk
+(``models.codegen.compile_nlp``): later processes skip the set-up (0.1 s), at the price of one
+compilation and somewhat slower evaluation (results/bench/ocp.md).
 """
 
 from __future__ import annotations
@@ -241,25 +250,31 @@ class TranscribedProblem:
         col = ca.vec  # (rows, 1) -> column
         p0, pT, v0 = col(pv["p0"]), col(pv["pT"]), col(pv["v0"])
         t_ref, l_ref = pv["T_ref"][0], pv["L_ref"][0]
-        v_ref, a_ref, tau_ref = col(pv["v_ref"]).T, col(pv["a_ref"]).T, col(pv["tau_ref"]).T
 
-        durations = v["T"] * t_ref  # (P, 1)
-        xs = v["X"]
-        y_nodes = xs[:, 0:m]  # (K, m): [q, z]
-        yd_nodes = xs[:, m:2 * m] * ca.repmat(v_ref, mesh.n_nodes, 1)
-        q_nodes = y_nodes[:, 0:n]
-        qd_nodes = yd_nodes[:, 0:n]
-        qdd_ctrl = v["U"] * ca.repmat(a_ref[:, 0:n], mesh.n_controls, 1)
-        ctrl_phase = [k for k, _ in mesh.controls]
+        # Everything below works on node columns: Y (m, K) = [q; z] at the nodes, Yd its
+        # velocities, Ydd (m, C) the accelerations at the control points. The constraints are
+        # a few mapped SX functions of one interval / control point / node, so the MX graph is
+        # small, derivatives are generated per point (fast set-up) and the NLP serializes small.
+        K, C = mesh.n_nodes, mesh.n_controls
+        v_refc, a_refc, tau_refc = col(pv["v_ref"]), col(pv["a_ref"]), col(pv["tau_ref"])
+        XT = ca.reshape(w[lay.slices["X"]], 2 * m, K)
+        UT = ca.reshape(w[lay.slices["U"]], n, C)
+        t_hat = w[lay.slices["T"]]
+        Y = XT[0:m, :]
+        Yd = XT[m:2 * m, :] * v_refc
+        Qdd = UT * a_refc[0:n]
+        ctrl_phase = np.array([k for k, _ in mesh.controls])
         if self.law == "path":
-            zdd = v["UZ"] * a_ref[:, n:]
+            zdd = ca.reshape(w[lay.slices["UZ"]], 1, C) * a_refc[n]
         elif self.law == "accel_decel":
-            zdd = ca.vertcat(*[v["A"][k] * a_ref[:, n] for k in ctrl_phase])
+            sel = np.zeros((self.n_phases, C))
+            sel[ctrl_phase, np.arange(C)] = 1.0
+            zdd = ca.mtimes(w[lay.slices["A"]].T, ca.DM(sel)) * a_refc[n]
         elif self.law == "constant_acceleration":
-            zdd = ca.repmat(col(v["w"]).T, mesh.n_controls, 1)
+            zdd = ca.repmat(w[lay.slices["w"]], 1, C)
         else:
             zdd = None
-        ydd_ctrl = qdd_ctrl if zdd is None else ca.horzcat(qdd_ctrl, zdd)
+        Ydd = Qdd if zdd is None else ca.vertcat(Qdd, zdd)
 
         fns = robot.parametric_functions
         g_list, lbg_kind = [], []
@@ -268,48 +283,54 @@ class TranscribedProblem:
             g_list.append(ca.vec(expr))
             lbg_kind.append((kind, expr.numel()))
 
-        # ----- collocation defects (q and z alike) ----------------------------------------
-        defects = []
-        ctrl_pos = mesh.control_pos
+        # ----- collocation defects (q and z alike), one mapped function per interval -------
+        npts = tau.size
+        node_idx, ctrl_idx, h_sel = [], [], []
         for k, nk in enumerate(intervals):
-            h = durations[k] / nk
             for i in range(nk):
-                ids = [mesh.index[(k, i, j)] for j in range(tau.size)]
-                qi = y_nodes[ids, :]
-                qdi = yd_nodes[ids, :]
-                if method.scheme == "radau":
-                    dq = ca.mtimes(ca.DM(self.dmat), qi) / h  # (d, m)
-                    dqd = ca.mtimes(ca.DM(self.dmat), qdi) / h
-                    uu = ydd_ctrl[[ctrl_pos[(k, c)] for c in ids[1:]], :]
-                    defects.append((dq - qdi[1:, :]) / ca.repmat(v_ref, tau.size - 1, 1))
-                    defects.append((dqd - uu) / ca.repmat(a_ref, tau.size - 1, 1))
-                else:  # Hermite-Simpson, separated form; nodes 0, mid, 1
-                    u = ydd_ctrl[[ctrl_pos[(k, c)] for c in ids], :]
-                    f_q, f_v = qdi, u
-                    defects.append((qi[1, :] - 0.5 * (qi[0, :] + qi[2, :])
-                                    - h / 8 * (f_q[0, :] - f_q[2, :])) / (h * v_ref))
-                    defects.append((qi[2, :] - qi[0, :]
-                                    - h / 6 * (f_q[0, :] + 4 * f_q[1, :] + f_q[2, :])) / (h * v_ref))
-                    defects.append((qdi[1, :] - 0.5 * (qdi[0, :] + qdi[2, :])
-                                    - h / 8 * (f_v[0, :] - f_v[2, :])) / (h * a_ref))
-                    defects.append((qdi[2, :] - qdi[0, :]
-                                    - h / 6 * (f_v[0, :] + 4 * f_v[1, :] + f_v[2, :])) / (h * a_ref))
-        add(ca.vertcat(*[ca.vec(dd) for dd in defects]), "eq")
+                ids = [mesh.index[(k, i, j)] for j in range(npts)]
+                node_idx.extend(ids)
+                cids = ids if method.scheme != "radau" else ids[1:]
+                ctrl_idx.extend(mesh.control_pos[(k, c)] for c in cids)
+                row = np.zeros(self.n_phases)
+                row[k] = 1.0 / nk
+                h_sel.append(row)
+        n_int = len(h_sel)
+        h_row = ca.mtimes((t_hat * t_ref).T, ca.DM(np.array(h_sel).T))  # (1, N) step sizes
+        yb, ydb = ca.SX.sym("y", m, npts), ca.SX.sym("yd", m, npts)
+        nu = npts if method.scheme != "radau" else npts - 1
+        ub, hs_, vr_, ar_ = ca.SX.sym("u", m, nu), ca.SX.sym("h"), ca.SX.sym("vr", m), \
+            ca.SX.sym("ar", m)
+        if method.scheme == "radau":
+            dm = ca.DM(self.dmat.T)  # (d+1, d)
+            dq = ca.mtimes(yb, dm) / hs_
+            dqd = ca.mtimes(ydb, dm) / hs_
+            dfx = ca.vertcat(ca.vec((dq - ydb[:, 1:]) / ca.repmat(vr_, 1, nu)),
+                             ca.vec((dqd - ub) / ca.repmat(ar_, 1, nu)))
+        else:  # Hermite-Simpson, separated form; points 0, mid, 1
+            q0_, qm_, q1_ = yb[:, 0], yb[:, 1], yb[:, 2]
+            v0_, vm_, v1_ = ydb[:, 0], ydb[:, 1], ydb[:, 2]
+            a0_, am_, a1_ = ub[:, 0], ub[:, 1], ub[:, 2]
+            dfx = ca.vertcat(
+                (qm_ - 0.5 * (q0_ + q1_) - hs_ / 8 * (v0_ - v1_)) / (hs_ * vr_),
+                (q1_ - q0_ - hs_ / 6 * (v0_ + 4 * vm_ + v1_)) / (hs_ * vr_),
+                (vm_ - 0.5 * (v0_ + v1_) - hs_ / 8 * (a0_ - a1_)) / (hs_ * ar_),
+                (v1_ - v0_ - hs_ / 6 * (a0_ + 4 * am_ + a1_)) / (hs_ * ar_))
+        defect_fn = ca.Function("defects", [yb, ydb, ub, hs_, vr_, ar_], [dfx])
+        add(defect_fn.map(n_int)(Y[:, node_idx], Yd[:, node_idx], Ydd[:, ctrl_idx], h_row,
+                                 v_refc, a_refc), "eq")
 
         # ----- efforts at the control points ----------------------------------------------
-        idm = fns["inverse_dynamics"].map(mesh.n_controls)
-        qc = q_nodes[mesh.control_nodes, :]
-        qdc = qd_nodes[mesh.control_nodes, :]
-        tau_c = idm(qc.T, qdc.T, qdd_ctrl.T, ca.repmat(theta, 1, mesh.n_controls)).T  # (C, n)
-        add(tau_c / ca.repmat(tau_ref, mesh.n_controls, 1), "effort")
+        cn = mesh.control_nodes
+        qc, qdc = Y[0:n, cn], Yd[0:n, cn]
+        tau_c = fns["inverse_dynamics"].map(C)(qc, qdc, Qdd, theta)  # (n, C)
+        add(tau_c / tau_refc, "effort")
         if np.any(self.ts_mask):
-            k_ts = col(pv["ts_k"]).T
+            k_ts = col(pv["ts_k"])
             idx = np.flatnonzero(self.ts_mask).tolist()
             for s1 in (1, -1):
                 for s2 in (1, -1):
-                    expr = (s1 * tau_c[:, idx] + s2 * qdc[:, idx] * ca.repmat(k_ts[:, idx],
-                            mesh.n_controls, 1)) / ca.repmat(tau_ref[:, idx], mesh.n_controls, 1)
-                    add(expr, "ts")
+                    add((s1 * tau_c[idx, :] + s2 * qdc[idx, :] * k_ts[idx]) / tau_refc[idx], "ts")
 
         # ----- the law on the tool point --------------------------------------------------
         # Radau: the law's position at every node (the interpolating polynomial through the
@@ -323,60 +344,75 @@ class TranscribedProblem:
         pose = tool_pose(robot.geometry, q_sym)
         basis = motion_basis(robot)  # (3, r): the directions the tool can move in at all
         self.law_rank = basis.shape[1]
+        bt = ca.DM(basis.T)
         p_sym = pose[0:3, 3]
         r_sym = pose[0:3, 0:3]
         pose_fn = ca.Function("pose", [q_sym], [p_sym, ca.vec(r_sym)])
+        v_sym = ca.jtimes(p_sym, q_sym, qd_sym)
         rdot = ca.reshape(ca.jtimes(ca.vec(r_sym), q_sym, qd_sym), 3, 3)
         wmat = ca.mtimes(r_sym.T, rdot)  # skew: the body angular velocity
-        vel_fn = ca.Function("tool_vel", [q_sym, qd_sym],
-                             [ca.jtimes(p_sym, q_sym, qd_sym),
-                              ca.vertcat(wmat[2, 1], wmat[0, 2], wmat[1, 0])])
         hs = method.scheme != "radau"
-        last = mesh.n_nodes - 1
-        law_nodes = [i for i in range(1, mesh.n_nodes) if not hs or mesh.nodes[i][2] == 1.0]
+        last = K - 1
+        law_nodes = [i for i in range(1, K) if not hs or mesh.nodes[i][2] == 1.0]
         if self.target_joints:
             law_nodes = [i for i in law_nodes if i != last]  # the last node is fixed by bounds
         # velocity rows at the HS interval ends; the last one only where the end is not at
         # rest by bounds (constant_acceleration ends moving)
-        vel_nodes = [i for i in range(1, mesh.n_nodes) if hs and mesh.nodes[i][2] == 1.0
+        vel_nodes = [i for i in range(1, K) if hs and mesh.nodes[i][2] == 1.0
                      and (i != last or self.law == "constant_acceleration")]
+        if self.law == "free":
+            law_nodes = [last] if not self.target_joints else []
         self.law_nodes, self.vel_nodes = law_nodes, vel_nodes
-        bt = ca.DM(basis.T)
-        pos_m = pose_fn.map(mesh.n_nodes)
-        p_all, r_all = pos_m(q_nodes.T)  # (3, K), (9, K)
-        v_all, w_all = vel_fn.map(mesh.n_nodes)(q_nodes.T, qd_nodes.T)
+        zs, zds = ca.SX.sym("z", nz), ca.SX.sym("zd", nz)
+        a_s, b_s, lr, vs = ca.SX.sym("a", 3), ca.SX.sym("b", 3), ca.SX.sym("lr"), ca.SX.sym("vs")
+        # the law's point: a + b z (segment laws), z (constant_acceleration), b (free: target)
+        if self.law in ("path", "accel_decel"):
+            where, speed = a_s + b_s * zs, b_s * zds
+        elif self.law == "constant_acceleration":
+            where, speed = zs, zds
+        else:
+            where, speed = b_s, ca.DM.zeros(3)
+        law_fn = ca.Function("law", [q_sym, qd_sym, zs, zds, a_s, b_s, lr, vs],
+                             [ca.mtimes(bt, p_sym - where) / lr,
+                              ca.mtimes(bt, v_sym - speed) / vs])
         v_scale = l_ref / t_ref
+        ab = (p0, pT - p0) if self.law in ("path", "accel_decel") else (p0, pT)
         law_terms = []
-        for node in law_nodes:
-            pq = p_all[:, node]
-            if self.law in ("path", "accel_decel"):
-                law_terms.append(ca.mtimes(bt, pq - (p0 + (pT - p0) * y_nodes[node, n])) / l_ref)
-            elif self.law == "constant_acceleration":
-                law_terms.append(ca.mtimes(bt, pq - y_nodes[node, n:n + 3].T) / l_ref)
-            elif node == last:
-                law_terms.append(ca.mtimes(bt, pq - pT) / l_ref)
-        if self.law != "free":
-            for node in vel_nodes:
-                vq = v_all[:, node]
-                if self.law in ("path", "accel_decel"):
-                    law_terms.append(ca.mtimes(bt, vq - (pT - p0) * yd_nodes[node, n]) / v_scale)
-                else:
-                    law_terms.append(ca.mtimes(bt, vq - yd_nodes[node, n:n + 3].T) / v_scale)
+        if law_nodes:
+            ln = law_nodes
+            law_terms.append(law_fn.map(len(ln))(Y[0:n, ln], Yd[0:n, ln], Y[n:, ln], Yd[n:, ln],
+                                                 ab[0], ab[1], l_ref, v_scale)[0])
+        if vel_nodes and self.law != "free":
+            vn = vel_nodes
+            law_terms.append(law_fn.map(len(vn))(Y[0:n, vn], Yd[0:n, vn], Y[n:, vn], Yd[n:, vn],
+                                                 ab[0], ab[1], l_ref, v_scale)[1])
         if law_terms:
-            add(ca.vertcat(*law_terms), "eq")
+            add(ca.vertcat(*[ca.vec(t) for t in law_terms]), "eq")
         if self.law == "constant_acceleration" and self.v0_nonzero:
-            add(ca.mtimes(bt, v_all[:, 0] - v0) / ca.fmax(ca.norm_2(v0), 1e-3), "eq")
+            v0_fn = ca.Function("v0", [q_sym, qd_sym], [ca.mtimes(bt, v_sym)])
+            add((v0_fn(Y[0:n, 0], Yd[0:n, 0]) - ca.mtimes(bt, v0))
+                / ca.fmax(ca.norm_2(v0), 1e-3), "eq")
         if self.keep_orientation:
+            r0s = ca.SX.sym("R0", 3, 3)
+            mm = ca.mtimes(r0s.T, r_sym)
+            ori_fn = ca.Function("ori", [q_sym, qd_sym, r0s],
+                                 [ca.vertcat(mm[2, 1] - mm[1, 2], mm[0, 2] - mm[2, 0],
+                                             mm[1, 0] - mm[0, 1]),
+                                  ca.vertcat(wmat[2, 1], wmat[0, 2], wmat[1, 0])])
             r0 = ca.reshape(col(pv["R0"]), 3, 3)
+            on = [i for i in law_nodes if i != 0] if self.law != "free" else \
+                [i for i in range(1, K) if not hs or mesh.nodes[i][2] == 1.0]
+            if self.law == "free" and self.target_joints:
+                on = [i for i in on if i != last]
             terms = []
-            for node in law_nodes:
-                rq = ca.reshape(r_all[:, node], 3, 3)
-                mm = ca.mtimes(r0.T, rq)
-                terms.append(ca.vertcat(mm[2, 1] - mm[1, 2], mm[0, 2] - mm[2, 0],
-                                        mm[1, 0] - mm[0, 1]))
-            for node in vel_nodes:
-                terms.append(w_all[:, node])
-            add(ca.vertcat(*terms), "eq")
+            if on:
+                terms.append(ca.vec(ori_fn.map(len(on))(Y[0:n, on], Yd[0:n, on], r0)[0]))
+            von = vel_nodes if self.law != "free" else \
+                [i for i in range(1, K) if hs and mesh.nodes[i][2] == 1.0 and i != last]
+            if von:
+                terms.append(ca.vec(ori_fn.map(len(von))(Y[0:n, von], Yd[0:n, von], r0)[1]))
+            if terms:
+                add(ca.vertcat(*terms), "eq")
 
         g = ca.vertcat(*g_list)
         self.g_kinds = lbg_kind
@@ -387,6 +423,7 @@ class TranscribedProblem:
         nlp = {"x": w, "p": p, "f": objective, "g": g}
         name = solver.get("name", "ipopt")
         opts = {"print_time": False}
+        self.compiled = False
         if name == "ipopt":
             opts.update({
                 "ipopt.print_level": int(solver.get("print_level", 0)),
@@ -396,17 +433,37 @@ class TranscribedProblem:
                 "ipopt.mu_strategy": "adaptive",
                 "ipopt.sb": "yes",
                 "ipopt.linear_solver": "mumps",
-                "expand": True,
+                "expand": bool(solver.get("expand", EXPAND)),
             })
-            self.solver = ca.nlpsol("mintime", "ipopt", nlp, opts)
+            lib = self._compiled(nlp) if solver.get("codegen", CODEGEN) else None
+            if lib is not None:
+                opts.pop("expand")
+                self.solver = ca.nlpsol("mintime", "ipopt", str(lib), opts)
+            else:
+                self.solver = ca.nlpsol("mintime", "ipopt", nlp, opts)
+            self.compiled = lib is not None
         else:
             opts.update({"fatrop.print_level": int(solver.get("print_level", 0)),
-                         "structure_detection": "auto", "expand": True})
+                         "structure_detection": "auto",
+                         "expand": bool(solver.get("expand", EXPAND))})
             self.solver = ca.nlpsol("mintime", "fatrop", nlp, opts)
         self.pose_fn = pose_fn
         self.setup_time = time.perf_counter() - t0
         log.info("built NLP: %d variables, %d constraints in %.2f s", lay.size, self.ng,
                  self.setup_time)
+
+    def _compiled(self, nlp):
+        """The NLP's functions compiled to C (disk cache, keyed by the serialized NLP): a second
+        process with the same structure loads the library instead of the symbolic set-up.
+        None (with a warning) if there is no working C compiler."""
+        from models.codegen import compile_nlp
+        from models.errors import ModelError
+
+        try:
+            return compile_nlp(nlp)
+        except ModelError as err:
+            log.warning("%s; using the interpreted NLP", err)
+            return None
 
     # ----- numbers of one problem --------------------------------------------------------
     def parameters(self, problem: MinTimeProblem, t_ref: float) -> np.ndarray:
@@ -588,6 +645,8 @@ class TranscribedProblem:
 
 _CACHE: dict = {}
 REGULARISATION = 1e-6
+CODEGEN = False  # default of solver.codegen for the Python API (jobs default to True)
+EXPAND = True  # expand the NLP to one SX graph (see results/bench/ocp.md for the trade-off)
 
 
 def motion_basis(robot, samples: int = 24, tol: float = 1e-9) -> np.ndarray:

@@ -36,6 +36,7 @@ from models import load_robot
 from models.errors import ConfigError
 from models.kinematics import inverse_kinematics
 from models.loader import robot_from_dict
+from ocp.guess import initial_guess
 from ocp.job import job_from_dict, load_job
 from ocp.problem import MinTimeProblem
 from ocp.retime import retime
@@ -750,3 +751,34 @@ def test_straight_law_off_the_workspace_is_reported(law):
     # the free law has no line to follow: accepted
     MinTimeProblem(robot, "free", np.array([0.0]), robot.tool_position(np.array([delta])),
                    q_target=np.array([delta])).check_feasible()
+
+
+# ------------------------------------------------------------------------------------------------
+# the NLP compiled to C and cached on disk (solver.codegen)
+# ------------------------------------------------------------------------------------------------
+def test_compiled_nlp_is_cached_on_disk_and_solves_the_same(tmp_path, monkeypatch):
+    """A second transcription of the same structure loads the library (no compiler run, no
+    symbolic set-up of the solver); a problem differing only in numbers (mass, effort, target)
+    reuses it too, and both reach the bang-bang closed form 2 sqrt(d m / F)."""
+    from models import codegen
+    from ocp.transcription import TranscribedProblem
+
+    monkeypatch.setenv("CYCLEOPT_CACHE", str(tmp_path))
+    solver = {**SOLVER_TIGHT, "codegen": True}
+    method = Collocation(10, "hermite_simpson", 3)
+    results = []
+    before = dict(codegen.STATS)
+    for mass, effort, d in ((2.0, 10.0, 0.5), (3.0, 40.0, 0.3)):
+        robot = one_joint_robot("prismatic_z", mass, effort)
+        q0, q1 = np.array([0.0]), np.array([d])
+        problem = MinTimeProblem(robot, "free", q0, robot.tool_position(q1), q_target=q1)
+        tp = TranscribedProblem(problem, method, solver)  # a fresh build, not the process cache
+        assert tp.compiled
+        res = tp.solve(problem, initial_guess(problem, tp))
+        assert res.success, res.status
+        results.append((res.cycle_time, 2.0 * math.sqrt(d * mass / effort)))
+    assert codegen.STATS["compilations"] - before["compilations"] == 1
+    assert codegen.STATS["cache_hits"] - before["cache_hits"] == 1
+    assert len(list(tmp_path.glob("nlp_*.so"))) == 1
+    for t, exact in results:
+        assert abs(rel(t, exact)) <= ANALYTIC_REL, (t, exact)
