@@ -90,7 +90,11 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         v_end = problem.v0 + res.law_acceleration * res.cycle_time
         summary["law_final_speed_m_s"] = float(np.linalg.norm(v_end))
     if not res.success:
-        return fail(f"solver status {res.status}", hint=HINTS.get(res.status, ""))
+        hint = HINTS.get(res.status, "")
+        if job.scheme == "radau" and job.law != "free":
+            hint = ("Radau collocation converges poorly with the straight-line laws (known "
+                    "issue, README): use transcription.scheme hermite_simpson; " + hint)
+        return fail(f"solver status {res.status}", hint=hint)
 
     from .verify import distance_to_law_path, verify_ocp
 
