@@ -132,7 +132,9 @@ def _cmd_study(args) -> int:
         for e in line["variants"]:
             what = (f"cycle per part {e['cycle_per_part_s']:.3f} s -> {e['robots']} robot"
                     f"{'s' if e['robots'] != 1 else ''}" if e["robots"] else
-                    f"infeasible ({e['reason']})")
+                    "no robot count: " + ", ".join(
+                        f"{k} {st}" for k, st in e["operation_status"].items() if st != "solved")
+                    + " (line.csv says why)")
             print(f"  {variant_label(e['values'])}: {what}")
     return 0
 

@@ -1,4 +1,4 @@
-"""Studies (``configs/study_*.yaml``): a base job plus sweep axes, run case by case.
+"""Studies (``configs/studies/*.yaml``): a base job plus sweep axes, run case by case.
 
 A study file (README, "Studies"; DESIGN.md, "Study file")::
 
@@ -884,7 +884,10 @@ def line_sizing(study: Study, rows: list[dict]) -> dict | None:
             if r is None or r.get("status") != "solved" or t is None:
                 bad.append(f"{op.name}: {r.get('status') if r else 'missing'}"
                            + (f" ({r.get('reason')})" if r and r.get("reason") else ""))
-        entry = {"variant": v, "values": values, "operation_cycle_s": times}
+        entry = {"variant": v, "values": values, "operation_cycle_s": times,
+                 "operation_status": {op.name: (mine[op.name].get("status") if op.name in mine
+                                                else "missing")
+                                      for op in study.line.operations}}
         if bad:
             entry.update({"status": "infeasible", "reason": "; ".join(bad),
                           "cycle_per_part_s": None, "robots": None, "utilisation": None})

@@ -236,6 +236,19 @@ def test_bad_study_exits_2_with_one_line(tmp_path):
     assert len(err) == 1 and "robot.joints[9].link.mass" in err[0] and str(path) in err[0]
 
 
+@pytest.mark.parametrize("args, pattern", [
+    (["--workers", "0"], "--workers = 0, must be >= 1"),
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:8786"], "drop --workers"),
+])
+def test_bad_study_options_exit_2(tmp_path, args, pattern):
+    path = write_study(tmp_path)
+    res = subprocess.run([sys.executable, "-m", "ocp.cli", "study", str(path),
+                          "--out", str(tmp_path / "out"), *args],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and pattern in res.stderr
+    assert not (tmp_path / "out").exists()
+
+
 # ------------------------------------------------------------------------------------------------
 # running: outcomes, local vs Dask, resuming
 # ------------------------------------------------------------------------------------------------
@@ -456,3 +469,30 @@ def test_ctrl_c_keeps_finished_cases_and_resumes(tmp_path):
     assert res.returncode == 0, res.stderr
     assert f"{len(kept)} finished earlier (skipped), {8 - len(kept)} to run" in res.stderr
     assert f"{len(kept)} reused, {8 - len(kept)} run" in res.stdout
+
+
+# ------------------------------------------------------------------------------------------------
+# the example studies
+# ------------------------------------------------------------------------------------------------
+EXAMPLES = sorted((ROOT / "configs" / "studies").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+def test_example_study_validates(path):
+    study = load_study(path)
+    assert study.cases and len({c.digest for c in study.cases}) == len(study.cases)
+
+
+@pytest.mark.slow
+def test_payload_example_runs(tmp_path):
+    path = ROOT / "configs" / "studies" / "payload.yaml"
+    summary = run_study(load_study(path), tmp_path, workers=2)
+    assert summary["solved"] == summary["cases"] == 18
+    rows = read_csv(tmp_path / "study.csv")
+    takt = summary["line"]["takt_time_s"]
+    for e in summary["line"]["variants"]:
+        v = e["values"]
+        mine = [float(r["cycle_time_s"]) for r in rows
+                if float(r["payload_kg"]) == v["payload_kg"] and float(r["drive"]) == v["drive"]]
+        assert len(mine) == 3
+        assert e["robots"] == math.ceil(sum(mine) / takt)
