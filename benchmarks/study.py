@@ -93,12 +93,26 @@ def run(study, workers: int) -> dict:
             "load_end": os.getloadavg()[0]}
 
 
+def _commit() -> str:
+    import subprocess
+
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
+                             capture_output=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=ROOT, text=True, capture_output=True, timeout=10).stdout
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return rev + (" (with uncommitted changes)" if dirty.strip() else "")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--law", nargs="+", default=["accel_decel", "path"])
     ap.add_argument("--workers", nargs="+", type=int, default=[1, 2])
     args = ap.parse_args()
     header = _machine.markdown_header("Study benchmark: 100-case workspace grid, paper robot")
+    header += f"Code: commit {_commit()}.\n\n"
     results = []
     for law in args.law:
         study = load(law)
