@@ -669,7 +669,12 @@ def transcribe(problem: MinTimeProblem, method: Collocation, solver: dict) -> Tr
     key = (problem.structure_key(), method.key(), tuple(sorted(solver.items())))
     tp = _CACHE.get(key)
     if tp is None:
-        tp = TranscribedProblem(problem, method, solver)
+        if solver.get("name") == "fatrop" or solver.get("stagewise"):
+            from .stagewise import StagewiseProblem  # fatrop needs the stage-wise form
+
+            tp = StagewiseProblem(problem, method, solver)
+        else:
+            tp = TranscribedProblem(problem, method, solver)
         _CACHE[key] = tp
     else:
         log.debug("reusing NLP for structure %s", key[1:])

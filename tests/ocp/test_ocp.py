@@ -782,3 +782,30 @@ def test_compiled_nlp_is_cached_on_disk_and_solves_the_same(tmp_path, monkeypatc
     assert len(list(tmp_path.glob("nlp_*.so"))) == 1
     for t, exact in results:
         assert abs(rel(t, exact)) <= ANALYTIC_REL, (t, exact)
+
+
+# ------------------------------------------------------------------------------------------------
+# the stage-wise form (fatrop) is the same discretisation
+# ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("solver_name", ["fatrop", "ipopt"])
+def test_stagewise_form_matches_closed_form_and_collocation(solver_name):
+    """The stage-wise (explicit quadratic-acceleration) HS form, solved by fatrop or IPOPT:
+    the bang-bang closed form on one joint, and the collocation form's T on the paper arm."""
+    from ocp.stagewise import StagewiseProblem
+
+    robot = one_joint_robot("prismatic_z", 2.0, 10.0)
+    q0, q1 = np.array([0.0]), np.array([0.5])
+    problem = MinTimeProblem(robot, "free", q0, robot.tool_position(q1), q_target=q1)
+    sv = {**SOLVER_TIGHT, "name": solver_name, "stagewise": True}
+    tp = StagewiseProblem(problem, Collocation(20, "hermite_simpson"), sv)
+    res = tp.solve(problem, initial_guess(problem, tp))
+    assert res.success, res.status
+    assert abs(rel(res.cycle_time, 2.0 * math.sqrt(0.5 * 2.0 / 10.0))) <= ANALYTIC_REL
+    # paper arm, path law: the same T as the collocation form (which TOPP-RA confirms above)
+    _, problem, ref, _ = paper_solution("path", 20)
+    tp = StagewiseProblem(problem, Collocation(20, "hermite_simpson"), {**SOLVER, **sv,
+                                                                         "tol": 1e-8})
+    res = tp.solve(problem, initial_guess(problem, tp, reachable_end(
+        problem.robot, PAPER_Q0, PAPER_TARGET)))
+    assert res.success, res.status
+    assert abs(rel(res.cycle_time, ref.cycle_time)) <= 1e-4, (res.cycle_time, ref.cycle_time)
