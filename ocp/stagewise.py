@@ -39,8 +39,15 @@ import numpy as np
 from models.dynamics import theta_size, tool_pose
 
 from .problem import MinTimeProblem
-from .transcription import (REGULARISATION, Collocation, Layout, Mesh, OcpResult,
-                            TranscribedProblem, motion_basis)
+from .transcription import (
+    REGULARISATION,
+    Collocation,
+    Layout,
+    Mesh,
+    OcpResult,
+    TranscribedProblem,
+    motion_basis,
+)
 
 log = logging.getLogger(__name__)
 
@@ -63,7 +70,7 @@ class StagewiseProblem(TranscribedProblem):
         nint = method.intervals
         intervals = [nint // 2, nint - nint // 2] if P == 2 else [nint]
         self.dmat = None
-        self.mesh = mesh = Mesh(P, intervals, np.array([0.0, 0.5, 1.0]), "hermite_simpson")
+        self.mesh = Mesh(P, intervals, np.array([0.0, 0.5, 1.0]), "hermite_simpson")
         self.law = law = problem.law
         self.target_joints = problem.q_target is not None
         self.keep_orientation = problem.keep_orientation
@@ -281,7 +288,7 @@ class StagewiseProblem(TranscribedProblem):
         lim = problem.robot.limits
         xs, us = self.xl, self.ul
         lbx, ubx = [], []
-        vr, ar = self.v_ref(problem, t_ref), self.a_ref(problem, t_ref)
+        _vr, ar = self.v_ref(problem, t_ref), self.a_ref(problem, t_ref)
         acc = lim.acceleration * getattr(problem, "acceleration_scale", 1.0)
         alim = np.where(np.isfinite(acc), acc / ar[:n], BIG)
         alim_ch = np.concatenate([alim, [BIG]]) if na > n else alim
@@ -344,7 +351,7 @@ class StagewiseProblem(TranscribedProblem):
 
     def _pack_guess(self, problem, guess, t_ref):
         """The HS-mesh guess (``guess.initial_guess``) as stage vectors."""
-        n, m, na, N = self.n, self.m, self.na, self.N
+        n, _m, na, N = self.n, self.m, self.na, self.N
         mesh = self.mesh
         vr, ar = self.v_ref(problem, t_ref), self.a_ref(problem, t_ref)
         z = guess.get("z", np.zeros((mesh.n_nodes, 0)))
@@ -383,7 +390,7 @@ class StagewiseProblem(TranscribedProblem):
     def solve(self, problem: MinTimeProblem, guess: dict) -> OcpResult:
         if problem.structure_key() != self.structure:
             raise ValueError("problem structure differs from the transcribed one")
-        n, m, na, N, P = self.n, self.m, self.na, self.N, self.n_phases
+        n, _m, _na, N, _P = self.n, self.m, self.na, self.N, self.n_phases
         t_ref = float(np.sum(guess["T"]))
         par = self.parameters(problem, t_ref)
         lbx, ubx, lbg, ubg = self._stage_bounds(problem, t_ref)
