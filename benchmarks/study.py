@@ -159,9 +159,15 @@ def main() -> None:
         by = {r["workers"]: r for r in runs}
         if 1 in by and 2 in by:
             sc = by[2]["cpm"] / by[1]["cpm"]
+            one = by[1]
+            est = 2 * 60.0 / (one["case_mean_s"] + by[2]["overhead_s"])
             lines.append(f"- {law}: 2 workers run {sc:.2f}x the cases per minute of 1 "
-                         f"(ideal 2.00); one cold case in a fresh process (imports excluded, "
-                         f"NLP set-up {ref['setup_s']:.2f} s) took {ref['cold_s']:.2f} s.")
+                         f"(ideal 2.00; CPU use {by[2]['cpu_use']:.2f} with 2 workers vs "
+                         f"{one['cpu_use']:.2f} with 1); one cold case in a fresh process "
+                         f"(imports excluded, NLP set-up {ref['setup_s']:.2f} s) took "
+                         f"{ref['cold_s']:.2f} s. Estimate, not a measurement: with both cores "
+                         f"free, 2 workers at the 1-worker case time plus the 2-worker "
+                         f"overhead would run {est:.0f} cases/min.")
     main2 = next((r["cpm"] for law, _, runs in results for r in runs
                   if law == "accel_decel" and r["workers"] == 2), float("nan"))
     lines += ["", f"Target (issue 5): >= {TARGET:.0f} cases per minute on 2 cores for the paper "
