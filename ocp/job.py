@@ -30,7 +30,7 @@ TOP_KEYS = ("name", "robot", "start", "target", "law", "limits", "transcription"
             "postprocess", "compare", "plots", "description")
 LAW_KEYS = ("type", "initial_velocity", "orientation")
 LIMIT_KEYS = ("torque_scale", "velocity_scale", "acceleration_scale", "jerk_scale")
-TRANSCRIPTION_KEYS = ("intervals", "scheme", "degree")
+TRANSCRIPTION_KEYS = ("intervals", "scheme", "degree", "jerk")
 SOLVER_KEYS = ("name", "max_iter", "tol", "print_level", "max_cpu_time", "codegen")
 POST_KEYS = ("cycle", "retime", "smooth", "gridpoints")
 
@@ -67,6 +67,7 @@ class Job:
     compare: list[str]
     plots: bool
     raw: dict = field(repr=False, default_factory=dict)
+    ocp_jerk: bool = True  # transcription.jerk: the robot's jerk limits in the OCP
 
     @property
     def digest(self) -> str:
@@ -171,6 +172,9 @@ def job_from_dict(data: dict, source: str) -> Job:
     intervals = chk.number(tr.get("intervals"), "transcription.intervals", positive=True,
                            integer=True, default=50)
     scheme = chk.string(tr.get("scheme"), "transcription.scheme", SCHEMES, default="hermite_simpson")
+    ocp_jerk = tr.get("jerk", True)
+    if not isinstance(ocp_jerk, bool):
+        chk.fail("transcription.jerk", ocp_jerk, "expected true or false")
     degree = chk.number(tr.get("degree"), "transcription.degree", positive=True, integer=True,
                         default=3)
     if degree is not None and not 1 <= degree <= 9:
@@ -219,6 +223,7 @@ def job_from_dict(data: dict, source: str) -> Job:
         torque_scale=scales["torque_scale"], velocity_scale=scales["velocity_scale"],
         acceleration_scale=scales["acceleration_scale"], jerk_scale=scales["jerk_scale"],
         intervals=intervals, scheme=scheme, degree=degree, solver=solver, cycle=cycle,
+        ocp_jerk=bool(ocp_jerk),
         retime=bool(retime), smooth=bool(smooth), compare=list(compare), plots=bool(plots),
         raw=raw,
     )

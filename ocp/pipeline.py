@@ -43,7 +43,7 @@ def build_problem(job: Job, robot=None) -> tuple[MinTimeProblem, np.ndarray | No
         robot=robot, law=job.law, q_start=q_start, p_target=p_target,
         q_target=q_target if job.target.joints is not None else None,
         initial_velocity=job.initial_velocity, keep_orientation=job.keep_orientation,
-        effort_scale=job.torque_scale, source=job.source)
+        effort_scale=job.torque_scale, source=job.source, limit_jerk=job.ocp_jerk)
     problem.check_feasible()
     return problem, q_target
 
@@ -102,11 +102,24 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     summary["ocp_verification"] = ocp_check
     ocp_ok = ocp_check["max_torque_ratio"] <= 1.01 and ocp_check["max_velocity_ratio"] <= 1.01
 
-    from .smooth import executable_profile, smooth
+    from .smooth import executable_profile, sampled_profile, smooth
     from .tables import verify_table
 
     law_timed = None
-    if job.law == "accel_decel" and ocp_ok:
+    if problem.jerk_limited:
+        # the OCP kept the jerk limits and starts and ends with zero acceleration: its own
+        # motion, sampled at the controller cycle, is a candidate table (kept if every row
+        # verifies and it is not slower than the TOPP-RA + Ruckig one)
+        try:
+            law_timed = sampled_profile(robot, res.trajectory, job.cycle,
+                                        effort_scale=job.torque_scale)
+            if not law_timed.ok:
+                log.info("OCP-sampled table failed verification: %s", law_timed.message)
+                law_timed = None
+        except (SolveError, ValueError) as exc:
+            log.info("OCP-sampled table failed (%s); retiming instead", exc)
+            law_timed = None
+    elif job.law == "accel_decel" and ocp_ok:
         # the law's timing is the point of this law: make the OCP motion itself executable
         # (jerk-limited at the controller cycle) and keep it if every row verifies
         try:
@@ -119,7 +132,15 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     try:
         prof = executable_profile(robot, res.trajectory, job.cycle, effort_scale=job.torque_scale)
     except SolveError as exc:
-        return fail(f"post-processing failed: {exc}", ocp_limits_held=ocp_ok)
+        if law_timed is None:
+            return fail(f"post-processing failed: {exc}", ocp_limits_held=ocp_ok)
+        log.info("TOPP-RA + Ruckig failed (%s); the OCP-timed table stands", exc)
+        prof = None
+    if prof is None:
+        from .smooth import ExecutableProfile
+
+        prof = ExecutableProfile(None, law_timed, 1.0, [], "ok", float(job.cycle),
+                                 float(job.torque_scale), {})
     retimed, smoothed = prof.retimed, prof.smoothed
     if law_timed is not None:
         summary["law_timed_profile"] = {"cycle_time_s": law_timed.duration,
@@ -130,7 +151,9 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         else:
             smoothed = law_timed
             prof.status = "ok"
-    summary["profile_timing"] = "law (OCP)" if law_timed is not None else "TOPP-RA"
+    summary["profile_timing"] = ("TOPP-RA" if law_timed is None else
+                                 "OCP (sampled)" if problem.jerk_limited else "law (OCP)")
+    summary["ocp_jerk_limited"] = problem.jerk_limited
     table = smoothed.trajectory
     q_end = res.q[-1]
     ver = verify_table(robot, table, job.cycle, start_q=problem.q_start, target_q=q_end,
@@ -139,7 +162,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     ver["law_residual_m"] = distance_to_law_path(problem, res, tool)
     summary.update({
         "cycle_time_s": table.duration,
-        "retimed_cycle_time_s": retimed.duration,
+        "retimed_cycle_time_s": retimed.duration if retimed is not None else None,
         "smoothing_overhead_s": smoothed.overhead_s,
         "max_joint_deviation": smoothed.max_joint_deviation_max,
         "max_gripper_deviation_mm": smoothed.max_gripper_deviation_mm,
@@ -149,8 +172,10 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         "verification": {k: v for k, v in ver.items() if k != "violations"},
         "violations": ver.get("violations", []),
     })
-    summary["postprocess"] = _explain(job, res.cycle_time, retimed.duration, ocp_ok,
-                                      law_timed is not None)
+    summary["postprocess"] = _explain(job, res.cycle_time,
+                                      retimed.duration if retimed is not None else float("nan"),
+                                      ocp_ok, law_timed is not None, problem.jerk_limited,
+                                      table.duration)
     if not prof.ok or not ver["ok"]:
         return fail("the setpoint table failed row-by-row verification: "
                     + "; ".join(ver.get("violations", [])[:3]))
@@ -201,7 +226,13 @@ def _compare(job: Job, summary: dict) -> None:
 
 
 def _explain(job: Job, t_ocp: float, t_retimed: float, ocp_ok: bool,
-             law_timed: bool = False) -> str:
+             law_timed: bool = False, jerk_limited: bool = False,
+             t_table: float = float("nan")) -> str:
+    if law_timed and jerk_limited:
+        return (f"the OCP kept the jerk limits and starts and ends with zero acceleration: its "
+                f"own motion ({t_ocp:.4f} s), slowed to a whole number of controller cycles "
+                f"({t_table:.4f} s), is the table; TOPP-RA along the same path (without jerk "
+                f"limits) took {t_retimed:.4f} s before Ruckig's jerk-limited smoothing")
     if law_timed:
         return (f"the executable profile keeps the law's timing ({t_ocp:.4f} s), made "
                 f"jerk-limited by Ruckig; TOPP-RA along the same path (without the law's timing) "

@@ -39,6 +39,7 @@ class MinTimeProblem:
     effort_scale: float = 1.0
     velocity_scale: float = 1.0
     source: str = "<job>"
+    limit_jerk: bool = False  # jerk limits of the robot file in the OCP (free, path; jobs: on)
 
     @property
     def n_dof(self) -> int:
@@ -72,10 +73,26 @@ class MinTimeProblem:
         k = (self.effort_limit - tv) / self.velocity_limit
         return np.where(np.isnan(k), 0.0, k)
 
+    @property
+    def jerk_mask(self) -> np.ndarray:
+        """Joints whose jerk limit the OCP keeps: those with a finite jerk limit, for the laws
+        that start and end at rest with a free timing (free, path) and ``limit_jerk``. The
+        constant-acceleration laws step the gripper's acceleration at t = 0 by definition, so a
+        jerk limit would contradict them; their executable profile is made jerk-limited later."""
+        jerk = self.robot.limits.jerk
+        if not self.limit_jerk or self.law not in ("free", "path"):
+            return np.zeros(self.n_dof, dtype=bool)
+        return np.isfinite(jerk) & (jerk > 0)
+
+    @property
+    def jerk_limited(self) -> bool:
+        return bool(np.any(self.jerk_mask))
+
     def structure_key(self) -> tuple:
         """Everything the transcribed NLP's expressions depend on (numbers excluded)."""
         return (self.robot.geometry, self.law, self.q_target is not None, self.keep_orientation,
-                bool(np.any(self.v0 != 0)), tuple(self.torque_speed_slope > 0))
+                bool(np.any(self.v0 != 0)), tuple(self.torque_speed_slope > 0),
+                tuple(self.jerk_mask))
 
     def check_feasible(self, source: str | None = None) -> None:
         """Reject, before solving, a job whose start or target pose the drives cannot hold."""

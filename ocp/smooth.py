@@ -534,3 +534,58 @@ def executable_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
     last = next(a["margin"] for a in reversed(attempts) if "duration_s" in a)
     return ExecutableProfile(rr, sr, float(last), attempts, "verification_failed",
                              float(cycle), float(effort_scale), dict(smooth_kwargs))
+
+
+# ------------------------------------------------------------------------------------------------
+# a jerk-limited OCP solution sampled directly
+# ------------------------------------------------------------------------------------------------
+def sampled_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
+                    effort_scale: float = 1.0, default_jerk=None,
+                    max_attempts: int = 6) -> SmoothResult:
+    """The table of a trajectory that is already jerk-limited and starts and ends at rest with
+    zero acceleration (the OCP of the free and path laws with jerk limits): ``traj`` itself,
+    slowed by the smallest factor s >= 1 that makes its duration a whole number of cycles,
+    sampled at t_k = k * cycle (q(t/s), qd(t/s)/s, qdd(t/s)/s^2, efforts recomputed).
+
+    Between its nodes the OCP holds its limits only to its discretisation error; if the table
+    breaks one (velocity ratio r_v, acceleration r_a, jerk r_j, effort r_tau), s is raised by
+    max(r_v, sqrt(r_a), cbrt(r_j), sqrt(r_tau)) (exact for the kinematic limits, the effort's
+    inertial part) and the table made again, up to ``max_attempts`` times. Accepted on
+    ``verify_table`` alone; ``status`` says whether it verified. No Ruckig, no filter: the path
+    is the OCP's (deviation 0 up to sampling), the overhead only the rounding and the s found.
+    """
+    t_start = _time.perf_counter()
+    if not (np.isfinite(cycle) and cycle > 0):
+        raise ConfigError(f"sampled_profile: cycle = {cycle}, must be a positive number of seconds")
+    jerk, defaulted = jerk_limits(robot, default_jerk)
+    T = traj.duration
+    q_start, q_target = traj.position[0].copy(), traj.position[-1].copy()
+    scale = 1.0
+    ver, table = None, None
+    for _ in range(max_attempts):
+        K = max(int(np.ceil(T * scale / cycle - 1e-9)), 1)
+        s = K * cycle / T
+        time = np.arange(K + 1) * cycle
+        q, qd, qdd = traj.sample(np.minimum(time / s, traj.time[-1]))
+        qd, qdd = qd / s, qdd / s**2
+        q[0], q[-1] = q_start, q_target
+        qd[0] = qd[-1] = 0.0
+        qdd[0] = qdd[-1] = 0.0
+        table = Trajectory(time, q, qd, qdd, robot.inverse_dynamics(q, qd, qdd),
+                           label="ocp sampled")
+        ver = verify_table(robot, table, cycle, start_q=q_start, target_q=q_target,
+                           effort_scale=effort_scale, jerk_limit=jerk)
+        if ver["ok"]:
+            break
+        grow = max(ver.get("max_velocity_ratio", 1.0),
+                   np.sqrt(max(ver.get("max_acceleration_ratio", 1.0), 1.0)),
+                   np.cbrt(max(ver.get("max_jerk_ratio", 1.0), 1.0)),
+                   np.sqrt(max(ver.get("max_torque_ratio", 1.0), 1.0)), 1.0)
+        scale = s * max(grow, 1.0 + 1e-4) * (1.0 + 1e-6)
+    status = "ok" if ver["ok"] else "verification_failed"
+    message = "" if ver["ok"] else "; ".join(ver["violations"][:3])
+    joint_dev, tool_dev = path_deviation(robot, traj, table.position, cycle)
+    return SmoothResult(table, float(cycle), float(table.time[-1]), T,
+                        float(table.time[-1] - T), 0.0, joint_dev, float(joint_dev.max()),
+                        tool_dev * 1e3, 0.0, ver, status, message, "none (OCP sampled)", 1.0,
+                        jerk, defaulted, _time.perf_counter() - t_start)

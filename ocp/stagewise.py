@@ -120,6 +120,7 @@ class StagewiseProblem(TranscribedProblem):
         par.add("tau_ref", n)
         par.add("L_ref", 1)
         par.add("ts_k", n)
+        par.add("j_lim", n)
         p = ca.MX.sym("p", par.size)
         pv = par.unpack(p)
         col = ca.vec
@@ -211,6 +212,14 @@ class StagewiseProblem(TranscribedProblem):
                         for s1 in (1, -1):
                             for s2 in (1, -1):
                                 add((s1 * tau[idx] + s2 * vv[idx] * kts[idx]) / tr[idx], "ts")
+                if np.any(problem.jerk_mask):  # jerk at both ends of the interval
+                    jx = np.flatnonzero(problem.jerk_mask).tolist()
+                    jl = col(pv["j_lim"])[jx]
+                    c0 = -3 * a0[jx] + 4 * am[jx] - a1[jx]
+                    c1 = a0[jx] - 4 * am[jx] + 3 * a1[jx]
+                    for c in (c0, c1):
+                        add((c - jl * h) / ar[jx], "le0")
+                        add((c + jl * h) / ar[jx], "ge0")
                 # the midpoint's position and velocity limits (bounds at the nodes)
                 add(y_m[0:n], "box", lo, hi)
                 add(yd_m[0:n] / vr[0:n], "box", -np.ones(n), np.ones(n))
@@ -327,9 +336,15 @@ class StagewiseProblem(TranscribedProblem):
                     lo["y"][n:] = hi["y"][n:] = problem.p_target
             lbx.append(xs.pack(lo))
             ubx.append(xs.pack(hi))
+            jm = np.concatenate([problem.jerk_mask, np.zeros(na - n, bool)])
+            if k == N and np.any(jm):  # a jerk-limited motion ends with zero acceleration
+                lbx[-1][xs.slices["ap"]][jm] = 0.0
+                ubx[-1][xs.slices["ap"]][jm] = 0.0
             if k < N:
-                ulo = {s: -alim_ch for s in ("a0", "am", "a1")}
-                uhi = {s: alim_ch for s in ("a0", "am", "a1")}
+                ulo = {s: -alim_ch.copy() for s in ("a0", "am", "a1")}
+                uhi = {s: alim_ch.copy() for s in ("a0", "am", "a1")}
+                if k == 0 and np.any(jm):  # and starts with zero acceleration
+                    ulo["a0"][jm] = uhi["a0"][jm] = 0.0
                 lbx.append(us.pack(ulo))
                 ubx.append(us.pack(uhi))
         lbg, ubg = [], []
@@ -343,6 +358,12 @@ class StagewiseProblem(TranscribedProblem):
             elif kind == "ts":
                 lbg.append(np.full(size, -BIG))
                 ubg.append(np.ones(size))
+            elif kind == "le0":
+                lbg.append(np.full(size, -BIG))
+                ubg.append(np.zeros(size))
+            elif kind == "ge0":
+                lbg.append(np.zeros(size))
+                ubg.append(np.full(size, BIG))
             else:  # box
                 lbg.append(np.asarray(lb, float))
                 ubg.append(np.asarray(ub, float))

@@ -244,6 +244,7 @@ class TranscribedProblem:
         par.add("tau_ref", n)
         par.add("L_ref", 1)
         par.add("ts_k", n)
+        par.add("j_lim", n)
         p = ca.MX.sym("p", par.size)
         pv = par.unpack(p)
         theta = ca.vec(pv["theta"])
@@ -331,6 +332,24 @@ class TranscribedProblem:
             for s1 in (1, -1):
                 for s2 in (1, -1):
                     add((s1 * tau_c[idx, :] + s2 * qdc[idx, :] * k_ts[idx]) / tau_refc[idx], "ts")
+
+        # ----- jerk limits (HS: the acceleration is quadratic per interval, its derivative
+        # linear, so bounding it at both ends bounds it everywhere) ------------------------
+        self.jerk_mask = problem.jerk_mask if method.scheme != "radau" else np.zeros(n, bool)
+        if np.any(self.jerk_mask):
+            jidx = np.flatnonzero(self.jerk_mask).tolist()
+            nj = len(jidx)
+            aj, hj = ca.SX.sym("a", nj, 3), ca.SX.sym("h")
+            jl, arj = ca.SX.sym("J", nj), ca.SX.sym("ar", nj)
+            c0 = -3 * aj[:, 0] + 4 * aj[:, 1] - aj[:, 2]  # h * jerk at the interval start
+            c1 = aj[:, 0] - 4 * aj[:, 1] + 3 * aj[:, 2]  # h * jerk at its end
+            jerk_fn = ca.Function("jerk", [aj, hj, jl, arj],
+                                  [ca.vertcat((c0 - jl * hj) / arj, (c1 - jl * hj) / arj),
+                                   ca.vertcat((c0 + jl * hj) / arj, (c1 + jl * hj) / arj)])
+            jl_p = col(pv["j_lim"])[jidx]
+            up, lo_ = jerk_fn.map(n_int)(Qdd[jidx, ctrl_idx], h_row, jl_p, a_refc[jidx])
+            add(up, "le0")
+            add(lo_, "ge0")
 
         # ----- the law on the tool point --------------------------------------------------
         # Radau: the law's position at every node (the interpolating polynomial through the
@@ -476,6 +495,8 @@ class TranscribedProblem:
             "T_ref": t_ref, "v_ref": self.v_ref(problem, t_ref),
             "a_ref": self.a_ref(problem, t_ref), "tau_ref": problem.effort_limit,
             "L_ref": max(length, 0.05), "ts_k": problem.torque_speed_slope,
+            "j_lim": OCP_JERK_MARGIN * np.where(np.isfinite(robot.limits.jerk),
+                                                robot.limits.jerk, 1.0),
         }
         return self.par.pack(vals)
 
@@ -528,6 +549,10 @@ class TranscribedProblem:
         ulim = np.where(np.isfinite(acc), acc / aq, big)
         lb["U"] = np.tile(-ulim, (mesh.n_controls, 1))
         ub["U"] = np.tile(ulim, (mesh.n_controls, 1))
+        jm = getattr(self, "jerk_mask", np.zeros(n, bool))
+        if np.any(jm):  # a jerk-limited motion starts and ends with zero acceleration
+            for c in (0, mesh.n_controls - 1):
+                lb["U"][c, jm] = ub["U"][c, jm] = 0.0
         if self.law == "path":
             lb["UZ"], ub["UZ"] = np.full(mesh.n_controls, -big), np.full(mesh.n_controls, big)
         elif self.law == "accel_decel":
@@ -542,6 +567,12 @@ class TranscribedProblem:
             elif kind == "effort":
                 lbg.append(-np.ones(size))
                 ubg.append(np.ones(size))
+            elif kind == "le0":
+                lbg.append(np.full(size, -big))
+                ubg.append(np.zeros(size))
+            elif kind == "ge0":
+                lbg.append(np.zeros(size))
+                ubg.append(np.full(size, big))
             elif kind == "ts":
                 lbg.append(np.full(size, -big))
                 ubg.append(np.ones(size))
@@ -627,15 +658,22 @@ class TranscribedProblem:
                     qdv, dqd = lagrange_eval(tau, qd[ids], s)
                     out_q[sel], out_qd[sel], out_qdd[sel] = qv, qdv, dqd / h
                 else:
+                    # the acceleration is the quadratic through the interval's three controls;
+                    # velocity and position are its exact integrals from the interval's start
+                    # state (which is what the HS end conditions state: Simpson is exact here),
+                    # so the three columns are consistent with each other
                     u = qdd[[ctrl_pos[(k, c)] for c in ids]]
-                    # states: cubic Hermite on (q, qd) / (qd, qdd) at the interval ends
-                    from .trajectory import hermite_sample
-                    tk = np.array([0.0, h])
-                    qv, _, _ = hermite_sample(tk, q[[ids[0], ids[2]]], qd[[ids[0], ids[2]]],
-                                              s * h)
-                    qdv, _, _ = hermite_sample(tk, qd[[ids[0], ids[2]]], u[[0, 2]], s * h)
-                    uv, _ = lagrange_eval(tau, u, s)
-                    out_q[sel], out_qd[sel], out_qdd[sel] = qv, qdv, uv
+                    ss = s[:, None]
+                    la = (2 * ss**2 - 3 * ss + 1, -4 * ss**2 + 4 * ss, 2 * ss**2 - ss)
+                    ia = (2 * ss**3 / 3 - 1.5 * ss**2 + ss, -4 * ss**3 / 3 + 2 * ss**2,
+                          2 * ss**3 / 3 - 0.5 * ss**2)
+                    iia = (ss**4 / 6 - ss**3 / 2 + ss**2 / 2, -ss**4 / 3 + 2 * ss**3 / 3,
+                           ss**4 / 6 - ss**3 / 6)
+                    q0_, v0_ = q[ids[0]], qd[ids[0]]
+                    out_qdd[sel] = sum(c * u[j] for j, c in enumerate(la))
+                    out_qd[sel] = v0_ + h * sum(c * u[j] for j, c in enumerate(ia))
+                    out_q[sel] = q0_ + v0_ * h * ss + h**2 * sum(c * u[j]
+                                                                 for j, c in enumerate(iia))
             return out_q, out_qd, out_qdd
 
         q_s, qd_s, qdd_s = interp(times)
@@ -645,6 +683,9 @@ class TranscribedProblem:
 
 _CACHE: dict = {}
 REGULARISATION = 1e-6
+# the OCP keeps jerk below this x the limit, so the smoothing stage (whose reference must stay
+# below smooth.JERK_MARGIN = 0.98 x the limit) needs only a window of about a cycle
+OCP_JERK_MARGIN = 0.97
 CODEGEN = False  # default of solver.codegen for the Python API (jobs default to True)
 EXPAND = True  # expand the NLP to one SX graph (see results/bench/ocp.md for the trade-off)
 

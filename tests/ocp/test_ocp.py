@@ -809,3 +809,44 @@ def test_stagewise_form_matches_closed_form_and_collocation(solver_name):
         problem.robot, PAPER_Q0, PAPER_TARGET)))
     assert res.success, res.status
     assert abs(rel(res.cycle_time, ref.cycle_time)) <= 1e-4, (res.cycle_time, ref.cycle_time)
+
+
+# ------------------------------------------------------------------------------------------------
+# jerk limits in the OCP (free and path laws)
+# ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("law", ["free", "path"])
+def test_jerk_limited_ocp_matches_ruckig(law):
+    """One prismatic joint, jerk-limited, the effort and acceleration limits far away: the
+    minimum rest-to-rest time is Ruckig's time-optimal jerk-limited profile (a second algorithm)
+    at the jerk the OCP keeps (OCP_JERK_MARGIN x J), and for this case also the closed form
+    4 (d / (2 J))^(1/3). 20 intervals put the jerk switches (T/4, 3T/4) on nodes."""
+    import ruckig
+
+    from ocp.transcription import OCP_JERK_MARGIN
+
+    d, jerk = 0.5, 40.0
+    data = {"name": "one-jerk", "gravity": [0.0, 0.0, 0.0], "joints": [{
+        "name": "j1", "type": "prismatic_z",
+        "limits": {"position": [-10.0, 10.0], "velocity": 100.0, "acceleration": 1000.0,
+                   "jerk": jerk, "effort": 1e5}, "link": {"mass": 1.0}}]}
+    robot = robot_from_dict(data, "<jerk robot>")
+    q0, q1 = np.array([0.0]), np.array([d])
+    problem = MinTimeProblem(robot, law, q0, robot.tool_position(q1), q_target=q1,
+                             limit_jerk=True)
+    assert problem.jerk_limited
+    res = solve_problem(problem, Collocation(20, "hermite_simpson"), SOLVER_TIGHT)
+    assert res.success, res.status
+    j_eff = OCP_JERK_MARGIN * jerk
+    otg, inp, traj = ruckig.Ruckig(1), ruckig.InputParameter(1), ruckig.Trajectory(1)
+    inp.current_position, inp.target_position = [0.0], [d]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [100.0], [1000.0], [j_eff]
+    assert otg.calculate(inp, traj) == ruckig.Result.Working
+    closed = 4.0 * (d / (2.0 * j_eff)) ** (1.0 / 3.0)
+    assert traj.duration == pytest.approx(closed, rel=1e-9)
+    assert abs(rel(res.cycle_time, traj.duration)) <= 1e-4, (res.cycle_time, traj.duration)
+    # the accelerations start and end at zero; jerk within the limit on a dense grid
+    t = np.linspace(0.0, res.cycle_time, 4001)
+    _, _, qdd = res.trajectory.sample(t)
+    assert abs(qdd[0, 0]) < 1e-9 and abs(qdd[-1, 0]) < 1e-9
+    # (IPOPT holds inequality rows to its constraint tolerance: 1e-5 relative here)
+    assert np.max(np.abs(np.diff(qdd[:, 0]) / np.diff(t))) <= j_eff * (1 + 1e-5)
