@@ -381,8 +381,8 @@ def test_compare_crash_does_not_fail_the_job(tmp_path, monkeypatch):
 
 def test_gantry_compare_end_to_end(tmp_path):
     """One prismatic axis (m = 5 kg, F = 100 N, so F / m = 20 > a_max = 10: the kinematic limits
-    bind). Every strategy moves the same axis over 0.5 m; the free OCP is the double
-    integrator's trapezoid (no jerk limit) and the ptp move the jerk-limited closed form."""
+    bind). Every strategy moves the same axis over 0.5 m; the free OCP (jerk-limited) and the
+    ptp move are the jerk-limited closed form."""
     job = job_from_dict(_gantry_job(compare=["ptp", "path", "law", "free"]), "gantry.yaml")
     summary = run_job(job, tmp_path)
     assert summary["status"] == "solved", summary.get("reason")
@@ -393,7 +393,12 @@ def test_gantry_compare_end_to_end(tmp_path):
     assert ptp["limit_scale"] == 1.0
     assert ptp["continuous_duration_s"] == pytest.approx(jerk_limited_time(0.5, 1.0, 10.0, 100.0),
                                                          rel=DURATION_REL)
-    assert by["free"]["ocp_cycle_time_s"] == pytest.approx(0.5 / 1.0 + 1.0 / 10.0, rel=1e-3)
+    # the job's OCP keeps the jerk limit (transcription.jerk, at OCP_JERK_MARGIN x J): its T is
+    # the jerk-limited closed form at that jerk, to the mesh error (switches off the nodes)
+    from ocp.transcription import OCP_JERK_MARGIN
+
+    assert by["free"]["ocp_cycle_time_s"] == pytest.approx(
+        jerk_limited_time(0.5, 1.0, 10.0, OCP_JERK_MARGIN * 100.0), rel=2e-3)
     # every OCP strategy's executable table is at least the jerk-limited optimum (ptp's time up
     # to the cycle rounding): nothing can beat the 1-D time-optimal jerk-limited profile
     for name in ("job", "path", "free"):
