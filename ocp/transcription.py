@@ -642,38 +642,42 @@ class TranscribedProblem:
                 bounds.append((starts[k] + i * h, h, ids, k))
         t_starts = np.array([b[0] for b in bounds])
         scheme = self.method.scheme
+        if scheme != "radau":  # per-interval data, so that the HS interpolant is vectorised
+            hs_h = np.array([b[1] for b in bounds])
+            hs_q0 = np.array([q[b[2][0]] for b in bounds])
+            hs_v0 = np.array([qd[b[2][0]] for b in bounds])
+            hs_u = np.array([qdd[[ctrl_pos[(b[3], c)] for c in b[2]]] for b in bounds])
 
         def interp(t):
             t = np.atleast_1d(np.asarray(t, dtype=float))
+            which = np.clip(np.searchsorted(t_starts, t, side="right") - 1, 0, len(bounds) - 1)
+            if scheme != "radau":
+                # the acceleration is the quadratic through the interval's three controls;
+                # velocity and position are its exact integrals from the interval's start
+                # state (which is what the HS end conditions state: Simpson is exact here), so
+                # the three columns are consistent with each other
+                h = hs_h[which][:, None]
+                ss = np.clip((t - t_starts[which])[:, None] / h, 0.0, 1.0)
+                u0, um, u1 = (hs_u[which, j] for j in range(3))
+                acc = (2 * ss**2 - 3 * ss + 1) * u0 + (-4 * ss**2 + 4 * ss) * um \
+                    + (2 * ss**2 - ss) * u1
+                vel = hs_v0[which] + h * ((2 * ss**3 / 3 - 1.5 * ss**2 + ss) * u0
+                                          + (-4 * ss**3 / 3 + 2 * ss**2) * um
+                                          + (2 * ss**3 / 3 - 0.5 * ss**2) * u1)
+                pos = hs_q0[which] + hs_v0[which] * h * ss + h**2 * (
+                    (ss**4 / 6 - ss**3 / 2 + ss**2 / 2) * u0
+                    + (-ss**4 / 3 + 2 * ss**3 / 3) * um + (ss**4 / 6 - ss**3 / 6) * u1)
+                return pos, vel, acc
             out_q = np.zeros((t.size, n))
             out_qd = np.zeros((t.size, n))
             out_qdd = np.zeros((t.size, n))
-            which = np.clip(np.searchsorted(t_starts, t, side="right") - 1, 0, len(bounds) - 1)
             for b in np.unique(which):
                 sel = which == b
                 ts, h, ids, k = bounds[b]
                 s = np.clip((t[sel] - ts) / h, 0.0, 1.0)
-                if scheme == "radau":
-                    qv, _ = lagrange_eval(tau, q[ids], s)
-                    qdv, dqd = lagrange_eval(tau, qd[ids], s)
-                    out_q[sel], out_qd[sel], out_qdd[sel] = qv, qdv, dqd / h
-                else:
-                    # the acceleration is the quadratic through the interval's three controls;
-                    # velocity and position are its exact integrals from the interval's start
-                    # state (which is what the HS end conditions state: Simpson is exact here),
-                    # so the three columns are consistent with each other
-                    u = qdd[[ctrl_pos[(k, c)] for c in ids]]
-                    ss = s[:, None]
-                    la = (2 * ss**2 - 3 * ss + 1, -4 * ss**2 + 4 * ss, 2 * ss**2 - ss)
-                    ia = (2 * ss**3 / 3 - 1.5 * ss**2 + ss, -4 * ss**3 / 3 + 2 * ss**2,
-                          2 * ss**3 / 3 - 0.5 * ss**2)
-                    iia = (ss**4 / 6 - ss**3 / 2 + ss**2 / 2, -ss**4 / 3 + 2 * ss**3 / 3,
-                           ss**4 / 6 - ss**3 / 6)
-                    q0_, v0_ = q[ids[0]], qd[ids[0]]
-                    out_qdd[sel] = sum(c * u[j] for j, c in enumerate(la))
-                    out_qd[sel] = v0_ + h * sum(c * u[j] for j, c in enumerate(ia))
-                    out_q[sel] = q0_ + v0_ * h * ss + h**2 * sum(c * u[j]
-                                                                 for j, c in enumerate(iia))
+                qv, _ = lagrange_eval(tau, q[ids], s)
+                qdv, dqd = lagrange_eval(tau, qd[ids], s)
+                out_q[sel], out_qd[sel], out_qdd[sel] = qv, qdv, dqd / h
             return out_q, out_qd, out_qdd
 
         q_s, qd_s, qdd_s = interp(times)
@@ -683,10 +687,10 @@ class TranscribedProblem:
 
 _CACHE: dict = {}
 REGULARISATION = 1e-6
-# the OCP keeps jerk below this x the limit, so the smoothing stage (whose reference must stay
-# below smooth.JERK_MARGIN = 0.98 x the limit) needs only a window of about a cycle
+# the OCP keeps jerk below this x the limit (room for the sampled table's rounding, and below
+# smooth.JERK_MARGIN = 0.98 so that Ruckig's FIR reference needs no window)
 OCP_JERK_MARGIN = 0.97
-CODEGEN = False  # default of solver.codegen for the Python API (jobs default to True)
+CODEGEN = False  # default of solver.codegen (also in jobs: opt-in, see the module docstring)
 EXPAND = True  # expand the NLP to one SX graph (see results/bench/ocp.md for the trade-off)
 
 
