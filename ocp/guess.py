@@ -8,6 +8,9 @@ from .problem import MinTimeProblem
 from .transcription import TranscribedProblem
 
 
+GUESS_SLOWDOWN = 2.5
+
+
 def joint_time_estimate(problem: MinTimeProblem, q_end: np.ndarray) -> float:
     """Slowest joint's rest-to-rest time under its velocity and acceleration limits."""
     lim = problem.robot.limits
@@ -17,7 +20,18 @@ def joint_time_estimate(problem: MinTimeProblem, q_end: np.ndarray) -> float:
     t_bang = 2.0 * np.sqrt(dq / amax)
     t_trap = dq / vmax + vmax / amax
     t = np.where(dq * amax <= vmax**2, t_bang, t_trap)
+    if problem.jerk_limited:  # the acceleration ramps: about a / J more
+        jerk = lim.jerk
+        t = t + np.where(problem.jerk_mask & (dq > 0), amax / np.where(np.isfinite(jerk), jerk,
+                                                                         np.inf), 0.0)
     return float(max(np.max(t), 0.05))
+
+
+def sigma_min_jerk(s):
+    """Rest-to-rest progress 0 -> 1 with zero acceleration at both ends (10 s^3 - 15 s^4 +
+    6 s^5): the guess for a jerk-limited OCP. Returns (sigma, dsigma/ds)."""
+    s = np.clip(s, 0.0, 1.0)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
 
 
 def sigma_rest_to_rest(s):
@@ -49,7 +63,11 @@ def initial_guess(problem: MinTimeProblem, tp: TranscribedProblem, q_end_hint=No
     robot = problem.robot
     p0, pT = problem.p_start, problem.p_target
     q_end = problem.q_target if problem.q_target is not None else q_end_hint
-    t_total = 1.5 * joint_time_estimate(problem, q_end if q_end is not None else problem.q_start)
+    # a slow guess (2.5 x the slowest joint's kinematic time): IPOPT converges faster and far
+    # more evenly from a motion inside the limits than from one too fast to be feasible
+    # (measured on the example jobs at 30, 40 and 50 intervals: at most 77 iterations with 2.5,
+    # outliers of 500-1100 with 1.5 or 2.0 on the jerk-limited path laws)
+    t_total = GUESS_SLOWDOWN * joint_time_estimate(problem, q_end if q_end is not None else problem.q_start)
     vmax = problem.velocity_limit
     for _ in range(8):  # slow the guess down until it respects the velocity limits
         durations = np.full(tp.n_phases, t_total / tp.n_phases)
@@ -59,6 +77,12 @@ def initial_guess(problem: MinTimeProblem, tp: TranscribedProblem, q_end_hint=No
             w = 2 * (pT - p0 - problem.v0 * t_total) / t_total**2
             pts = p0 + np.outer(times, problem.v0) + 0.5 * np.outer(times**2, w)
             z, zd = pts, problem.v0 + np.outer(times, w)
+        elif problem.jerk_limited:
+            w = None
+            sig, dsig = sigma_min_jerk(s)
+            pts = p0 + np.outer(sig, pT - p0)
+            z = sig[:, None]
+            zd = (dsig / t_total)[:, None]
         else:
             w = None
             sig = sigma_rest_to_rest(s)
@@ -68,7 +92,8 @@ def initial_guess(problem: MinTimeProblem, tp: TranscribedProblem, q_end_hint=No
         q = follow_path(robot, problem.q_start, pts)
         q[0] = problem.q_start
         if problem.q_target is not None:  # blend the IK path into the requested final joints
-            q = q + np.outer(sigma_rest_to_rest(s), problem.q_target - q[-1])
+            blend = sigma_min_jerk(s)[0] if problem.jerk_limited else sigma_rest_to_rest(s)
+            q = q + np.outer(blend, problem.q_target - q[-1])
         qd = np.gradient(q, times, axis=0)
         qd[0] = 0.0
         if problem.law != "constant_acceleration":
@@ -85,6 +110,10 @@ def initial_guess(problem: MinTimeProblem, tp: TranscribedProblem, q_end_hint=No
     guess["z"], guess["zd"] = z, zd
     if problem.law == "constant_acceleration":
         guess["w"] = w
+    elif problem.jerk_limited:
+        sc = np.clip(s[ctrl], 0.0, 1.0)
+        guess["zdd"] = ((60 * sc - 180 * sc**2 + 120 * sc**3) / t_total**2)[:, None]
+        guess["A"] = np.array([4.0, -4.0]) / t_total**2
     else:
         acc = 4.0 / t_total**2
         guess["zdd"] = np.where(s[ctrl] < 0.5, acc, -acc)[:, None]
