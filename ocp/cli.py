@@ -44,9 +44,22 @@ def _cmd_solve(args) -> int:
     from .job import load_job
     from .pipeline import run_job
 
-    job = load_job(args.job)
+    from models.errors import ConfigError
+
+    from .export import clear_outputs
+
+    try:
+        job = load_job(args.job)
+    except ConfigError:
+        if args.out:  # bad input: no earlier table in the output folder survives as a result
+            clear_outputs(args.out)
+        raise
     out = Path(args.out) if args.out else Path("results") / job.name
-    summary = run_job(job, out)
+    try:
+        summary = run_job(job, out)
+    except ConfigError:
+        clear_outputs(out)
+        raise
     def fmt(v):
         return "n/a" if v is None else f"{v:.4f}"
 

@@ -381,6 +381,21 @@ def write_failure(out_dir, summary: dict) -> Path:
     return out / SUMMARY_FILE
 
 
+def clear_outputs(out_dir) -> list[Path]:
+    """Remove what an earlier run left in ``out_dir`` that would look like this run's result
+    (summary.json, setpoints*.csv/json/npz, retimed.npz); nothing is written. Used when a job is
+    rejected as bad input, so that no success-looking output survives a failed run."""
+    out = Path(out_dir)
+    if not out.is_dir():
+        return []
+    gone = []
+    for p in _stale_tables(out) + [out / RETIMED_FILE, out / SUMMARY_FILE]:
+        if p.exists():
+            p.unlink()
+            gone.append(p)
+    return gone
+
+
 # ------------------------------------------------------------------------------------------------
 # re-export
 # ------------------------------------------------------------------------------------------------

@@ -197,6 +197,25 @@ def job_from_dict(data: dict, source: str) -> Job:
         chk.fail("solver.codegen", solver["codegen"], "expected true or false")
     pp = section("postprocess", POST_KEYS)
     cycle = chk.number(pp.get("cycle"), "postprocess.cycle", positive=True, default=0.004)
+    if robot is not None and cycle is not None and all(
+            isinstance(scales.get(k), (int, float)) and scales[k] > 0
+            for k in ("acceleration_scale", "jerk_scale")):
+        # a jerk-limited table needs at least one cycle per acceleration ramp (a_j / J_j)
+        from .smooth import UNLIMITED_ACCELERATION
+        from .tables import jerk_limits
+
+        rlim = robot.limits
+        jerk = jerk_limits(robot)[0] * scales["jerk_scale"]
+        acc = np.where(np.isfinite(rlim.acceleration),
+                       rlim.acceleration * scales["acceleration_scale"], UNLIMITED_ACCELERATION)
+        ramp = acc / jerk
+        j = int(np.argmin(ramp))
+        if cycle > ramp[j]:
+            chk.fail("postprocess.cycle", cycle,
+                     f"expected at most {ramp[j]:.6g} s: joint {robot.joint_names[j]} ramps its "
+                     f"acceleration from 0 to its limit {acc[j]:.6g} in {ramp[j]:.6g} s at its "
+                     f"jerk limit {jerk[j]:.6g} (limits x scales); a coarser table cannot show "
+                     f"a jerk-limited motion")
     retime = pp.get("retime", True)
     smooth = pp.get("smooth", True)
     for key, val in (("retime", retime), ("smooth", smooth)):

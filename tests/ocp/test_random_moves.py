@@ -292,16 +292,11 @@ def test_cycle_longer_than_the_move_exits_2(tmp_path, capsys):
                    "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2
-    assert len(err) == 1 and "cycle = 0.5" in err[0] and "Traceback" not in err[0]
+    assert len(err) == 1 and "postprocess.cycle = 0.5" in err[0] and "Traceback" not in err[0]
+    assert "expected at most 0.1 s" in err[0], err[0]
     assert not (out / "setpoints.csv").exists()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bug: a cycle longer than the acceleration ramp is only found by ocp.smooth after the "
-    "solve (ConfigError from inside run_job): the message does not name the job file or "
-    "postprocess.cycle, and a setpoints.csv of an earlier run in the output folder is left in "
-    "place (DESIGN.md: a failed job never leaves one). Fix: check cycle <= min_j a_j / J_j "
-    "(scaled limits) in ocp.job.job_from_dict"))
 def test_cycle_longer_than_the_move_removes_a_stale_table(tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()
