@@ -32,7 +32,8 @@ LAW_KEYS = ("type", "initial_velocity", "orientation")
 LIMIT_KEYS = ("torque_scale", "velocity_scale", "acceleration_scale", "jerk_scale")
 TRANSCRIPTION_KEYS = ("intervals", "scheme", "degree", "jerk")
 SOLVER_KEYS = ("name", "max_iter", "tol", "print_level", "max_cpu_time", "codegen")
-POST_KEYS = ("cycle", "retime", "smooth", "gridpoints")
+POST_KEYS = ("cycle", "retime", "smooth", "gridpoints", "timing")
+TIMINGS = ("law", "fastest")
 
 
 @dataclass
@@ -68,6 +69,7 @@ class Job:
     plots: bool
     raw: dict = field(repr=False, default_factory=dict)
     ocp_jerk: bool = True  # transcription.jerk: the robot's jerk limits in the OCP
+    timing: str = "law"  # postprocess.timing: keep accel_decel's timing (law) or the fastest table
 
     @property
     def digest(self) -> str:
@@ -217,6 +219,7 @@ def job_from_dict(data: dict, source: str) -> Job:
                      f"jerk limit {jerk[j]:.6g} (limits x scales); a coarser table cannot show "
                      f"a jerk-limited motion")
     retime = pp.get("retime", True)
+    timing = chk.string(pp.get("timing"), "postprocess.timing", TIMINGS, default="law")
     smooth = pp.get("smooth", True)
     for key, val in (("retime", retime), ("smooth", smooth)):
         if not isinstance(val, bool):
@@ -242,7 +245,7 @@ def job_from_dict(data: dict, source: str) -> Job:
         torque_scale=scales["torque_scale"], velocity_scale=scales["velocity_scale"],
         acceleration_scale=scales["acceleration_scale"], jerk_scale=scales["jerk_scale"],
         intervals=intervals, scheme=scheme, degree=degree, solver=solver, cycle=cycle,
-        ocp_jerk=bool(ocp_jerk),
+        ocp_jerk=bool(ocp_jerk), timing=timing or "law",
         retime=bool(retime), smooth=bool(smooth), compare=list(compare), plots=bool(plots),
         raw=raw,
     )

@@ -146,7 +146,8 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         summary["law_timed_profile"] = {"cycle_time_s": law_timed.duration,
                                         "max_gripper_deviation_mm":
                                         law_timed.max_gripper_deviation_mm}
-        if prof.ok and law_timed.duration > smoothed.duration:
+        keep_law = job.law == "accel_decel" and job.timing == "law"
+        if prof.ok and law_timed.duration > smoothed.duration and not keep_law:
             law_timed = None  # the retimed profile is faster and also verified: use it
         else:
             smoothed = law_timed
@@ -235,8 +236,9 @@ def _explain(job: Job, t_ocp: float, t_retimed: float, ocp_ok: bool,
                 f"limits) took {t_retimed:.4f} s before Ruckig's jerk-limited smoothing")
     if law_timed:
         return (f"the executable profile keeps the law's timing ({t_ocp:.4f} s), made "
-                f"jerk-limited by Ruckig; TOPP-RA along the same path (without the law's timing) "
-                f"would take {t_retimed:.4f} s")
+                f"jerk-limited by Ruckig ({t_table:.4f} s); TOPP-RA along the same path (without "
+                f"the law's timing) would take {t_retimed:.4f} s before smoothing "
+                f"(postprocess.timing: fastest takes the faster verified table)")
     if job.law in ("free", "path"):
         what = "shortened" if t_retimed < t_ocp else "lengthened"
         return (f"TOPP-RA retimed the OCP path and {what} the cycle from {t_ocp:.4f} s to "
@@ -247,5 +249,6 @@ def _explain(job: Job, t_ocp: float, t_retimed: float, ocp_ok: bool,
         return ("the law's timing ends at the target with non-zero speed; the executable profile "
                 f"follows the same path rest to rest, retimed by TOPP-RA ({t_retimed:.4f} s vs "
                 f"the law's {t_ocp:.4f} s)" + extra)
-    return (f"the law's timing ({t_ocp:.4f} s) is kept only as the reference; TOPP-RA retimes the "
+    return (f"the law's timing ({t_ocp:.4f} s) could not be kept (or postprocess.timing is "
+            f"fastest); TOPP-RA retimes the "
             f"same path within every limit ({t_retimed:.4f} s)" + extra)
