@@ -122,13 +122,23 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     elif job.law == "accel_decel" and ocp_ok:
         # the law's timing is the point of this law: make the OCP motion itself executable
         # (jerk-limited at the controller cycle) and keep it if every row verifies
-        try:
-            law_timed = smooth(robot, res.trajectory, job.cycle, effort_scale=job.torque_scale)
-            if not law_timed.ok:
+        # (between its nodes the OCP may exceed a limit by its discretisation error: then the
+        # same motion slowed by the factor that brings the dense check back within the limits)
+        from .trajectory import time_scaled
+
+        r = max(ocp_check["max_velocity_ratio"], np.sqrt(ocp_check["max_acceleration_ratio"]),
+                np.sqrt(ocp_check["max_torque_ratio"]), 1.0)
+        for scale in dict.fromkeys((1.0, r * (1 + 1e-4), r * 1.003)):
+            try:
+                traj = res.trajectory if scale == 1.0 else time_scaled(res.trajectory, scale)
+                law_timed = smooth(robot, traj, job.cycle, effort_scale=job.torque_scale)
+                if law_timed.ok:
+                    summary["law_time_scale"] = scale
+                    break
                 law_timed = None
-        except (SolveError, ValueError) as exc:
-            log.info("law-timed smoothing failed (%s); retiming instead", exc)
-            law_timed = None
+            except (SolveError, ValueError) as exc:
+                log.info("law-timed smoothing failed (%s)", exc)
+                law_timed = None
     try:
         prof = executable_profile(robot, res.trajectory, job.cycle, effort_scale=job.torque_scale)
     except SolveError as exc:

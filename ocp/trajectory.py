@@ -63,3 +63,17 @@ def hermite_sample(tk, qk, vk, t):
     e00, e10, e01, e11 = 12 * s - 6, 6 * s - 4, -12 * s + 6, 6 * s - 2
     qdd = (e00 * q0 + e10 * v0 + e01 * q1 + e11 * v1) / h**2
     return q, qd, qdd
+
+
+def time_scaled(traj: Trajectory, s: float) -> Trajectory:
+    """The same path ``s`` (>= 1) times slower: q(t / s), qd(t / s) / s, qdd(t / s) / s^2."""
+    s = float(s)
+    base = traj
+
+    def interp(t):
+        q, qd, qdd = base.sample(np.asarray(t, dtype=float) / s)
+        return q, qd / s, qdd / s**2
+
+    return Trajectory(traj.time * s, traj.position, traj.velocity / s,
+                      traj.acceleration / s**2, None, label=f"{traj.label} x{s:.6g}",
+                      interpolant=interp)

@@ -850,3 +850,31 @@ def test_jerk_limited_ocp_matches_ruckig(law):
     assert abs(qdd[0, 0]) < 1e-9 and abs(qdd[-1, 0]) < 1e-9
     # (IPOPT holds inequality rows to its constraint tolerance: 1e-5 relative here)
     assert np.max(np.abs(np.diff(qdd[:, 0]) / np.diff(t))) <= j_eff * (1 + 1e-5)
+
+
+# ------------------------------------------------------------------------------------------------
+# postprocess.timing: the accel_decel law's own timing, or the fastest verified table
+# ------------------------------------------------------------------------------------------------
+def test_postprocess_timing_is_validated():
+    job = {**base_job(), "postprocess": {"timing": "slowest"}}
+    with pytest.raises(ConfigError, match=r"job\.yaml: postprocess\.timing = 'slowest'"):
+        job_from_dict(job, "job.yaml")
+    assert job_from_dict(base_job(), "job.yaml").timing == "law"
+
+
+def test_accel_decel_table_keeps_the_law_timing_unless_fastest():
+    """timing: law -> the table is the OCP motion with its own timing (never shorter than the
+    law's T; the gripper on the segment); timing: fastest -> never longer than that table."""
+    from ocp.pipeline import run_job
+
+    out = {}
+    for timing in ("law", "fastest"):
+        job = {**base_job(), "law": {"type": "accel_decel"}, "plots": False,
+               "transcription": {"intervals": 30}, "postprocess": {"timing": timing}}
+        out[timing] = run_job(job_from_dict(job, "job.yaml"), Path("."), write=False)
+        assert out[timing]["status"] == "solved", out[timing].get("reason")
+    law, fastest = out["law"], out["fastest"]
+    assert law["profile_timing"] == "law (OCP)"
+    assert law["cycle_time_s"] >= law["ocp_cycle_time_s"] - 1e-9
+    assert law["verification"]["law_residual_m"] <= 5e-3
+    assert fastest["cycle_time_s"] <= law["cycle_time_s"] + 1e-9
