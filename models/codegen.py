@@ -138,11 +138,7 @@ def compile_function(
             return loaded
 
     compiler = find_compiler()
-    try:
-        cache.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ModelError(f"codegen: cannot create the cache directory {cache}: {err}") from err
-    work = Path(tempfile.mkdtemp(prefix=f".{key}.", dir=cache))
+    work = _work_dir(cache, f".{key}.")
     try:
         c_name = f"cg_{key}.c"  # the stem must be a C identifier
         try:
@@ -153,25 +149,41 @@ def compile_function(
             raise ModelError(f"codegen: cannot generate C for {name!r}: {err}") from err
         src = work / c_name
         tmp_lib = work / f"cg_{key}.so"
-        cmd = [*compiler, *flags, *_BASE_FLAGS, "-o", str(tmp_lib), str(src), "-lm"]
         log.info("codegen: compiling %s (%d instructions)", name, _n_instructions(f))
-        t0 = time.perf_counter()
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        except OSError as err:
-            raise ModelError(f"codegen: cannot run the C compiler {compiler[0]}: {err}") from err
-        STATS["compilations"] += 1
-        if proc.returncode != 0 or not tmp_lib.is_file():
-            raise ModelError(
-                f"codegen: compiling {name!r} failed (exit {proc.returncode}): "
-                f"{shlex.join(cmd)}\n{proc.stderr.strip()[-2000:]}"
-            )
-        log.info("codegen: compiled %s in %.2f s", name, time.perf_counter() - t0)
+        _compile(compiler, flags, src, tmp_lib, repr(name))
         os.replace(src, cache / c_name)  # kept next to the library for inspection
         os.replace(tmp_lib, lib)  # atomic: readers see no library or a whole one
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return _load(name, lib)
+
+
+def _work_dir(cache: Path, prefix: str) -> Path:
+    """A fresh temporary folder inside the cache (created if needed): the compiler writes
+    there, and the result is moved into place with ``os.replace``."""
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ModelError(f"codegen: cannot create the cache directory {cache}: {err}") from err
+    return Path(tempfile.mkdtemp(prefix=prefix, dir=cache))
+
+
+def _compile(compiler: list[str], flags, src: Path, lib: Path, what: str) -> None:
+    """Compile ``src`` into the shared library ``lib``; ModelError with the compiler's
+    message if that fails."""
+    cmd = [*compiler, *flags, *_BASE_FLAGS, "-o", str(lib), str(src), "-lm"]
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    except OSError as err:
+        raise ModelError(f"codegen: cannot run the C compiler {compiler[0]}: {err}") from err
+    STATS["compilations"] += 1
+    if proc.returncode != 0 or not lib.is_file():
+        raise ModelError(
+            f"codegen: compiling {what} failed (exit {proc.returncode}): "
+            f"{shlex.join(cmd)}\n{proc.stderr.strip()[-2000:]}"
+        )
+    log.info("codegen: compiled %s in %.2f s", what, time.perf_counter() - t0)
 
 
 def compile_or_none(
@@ -291,11 +303,7 @@ def compile_nlp(nlp: dict, cache_dir: Path | None = None, flags=("-O0",)) -> Pat
         STATS["cache_hits"] += 1
         return lib
     compiler = find_compiler()
-    try:
-        cache.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ModelError(f"codegen: cannot create the cache directory {cache}: {err}") from err
-    work = Path(tempfile.mkdtemp(prefix=f".nlp{key}.", dir=cache))
+    work = _work_dir(cache, f".nlp{key}.")
     try:
         c_name = f"nlp_{key}.c"
         t0 = time.perf_counter()
@@ -309,15 +317,7 @@ def compile_nlp(nlp: dict, cache_dir: Path | None = None, flags=("-O0",)) -> Pat
         except RuntimeError as err:
             raise ModelError(f"codegen: cannot generate C for the NLP: {err}") from err
         tmp_lib = work / f"nlp_{key}.so"
-        cmd = [*compiler, *flags, *_BASE_FLAGS, "-o", str(tmp_lib), str(work / c_name), "-lm"]
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        except OSError as err:
-            raise ModelError(f"codegen: cannot run the C compiler {compiler[0]}: {err}") from err
-        STATS["compilations"] += 1
-        if proc.returncode != 0 or not tmp_lib.is_file():
-            raise ModelError(f"codegen: compiling the NLP failed (exit {proc.returncode}): "
-                             f"{proc.stderr.strip()[-2000:]}")
+        _compile(compiler, flags, work / c_name, tmp_lib, "the NLP")
         log.info("codegen: NLP generated and compiled in %.1f s", time.perf_counter() - t0)
         os.replace(tmp_lib, lib)
     finally:

@@ -240,10 +240,12 @@ def _explain(job: Job, t_ocp: float, t_retimed: float, ocp_ok: bool,
              law_timed: bool = False, jerk_limited: bool = False,
              t_table: float = float("nan")) -> str:
     if law_timed and jerk_limited:
+        other = ("TOPP-RA + Ruckig along the same path failed" if np.isnan(t_retimed) else
+                 f"TOPP-RA along the same path (without jerk limits) took {t_retimed:.4f} s "
+                 f"before Ruckig's jerk-limited smoothing")
         return (f"the OCP kept the jerk limits and starts and ends with zero acceleration: its "
                 f"own motion ({t_ocp:.4f} s), slowed to a whole number of controller cycles "
-                f"({t_table:.4f} s), is the table; TOPP-RA along the same path (without jerk "
-                f"limits) took {t_retimed:.4f} s before Ruckig's jerk-limited smoothing")
+                f"({t_table:.4f} s), is the table; " + other)
     if law_timed:
         return (f"the executable profile keeps the law's timing ({t_ocp:.4f} s), made "
                 f"jerk-limited by Ruckig ({t_table:.4f} s); TOPP-RA along the same path (without "

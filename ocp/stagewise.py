@@ -36,7 +36,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from models.dynamics import theta_size, tool_pose
+from models.dynamics import tool_pose
 
 from .problem import MinTimeProblem
 from .transcription import (
@@ -47,6 +47,8 @@ from .transcription import (
     OcpResult,
     TranscribedProblem,
     motion_basis,
+    parameter_layout,
+    row_bounds,
 )
 
 log = logging.getLogger(__name__)
@@ -108,19 +110,7 @@ class StagewiseProblem(TranscribedProblem):
         w = ca.vertcat(*parts)
 
         # parameters: as the collocation transcription (same ``parameters()``)
-        self.par = par = Layout()
-        par.add("theta", theta_size(n))
-        par.add("p0", 3)
-        par.add("pT", 3)
-        par.add("v0", 3)
-        par.add("R0", 9)
-        par.add("T_ref", 1)
-        par.add("v_ref", m)
-        par.add("a_ref", m)
-        par.add("tau_ref", n)
-        par.add("L_ref", 1)
-        par.add("ts_k", n)
-        par.add("j_lim", n)
+        self.par = par = parameter_layout(n, m)
         p = ca.MX.sym("p", par.size)
         pv = par.unpack(p)
         col = ca.vec
@@ -185,6 +175,16 @@ class StagewiseProblem(TranscribedProblem):
                 return ca.vertcat(a, col(xv["g"]))
             return a
 
+        ts_idx = np.flatnonzero(self.ts_mask).tolist()
+
+        def efforts(qq, vv, aa):
+            """Effort rows (and torque-speed lines) of one point."""
+            tau = idyn(qq, vv, aa, theta)
+            add(tau / tr, "effort")
+            for s1 in (1, -1) if ts_idx else ():
+                for s2 in (1, -1):
+                    add((s1 * tau[ts_idx] + s2 * vv[ts_idx] * kts[ts_idx]) / tr[ts_idx], "ts")
+
         v_scale = l_ref / t_ref
         last = N
         for k in range(N + 1):
@@ -204,14 +204,8 @@ class StagewiseProblem(TranscribedProblem):
                 y_1 = y + h * yd + h**2 / 6 * (a0 + 2 * am)
                 yd_1 = yd + h / 6 * (a0 + 4 * am + a1)
                 # efforts at the node (a0) and the midpoint (am)
-                for qq, vv, aa in ((q, qd, a0[0:n]), (y_m[0:n], yd_m[0:n], am[0:n])):
-                    tau = idyn(qq, vv, aa, theta)
-                    add(tau / tr, "effort")
-                    if np.any(self.ts_mask):
-                        idx = np.flatnonzero(self.ts_mask).tolist()
-                        for s1 in (1, -1):
-                            for s2 in (1, -1):
-                                add((s1 * tau[idx] + s2 * vv[idx] * kts[idx]) / tr[idx], "ts")
+                efforts(q, qd, a0[0:n])
+                efforts(y_m[0:n], yd_m[0:n], am[0:n])
                 if np.any(problem.jerk_mask):  # jerk at both ends of the interval
                     jx = np.flatnonzero(problem.jerk_mask).tolist()
                     jl = col(pv["j_lim"])[jx]
@@ -223,18 +217,10 @@ class StagewiseProblem(TranscribedProblem):
                 # the midpoint's position and velocity limits (bounds at the nodes)
                 add(y_m[0:n], "box", lo, hi)
                 add(yd_m[0:n] / vr[0:n], "box", -np.ones(n), np.ones(n))
-            else:
-                # effort at the end with the last interval's end acceleration
-                tau = idyn(q, qd, col(xv["ap"])[0:n] * ach[0:n], theta)
-                add(tau / tr, "effort")
-                if np.any(self.ts_mask):
-                    idx = np.flatnonzero(self.ts_mask).tolist()
-                    for s1 in (1, -1):
-                        for s2 in (1, -1):
-                            add((s1 * tau[idx] + s2 * qd[idx] * kts[idx]) / tr[idx], "ts")
-            if k in switch:  # the end of the first phase: its own end acceleration
-                tau = idyn(q, qd, col(xv["ap"])[0:n] * ach[0:n], theta)
-                add(tau / tr, "effort")
+            if k == N or k in switch:
+                # the end (of the motion, or of the first phase): the previous interval's end
+                # acceleration (at the switch the next phase starts with its own, above)
+                efforts(q, qd, col(xv["ap"])[0:n] * ach[0:n])
             # the law at the interval ends (nodes k >= 1)
             if k >= 1 and law != "free":
                 z, zd = y[n:], yd[n:]
@@ -349,24 +335,13 @@ class StagewiseProblem(TranscribedProblem):
                 ubx.append(us.pack(uhi))
         lbg, ubg = [], []
         for kind, size, lb, ub in self.g_kinds:
-            if kind == "eq":
-                lbg.append(np.zeros(size))
-                ubg.append(np.zeros(size))
-            elif kind == "effort":
-                lbg.append(-np.ones(size))
-                ubg.append(np.ones(size))
-            elif kind == "ts":
-                lbg.append(np.full(size, -BIG))
-                ubg.append(np.ones(size))
-            elif kind == "le0":
-                lbg.append(np.full(size, -BIG))
-                ubg.append(np.zeros(size))
-            elif kind == "ge0":
-                lbg.append(np.zeros(size))
-                ubg.append(np.full(size, BIG))
-            else:  # box
+            if kind == "box":  # rows with their own bounds
                 lbg.append(np.asarray(lb, float))
                 ubg.append(np.asarray(ub, float))
+            else:
+                lo_g, hi_g = row_bounds(kind, size)
+                lbg.append(lo_g)
+                ubg.append(hi_g)
         return (np.concatenate(lbx), np.concatenate(ubx), np.concatenate(lbg),
                 np.concatenate(ubg))
 

@@ -231,20 +231,7 @@ class TranscribedProblem:
         v = lay.unpack(w)
 
         # ----- parameters (numbers that change between jobs of one structure) -------------
-        from models.dynamics import theta_size
-        self.par = par = Layout()
-        par.add("theta", theta_size(n))
-        par.add("p0", 3)
-        par.add("pT", 3)
-        par.add("v0", 3)
-        par.add("R0", 9)
-        par.add("T_ref", 1)
-        par.add("v_ref", m)
-        par.add("a_ref", m)
-        par.add("tau_ref", n)
-        par.add("L_ref", 1)
-        par.add("ts_k", n)
-        par.add("j_lim", n)
+        self.par = par = parameter_layout(n, m)
         p = ca.MX.sym("p", par.size)
         pv = par.unpack(p)
         theta = ca.vec(pv["theta"])
@@ -561,21 +548,9 @@ class TranscribedProblem:
             lb["w"], ub["w"] = np.full(3, -big), np.full(3, big)
         lbg, ubg = [], []
         for kind, size in self.g_kinds:
-            if kind == "eq":
-                lbg.append(np.zeros(size))
-                ubg.append(np.zeros(size))
-            elif kind == "effort":
-                lbg.append(-np.ones(size))
-                ubg.append(np.ones(size))
-            elif kind == "le0":
-                lbg.append(np.full(size, -big))
-                ubg.append(np.zeros(size))
-            elif kind == "ge0":
-                lbg.append(np.zeros(size))
-                ubg.append(np.full(size, big))
-            elif kind == "ts":
-                lbg.append(np.full(size, -big))
-                ubg.append(np.ones(size))
+            lo_g, hi_g = row_bounds(kind, size)
+            lbg.append(lo_g)
+            ubg.append(hi_g)
         return lay.pack(lb), lay.pack(ub), np.concatenate(lbg), np.concatenate(ubg)
 
     def solve(self, problem: MinTimeProblem, guess: dict) -> OcpResult:
@@ -673,7 +648,7 @@ class TranscribedProblem:
             out_qdd = np.zeros((t.size, n))
             for b in np.unique(which):
                 sel = which == b
-                ts, h, ids, k = bounds[b]
+                ts, h, ids, _ = bounds[b]
                 s = np.clip((t[sel] - ts) / h, 0.0, 1.0)
                 qv, _ = lagrange_eval(tau, q[ids], s)
                 qdv, dqd = lagrange_eval(tau, qd[ids], s)
@@ -692,6 +667,31 @@ REGULARISATION = 1e-6
 OCP_JERK_MARGIN = 0.97
 CODEGEN = False  # default of solver.codegen (also in jobs: opt-in, see the module docstring)
 EXPAND = True  # expand the NLP to one SX graph (see results/bench/ocp.md for the trade-off)
+
+
+def parameter_layout(n: int, m: int) -> Layout:
+    """The NLP parameter vector (every number of a job that may change within a structure),
+    shared by both transcriptions so that ``parameters()`` packs either; m = n + law states."""
+    from models.dynamics import theta_size
+
+    par = Layout()
+    for name, size in (("theta", theta_size(n)), ("p0", 3), ("pT", 3), ("v0", 3), ("R0", 9),
+                       ("T_ref", 1), ("v_ref", m), ("a_ref", m), ("tau_ref", n), ("L_ref", 1),
+                       ("ts_k", n), ("j_lim", n)):
+        par.add(name, size)
+    return par
+
+
+_BIG = 1e20
+_ROW_BOUNDS = {  # kind of constraint row -> (lower, upper), scaled rows
+    "eq": (0.0, 0.0), "effort": (-1.0, 1.0), "ts": (-_BIG, 1.0), "le0": (-_BIG, 0.0),
+    "ge0": (0.0, _BIG)}
+
+
+def row_bounds(kind: str, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """(lbg, ubg) of ``size`` constraint rows of one kind (see ``_ROW_BOUNDS``)."""
+    lo, hi = _ROW_BOUNDS[kind]
+    return np.full(size, lo), np.full(size, hi)
 
 
 def motion_basis(robot, samples: int = 24, tol: float = 1e-9) -> np.ndarray:
