@@ -55,36 +55,69 @@ def _fn_time(st: dict) -> float:
     return float("nan")
 
 
-def _codegen_rows(problem, q_hint, job) -> list[str]:
-    """Set-up with solver.codegen: first process (generate + compile), later processes (load)."""
-    import os
-    import tempfile
+def _child(n: int, torque_scale: float) -> None:
+    """One 'later process' (``--child N TORQUE_SCALE``): build the NLP with the default codegen
+    (auto) and print JSON with its set-up, whether it loaded the compiled library, and the
+    median of RUNS solves."""
+    import dataclasses
+    import json
 
+    from ocp.guess import initial_guess
     from ocp.transcription import TranscribedProblem
+
+    job = load_job(ROOT / "configs" / "paper_6dof.yaml")
+    job = dataclasses.replace(job, torque_scale=torque_scale)  # a job differing in numbers
+    problem, q_hint = build_problem(job)
+    solver = {k: v for k, v in job.solver.items() if k != "codegen"}
+    tp = TranscribedProblem(problem, Collocation(n, job.scheme, job.degree), solver)
+    times, iters, fn = [], [], []
+    for _ in range(RUNS):
+        r = tp.solve(problem, initial_guess(problem, tp, q_hint))
+        times.append(r.solve_time)
+        iters.append(r.iterations)
+        fn.append(_fn_time(r.stats))
+    print(json.dumps({"setup": tp.setup_time, "compiled": tp.compiled,
+                      "solve": statistics.median(times), "iterations": statistics.median(iters),
+                      "fn": statistics.median(fn), "T": r.cycle_time}))
+
+
+def _codegen_rows() -> list[str]:
+    """The default (codegen auto) across processes, in an empty cache: the first process builds
+    in process and starts the background compilation; once it is done, a later process of the
+    same structure (another torque scale) loads the library."""
+    import json
+    import os
+    import re
+    import subprocess
+    import tempfile
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        os.environ["CYCLEOPT_CACHE"] = tmp
-        try:
-            for n in (25, 50):
-                method = Collocation(n, job.scheme, job.degree)
-                solver = {**job.solver, "codegen": True}
-                t0 = time.perf_counter()
-                TranscribedProblem(problem, method, solver)
-                miss = time.perf_counter() - t0
-                t0 = time.perf_counter()
-                tp = TranscribedProblem(problem, method, solver)
-                hit = time.perf_counter() - t0
-                from ocp.guess import initial_guess
+        env = {**os.environ, "CYCLEOPT_CACHE": tmp}
+        env.pop("CYCLEOPT_CODEGEN", None)
 
-                times = []
-                for _ in range(RUNS):
-                    r = tp.solve(problem, initial_guess(problem, tp, q_hint))
-                    times.append(r.solve_time)
-                rows.append(f"| {n} | {miss:.1f} | {hit:.2f} | {statistics.median(times):.3f} | "
-                            f"{r.iterations} |")
-        finally:
-            os.environ.pop("CYCLEOPT_CACHE", None)
+        def child(n, scale):
+            out = subprocess.run([sys.executable, __file__, "--child", str(n), str(scale)],
+                                 env=env, capture_output=True, text=True, check=True).stdout
+            return json.loads(out.strip().splitlines()[-1])
+
+        for n in (25, 50, 100):
+            first = child(n, 1.0)
+            t0 = time.perf_counter()
+            while list(Path(tmp).glob("nlp_*.lock")):
+                time.sleep(0.2)
+            waited = time.perf_counter() - t0
+            logs = "".join(f.read_text() for f in Path(tmp).glob("nlp_*.log"))
+            m = re.findall(r"generated and compiled in ([0-9.]+) s", logs)
+            compile_s = float(m[-1]) if m else float("nan")
+            later = child(n, 0.8)
+            rows.append(f"| {n} | {first['setup']:.2f} | {first['solve']:.3f} | {compile_s:.1f} "
+                        f"({waited:.1f} after exit) | {later['setup']:.3f} | "
+                        f"{later['compiled']} | {later['solve']:.3f} | {later['fn']:.3f} | "
+                        f"{later['iterations']:.0f} |")
+            print(rows[-1], flush=True)
+            for f in Path(tmp).glob("nlp_*.log"):
+                f.unlink()
     return rows
 
 
@@ -94,16 +127,18 @@ def main() -> None:
     rows, frows = [], []
     for n in (25, 50, 100):
         method = Collocation(n, job.scheme, job.degree)
-        res, setup, times, iters, st = _measure(problem, q_hint, method, job.solver)
+        res, setup, times, iters, st = _measure(problem, q_hint, method,
+                                                {**job.solver, "codegen": False})
         rows.append((n, res.status, res.cycle_time, statistics.median(times), min(times),
                      max(times), statistics.median(iters), setup, _fn_time(st)))
         print(rows[-1], flush=True)
         fres, fsetup, ftimes, fiters, _ = _measure(problem, q_hint, method,
-                                                   {**job.solver, "name": "fatrop"})
+                                                   {**job.solver, "name": "fatrop",
+                                                    "codegen": False})
         frows.append((n, fres.status, fres.cycle_time, statistics.median(ftimes),
                       statistics.median(fiters), fsetup))
         print(frows[-1], flush=True)
-    cg = _codegen_rows(problem, q_hint, job)
+    cg = _codegen_rows()
     lines = [markdown_header("OCP benchmark: paper job (accel_decel, Hermite-Simpson)"), "",
              f"Warm solve = `solve_problem` with the NLP already built (a direct solve from the "
              f"IK guess; coarse-to-fine continuation only if that fails); median of {RUNS} runs. "
@@ -124,12 +159,15 @@ def main() -> None:
               "|---|---|---|---|---|---|"]
     for r in frows:
         lines.append(f"| {r[0]} | {r[1]} | {r[2]:.5f} | {r[3]:.3f} | {r[4]:.0f} | {r[5]:.2f} |")
-    lines += ["", "## Set-up cached on disk (`solver.codegen: true`)", "",
-              "The NLP's functions generated as C, compiled once (-O0) and cached by the "
-              "serialized NLP; a later process with the same structure (any numbers) loads "
-              "the library. Solve = IPOPT from the IK guess with the compiled functions.", "",
-              "| intervals | first process: generate + compile [s] | later process: set-up "
-              "[s] | solve median [s] | iterations |", "|---|---|---|---|---|", *cg]
+    lines += ["", "## The default across processes (`solver.codegen: auto`), empty disk cache", "",
+              "First process: the NLP is expanded in process (set-up as above) and a detached, "
+              "niced process compiles it (-O1) into the cache. Later process: the same "
+              "structure with other numbers (torque scale 0.8 instead of 1.0) loads the "
+              f"library. Solve and fn eval: median of {RUNS} solves from the IK guess; each "
+              "process is a fresh `python`.", "",
+              "| intervals | first: set-up [s] | first: solve [s] | background compile [s] | "
+              "later: set-up [s] | later: compiled | later: solve [s] | later: fn eval [s] | "
+              "iterations |", "|---|---|---|---|---|---|---|---|---|", *cg]
     out = ROOT / "results" / "bench" / "ocp.md"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
@@ -137,4 +175,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    if len(sys.argv) == 4 and sys.argv[1] == "--child":
+        _child(int(sys.argv[2]), float(sys.argv[3]))
+    else:
+        main()

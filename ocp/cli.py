@@ -169,6 +169,20 @@ def _cmd_export(args) -> int:
     return 0
 
 
+def _cmd_cache(args) -> int:
+    from models import codegen
+
+    if args.clear:
+        removed = codegen.clear_cache()
+        print(f"removed {removed} files from {codegen.default_cache_dir()}")
+        return 0
+    info = codegen.cache_summary()
+    print(f"{info['path']}: {info['libraries']} compiled libraries, "
+          f"{info['bytes'] / 1e6:.1f} MB, {info['compiling']} compiling, "
+          f"{info['failed']} failed")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cycleopt", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help="show tracebacks and debug logging")
@@ -199,6 +213,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--cycle", type=float, default=None)
     s.add_argument("--format", choices=("csv", "json", "npz"), default="csv")
     s.set_defaults(func=_cmd_export)
+    s = sub.add_parser("cache", help="show (or --clear) the compiled-NLP cache")
+    s.add_argument("--clear", action="store_true", help="delete the compiled libraries")
+    s.set_defaults(func=_cmd_cache)
     return p
 
 

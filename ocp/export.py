@@ -10,9 +10,10 @@
   ``time_from_start_s`` is the exact float time (``sec``/``nanosec`` are rounded to 1 ns).
 - ``summary.json``: the caller's summary; numpy values become JSON numbers, non-finite numbers
   become ``null``.
-- ``retimed.npz``: the TOPP-RA motion (``RetimedMotion.to_arrays``), the robot (as a robot-file
-  mapping, JSON), the start/target joints and the smoothing settings, so that ``reexport`` can
-  make the table again at another cycle.
+- ``retimed.npz``: the TOPP-RA motion (``RetimedMotion.to_arrays``) and, when the table is the
+  OCP's own motion sampled at the cycle, that motion (``QuarticPieces.to_arrays``, ``ocp_*``),
+  the robot (as a robot-file mapping, JSON), the start/target joints and the smoothing
+  settings, so that ``reexport`` can make the table again at another cycle.
 
 Atomicity: every file is written to a temporary name in the same directory, flushed and
 fsync'ed, then renamed with ``os.replace``. A successful write first removes the old
@@ -41,7 +42,7 @@ from models.robot import Robot
 
 from .retime import RetimedMotion, RetimeResult, retimed_trajectory
 from .tables import jerk_limits, verify_table
-from .trajectory import Trajectory
+from .trajectory import QuarticPieces, Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -284,21 +285,34 @@ def _motion_of(retimed) -> RetimedMotion | None:
                     f"not {type(retimed).__name__}")
 
 
-def retimed_npz(robot: Robot, motion: RetimedMotion, settings: dict) -> bytes:
+def retimed_npz(robot: Robot, motion: RetimedMotion | None, settings: dict,
+                ocp_pieces: QuarticPieces | None = None) -> bytes:
+    """retimed.npz: the TOPP-RA motion and/or the OCP's own motion (when the table is the OCP
+    sampled at the cycle), the robot, the smoothing settings and the start/target joints."""
+    if motion is None and ocp_pieces is None:
+        raise ValueError("retimed_npz needs a TOPP-RA motion or the OCP's pieces")
+    arrays = dict(motion.to_arrays()) if motion is not None else {}
+    if ocp_pieces is not None:
+        arrays.update(ocp_pieces.to_arrays())
+        end = ocp_pieces(np.array([ocp_pieces.t_starts[-1] + ocp_pieces.h[-1]]))[0][0]
+        start_q, target_q = ocp_pieces.q0[0], end
+    if motion is not None:
+        start_q, target_q = motion.q_knots[0], motion.q_knots[-1]
     buf = io.BytesIO()
-    np.savez(buf, **motion.to_arrays(),
+    np.savez(buf, **arrays,
              robot_json=np.array(json.dumps(robot_to_dict(robot))),
              settings_json=np.array(json.dumps(_jsonable(settings))),
-             start_q=motion.q_knots[0], target_q=motion.q_knots[-1])
+             start_q=start_q, target_q=target_q)
     return buf.getvalue()
 
 
-def read_retimed(path) -> tuple[Robot, RetimedMotion, dict, np.ndarray, np.ndarray]:
-    """(robot, motion, settings, start_q, target_q) from a retimed.npz."""
+def read_retimed(path) -> tuple[Robot, RetimedMotion | None, dict, np.ndarray, np.ndarray]:
+    """(robot, motion, settings, start_q, target_q) from a retimed.npz; ``motion`` is None when
+    only the OCP's motion is stored (``read_ocp_pieces``)."""
     path = Path(path)
     try:
         with np.load(path) as z:
-            motion = RetimedMotion.from_arrays(z)
+            motion = RetimedMotion.from_arrays(z) if "s_knots" in z else None
             robot = robot_from_dict(json.loads(str(z["robot_json"])), f"{path}:robot_json")
             settings = json.loads(str(z["settings_json"]))
             start_q, target_q = np.array(z["start_q"]), np.array(z["target_q"])
@@ -309,6 +323,15 @@ def read_retimed(path) -> tuple[Robot, RetimedMotion, dict, np.ndarray, np.ndarr
     return robot, motion, settings, start_q, target_q
 
 
+def read_ocp_pieces(path) -> QuarticPieces | None:
+    """The OCP's own motion stored in a retimed.npz (None if the table was not OCP-sampled)."""
+    try:
+        with np.load(Path(path)) as z:
+            return QuarticPieces.from_arrays(z)
+    except (OSError, KeyError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a cycleopt retimed.npz ({exc!r})") from exc
+
+
 # ------------------------------------------------------------------------------------------------
 # job outputs
 # ------------------------------------------------------------------------------------------------
@@ -317,7 +340,8 @@ def _stale_tables(out_dir: Path) -> list[Path]:
 
 
 def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, retimed=None,
-                  settings: dict | None = None) -> dict[str, Path]:
+                  settings: dict | None = None,
+                  ocp_pieces: QuarticPieces | None = None) -> dict[str, Path]:
     """Write a solved job: setpoints.csv, setpoints.json, retimed.npz (if ``retimed``) and
     summary.json, each atomically, summary last (see the module docstring).
 
@@ -325,7 +349,9 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
     it does not check). retimed : the RetimeResult (or RetimedMotion)
     the table was smoothed from. settings : how to smooth it again (keys of ``smooth``:
     ``cycle``, ``effort_scale``, ``prefilter``, ``limit_scale``, ``default_jerk``), stored in
-    retimed.npz for ``reexport``. Returns the written paths by name.
+    retimed.npz for ``reexport``. ocp_pieces : the OCP's own motion when the table is that
+    motion sampled at the cycle (``settings["timing"] == "ocp"``), stored too so that
+    ``reexport`` samples it again. Returns the written paths by name.
     """
     if summary.get("status") != "solved":
         raise ValueError(f"write_outputs writes solved jobs; summary status is "
@@ -340,10 +366,10 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
     contents = {"setpoints.csv": setpoints_csv(robot, traj).encode(),
                 "setpoints.json": setpoints_json(robot, traj, cycle).encode()}
     motion = _motion_of(retimed)
-    if motion is not None:
+    if motion is not None or ocp_pieces is not None:
         st = dict(settings or {})
         st.setdefault("cycle", cycle)
-        contents[RETIMED_FILE] = retimed_npz(robot, motion, st)
+        contents[RETIMED_FILE] = retimed_npz(robot, motion, st, ocp_pieces)
     summary_bytes = summary_json(summary).encode()
     pairs = []
     try:
@@ -358,7 +384,7 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
     for p in _stale_tables(out):
         if p.name not in contents:
             p.unlink(missing_ok=True)
-    if motion is None:
+    if RETIMED_FILE not in contents:
         (out / RETIMED_FILE).unlink(missing_ok=True)
     _commit(pairs + [(sum_tmp, out / SUMMARY_FILE)])
     written = {name: out / name for name in contents}
@@ -407,7 +433,9 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
     """Write the table of a solved job at another cycle and/or format.
 
     Reads ``summary.json`` (must say "solved") and ``retimed.npz``. With ``cycle`` None or equal
-    to the stored cycle the existing setpoints.csv is converted as is; otherwise the stored
+    to the stored cycle the existing setpoints.csv is converted as is; otherwise a table that
+    was the OCP's own motion sampled at the cycle (settings ``timing`` "ocp") is sampled again
+    at ``cycle`` (``sampled_profile``, same timing); else, or if that does not verify, the stored
     TOPP-RA motion is smoothed again (``smooth`` with the stored settings) at ``cycle``; if that
     table does not verify, the stored path (the spline knots are the original path samples) is
     retimed with the next smaller torque margins (``executable_profile``). The table is checked with ``verify_table`` (robot, start/target and effort_scale of the job)
@@ -454,6 +482,22 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
         if names != list(robot.joint_names):
             raise ConfigError(f"{d / 'setpoints.csv'}: joints {names}, robot has "
                               f"{robot.joint_names}")
+    pieces = read_ocp_pieces(rp) if settings.get("timing") == "ocp" else None
+    if table is None and pieces is not None:
+        # the table was the OCP's own (jerk-limited) motion sampled at the cycle: sample it
+        # again at this cycle, so the re-export keeps the OCP's timing
+        from .smooth import sampled_profile
+
+        res = sampled_profile(robot, pieces.trajectory(robot), cycle, effort_scale=effort_scale,
+                              default_jerk=settings.get("default_jerk"))
+        if res.ok:
+            table = res.trajectory
+        else:
+            log.info("export: the OCP motion does not verify at cycle %s (%s); retiming", cycle,
+                     res.message)
+    if table is None and motion is None:
+        raise ConfigError(f"{rp}: holds only the OCP motion, which does not verify at cycle "
+                          f"{cycle} s, and no TOPP-RA motion to retime")
     if table is None:
         kwargs = {k: settings[k] for k in ("prefilter", "limit_scale", "default_jerk")
                   if settings.get(k) is not None}

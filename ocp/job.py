@@ -193,10 +193,11 @@ def job_from_dict(data: dict, source: str) -> Job:
                                   integer=True, default=0),
         "max_cpu_time": chk.number(sv.get("max_cpu_time"), "solver.max_cpu_time",
                                    positive=True, default=300.0),
-        "codegen": sv.get("codegen", False),
+        "codegen": sv.get("codegen"),  # None: $CYCLEOPT_CODEGEN, else auto (transcription)
     }
-    if not isinstance(solver["codegen"], bool):
-        chk.fail("solver.codegen", solver["codegen"], "expected true or false")
+    if not (solver["codegen"] is None or isinstance(solver["codegen"], bool)
+            or solver["codegen"] == "auto"):
+        chk.fail("solver.codegen", solver["codegen"], "expected auto, true or false")
     pp = section("postprocess", POST_KEYS)
     cycle = chk.number(pp.get("cycle"), "postprocess.cycle", positive=True, default=0.004)
     if robot is not None and cycle is not None and all(

@@ -84,6 +84,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     res = solve_problem(problem, method, job.solver, q_end_hint=q_target_hint)
     summary.update({"ocp_cycle_time_s": res.cycle_time, "ocp_durations_s": res.durations.tolist(),
                     "solve_time_s": res.solve_time, "setup_time_s": res.setup_time,
+                    "compiled_nlp": bool(res.stats.get("compiled_nlp", False)),
                     "iterations": res.iterations, "solver_status": res.status})
     if res.law_acceleration is not None:
         summary["law_acceleration_m_s2"] = res.law_acceleration.tolist()
@@ -195,7 +196,17 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         _compare(job, summary)
     summary["wall_time_s"] = time.perf_counter() - t_start
     if write:
-        write_outputs(out, robot, table, summary, retimed=retimed, settings=prof.settings)
+        from .trajectory import QuarticPieces
+
+        settings = dict(prof.settings)
+        pieces = None
+        if summary["profile_timing"] == "OCP (sampled)" and \
+                isinstance(res.trajectory.interpolant, QuarticPieces):
+            pieces = res.trajectory.interpolant
+            settings.update({"timing": "ocp", "cycle": float(job.cycle),
+                             "effort_scale": float(job.torque_scale)})
+        write_outputs(out, robot, table, summary, retimed=retimed, settings=settings,
+                      ocp_pieces=pieces)
         if summary.get("compare") and (job.plots if plots is None else plots):
             from .compare import write_compare_chart
 

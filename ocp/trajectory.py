@@ -65,6 +65,56 @@ def hermite_sample(tk, qk, vk, t):
     return q, qd, qdd
 
 
+@dataclass
+class QuarticPieces:
+    """The Hermite-Simpson OCP motion between its nodes: per interval i (start t_i, length h_i),
+    the acceleration is the quadratic through its three controls u_i (3, n) at s = 0, 1/2, 1,
+    velocity and position its exact integrals from (q0_i, v0_i). A callable t -> (q, qd, qdd)
+    (``Trajectory.interpolant``) that can be stored (``to_arrays`` / ``from_arrays``)."""
+
+    t_starts: np.ndarray  # (I,)
+    h: np.ndarray  # (I,)
+    q0: np.ndarray  # (I, n)
+    v0: np.ndarray  # (I, n)
+    u: np.ndarray  # (I, 3, n)
+
+    def __call__(self, t):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        which = np.clip(np.searchsorted(self.t_starts, t, side="right") - 1, 0,
+                        self.t_starts.size - 1)
+        h = self.h[which][:, None]
+        ss = np.clip((t - self.t_starts[which])[:, None] / h, 0.0, 1.0)
+        u0, um, u1 = (self.u[which, j] for j in range(3))
+        acc = (2 * ss**2 - 3 * ss + 1) * u0 + (-4 * ss**2 + 4 * ss) * um + (2 * ss**2 - ss) * u1
+        v0 = self.v0[which]
+        vel = v0 + h * ((2 * ss**3 / 3 - 1.5 * ss**2 + ss) * u0
+                        + (-4 * ss**3 / 3 + 2 * ss**2) * um + (2 * ss**3 / 3 - 0.5 * ss**2) * u1)
+        pos = self.q0[which] + v0 * h * ss + h**2 * (
+            (ss**4 / 6 - ss**3 / 2 + ss**2 / 2) * u0
+            + (-ss**4 / 3 + 2 * ss**3 / 3) * um + (ss**4 / 6 - ss**3 / 6) * u1)
+        return pos, vel, acc
+
+    def to_arrays(self, prefix: str = "ocp_") -> dict:
+        return {f"{prefix}{k}": np.asarray(getattr(self, k))
+                for k in ("t_starts", "h", "q0", "v0", "u")}
+
+    @classmethod
+    def from_arrays(cls, z, prefix: str = "ocp_") -> "QuarticPieces | None":
+        """The pieces stored by ``to_arrays`` in mapping ``z``, or None if there are none."""
+        if f"{prefix}t_starts" not in z:
+            return None
+        return cls(*(np.array(z[f"{prefix}{k}"], dtype=float)
+                     for k in ("t_starts", "h", "q0", "v0", "u")))
+
+    def trajectory(self, robot=None, samples: int = 0) -> "Trajectory":
+        """A Trajectory on the interval starts and the end (efforts if ``robot``)."""
+        end = self.t_starts[-1] + self.h[-1]
+        times = np.append(self.t_starts, end)
+        q, qd, qdd = self(times)
+        eff = robot.inverse_dynamics(q, qd, qdd) if robot is not None else None
+        return Trajectory(times, q, qd, qdd, eff, label="ocp", interpolant=self)
+
+
 def time_scaled(traj: Trajectory, s: float) -> Trajectory:
     """The same path ``s`` (>= 1) times slower: q(t / s), qd(t / s) / s, qdd(t / s) / s^2."""
     s = float(s)

@@ -24,11 +24,17 @@ section), boundary conditions (bounds), the law's own end condition. The law row
 projected on the directions the tool can move in (``motion_basis``).
 
 Each constraint group is one mapped SX function (of an interval, a control point or a node), so
-the MX graph stays small. By default IPOPT gets it expanded to one SX graph (fastest to
-evaluate; ~2 s of set-up per structure and process). ``solver["codegen"] = True`` compiles the
-NLP's functions to C once per structure and caches the library on disk
-(``models.codegen.compile_nlp``): later processes skip the set-up (0.1 s), at the price of one
-compilation and somewhat slower evaluation (results/bench/ocp.md).
+the MX graph stays small and building it takes milliseconds. What costs is ``nlpsol``'s set-up
+(expansion to one SX graph and its derivatives: ~2 s at 50 intervals). ``solver["codegen"]``:
+
+- ``auto`` (default; ``$CYCLEOPT_CODEGEN`` overrides the default): if the NLP of this structure
+  is compiled in the disk cache (``models.codegen``, keyed by the serialized NLP, so any change
+  of code or structure misses it), IPOPT loads the library (~0.05 s) and evaluates compiled
+  code (about 25 % faster solves); else the NLP is expanded in process and a detached
+  background process compiles it (15-20 s, ``-O1``) for the next process, or for
+  ``transcribe`` of the same structure later in this one.
+- ``on`` / ``True``: compile now if it is not cached (first run waits for the compiler).
+- ``off`` / ``False``: always the expanded, interpreted NLP.
 """
 
 from __future__ import annotations
@@ -44,7 +50,7 @@ from models.dynamics import tool_pose
 from models.errors import SolveError
 
 from .problem import MinTimeProblem
-from .trajectory import Trajectory
+from .trajectory import QuarticPieces, Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -441,7 +447,8 @@ class TranscribedProblem:
                 "ipopt.linear_solver": "mumps",
                 "expand": bool(solver.get("expand", EXPAND)),
             })
-            lib = self._compiled(nlp) if solver.get("codegen", CODEGEN) else None
+            self.codegen = codegen_mode(solver)
+            lib = self._library(nlp) if self.codegen != "off" else None
             if lib is not None:
                 opts.pop("expand")
                 self.solver = ca.nlpsol("mintime", "ipopt", str(lib), opts)
@@ -458,18 +465,37 @@ class TranscribedProblem:
         log.info("built NLP: %d variables, %d constraints in %.2f s", lay.size, self.ng,
                  self.setup_time)
 
-    def _compiled(self, nlp):
-        """The NLP's functions compiled to C (disk cache, keyed by the serialized NLP): a second
-        process with the same structure loads the library instead of the symbolic set-up.
-        None (with a warning) if there is no working C compiler."""
-        from models.codegen import compile_nlp
+    def _library(self, nlp):
+        """The compiled NLP library for this structure, or None (build it in process).
+
+        ``on``: compile now if it is not cached (None, with a warning, without a C compiler).
+        ``auto``: use the cached library if there is one; else start its compilation in a
+        background process (``models.codegen.compile_nlp_in_background``) for the next process
+        and ``transcribe`` of this structure, and return None."""
+        from models import codegen
         from models.errors import ModelError
 
-        try:
-            return compile_nlp(nlp)
-        except ModelError as err:
-            log.warning("%s; using the interpreted NLP", err)
-            return None
+        self.oracle = codegen.nlp_oracle(nlp)
+        if self.codegen == "on":
+            try:
+                return codegen.compile_nlp(self.oracle)
+            except ModelError as err:
+                log.warning("%s; using the interpreted NLP", err)
+                return None
+        lib = codegen.nlp_library(self.oracle)
+        if lib is None:
+            codegen.compile_nlp_in_background(self.oracle)
+        else:
+            codegen.STATS["cache_hits"] += 1
+        return lib
+
+    def library_ready(self) -> bool:
+        """True when this interpreted NLP's compiled library has appeared in the cache since
+        (``auto``): ``transcribe`` then swaps to it."""
+        from models import codegen
+
+        return (getattr(self, "codegen", "off") == "auto" and not self.compiled
+                and codegen.nlp_library(self.oracle) is not None)
 
     # ----- numbers of one problem --------------------------------------------------------
     def parameters(self, problem: MinTimeProblem, t_ref: float) -> np.ndarray:
@@ -598,7 +624,9 @@ class TranscribedProblem:
             iterations=int(stats.get("iter_count", -1)), solve_time=solve_time,
             setup_time=self.setup_time,
             law_acceleration=v["w"].ravel() if "w" in v else None, trajectory=traj,
-            stats={k: stats[k] for k in stats if isinstance(stats[k], (int, float, str, bool))},
+            stats={**{k: stats[k] for k in stats
+                      if isinstance(stats[k], (int, float, str, bool))},
+                   "compiled_nlp": self.compiled},
         )
 
     # ----- dense reconstruction ----------------------------------------------------------
@@ -617,32 +645,21 @@ class TranscribedProblem:
                 bounds.append((starts[k] + i * h, h, ids, k))
         t_starts = np.array([b[0] for b in bounds])
         scheme = self.method.scheme
-        if scheme != "radau":  # per-interval data, so that the HS interpolant is vectorised
-            hs_h = np.array([b[1] for b in bounds])
-            hs_q0 = np.array([q[b[2][0]] for b in bounds])
-            hs_v0 = np.array([qd[b[2][0]] for b in bounds])
-            hs_u = np.array([qdd[[ctrl_pos[(b[3], c)] for c in b[2]]] for b in bounds])
+        if scheme != "radau":  # per-interval data: the vectorised, storable HS interpolant
+            # (the acceleration is the quadratic through the interval's three controls;
+            # velocity and position are its exact integrals from the interval's start state,
+            # which is what the HS end conditions state: Simpson is exact here)
+            pieces = QuarticPieces(
+                t_starts, np.array([b[1] for b in bounds]),
+                np.array([q[b[2][0]] for b in bounds]), np.array([qd[b[2][0]] for b in bounds]),
+                np.array([qdd[[ctrl_pos[(b[3], c)] for c in b[2]]] for b in bounds]))
+            q_s, qd_s, qdd_s = pieces(times)
+            eff = problem.robot.inverse_dynamics(q_s, qd_s, qdd_s)
+            return Trajectory(times, q, qd, qdd_s, eff, label="ocp", interpolant=pieces)
 
         def interp(t):
             t = np.atleast_1d(np.asarray(t, dtype=float))
             which = np.clip(np.searchsorted(t_starts, t, side="right") - 1, 0, len(bounds) - 1)
-            if scheme != "radau":
-                # the acceleration is the quadratic through the interval's three controls;
-                # velocity and position are its exact integrals from the interval's start
-                # state (which is what the HS end conditions state: Simpson is exact here), so
-                # the three columns are consistent with each other
-                h = hs_h[which][:, None]
-                ss = np.clip((t - t_starts[which])[:, None] / h, 0.0, 1.0)
-                u0, um, u1 = (hs_u[which, j] for j in range(3))
-                acc = (2 * ss**2 - 3 * ss + 1) * u0 + (-4 * ss**2 + 4 * ss) * um \
-                    + (2 * ss**2 - ss) * u1
-                vel = hs_v0[which] + h * ((2 * ss**3 / 3 - 1.5 * ss**2 + ss) * u0
-                                          + (-4 * ss**3 / 3 + 2 * ss**2) * um
-                                          + (2 * ss**3 / 3 - 0.5 * ss**2) * u1)
-                pos = hs_q0[which] + hs_v0[which] * h * ss + h**2 * (
-                    (ss**4 / 6 - ss**3 / 2 + ss**2 / 2) * u0
-                    + (-ss**4 / 3 + 2 * ss**3 / 3) * um + (ss**4 / 6 - ss**3 / 6) * u1)
-                return pos, vel, acc
             out_q = np.zeros((t.size, n))
             out_qd = np.zeros((t.size, n))
             out_qdd = np.zeros((t.size, n))
@@ -665,7 +682,8 @@ REGULARISATION = 1e-6
 # the OCP keeps jerk below this x the limit (room for the sampled table's rounding, and below
 # smooth.JERK_MARGIN = 0.98 so that Ruckig's FIR reference needs no window)
 OCP_JERK_MARGIN = 0.97
-CODEGEN = False  # default of solver.codegen (also in jobs: opt-in, see the module docstring)
+CODEGEN = "auto"  # default of solver.codegen (see codegen_mode and the module docstring)
+CODEGEN_ENV = "CYCLEOPT_CODEGEN"  # overrides that default: auto | on | off
 EXPAND = True  # expand the NLP to one SX graph (see results/bench/ocp.md for the trade-off)
 
 
@@ -709,10 +727,28 @@ def motion_basis(robot, samples: int = 24, tol: float = 1e-9) -> np.ndarray:
     return u[:, :max(rank, 1)]
 
 
+def codegen_mode(solver: dict) -> str:
+    """``solver["codegen"]`` as "auto", "on" or "off" (True/False mean on/off). Without the
+    key: ``$CYCLEOPT_CODEGEN`` if set, else ``CODEGEN``."""
+    import os
+
+    value = solver.get("codegen")
+    if value is None:
+        value = os.environ.get(CODEGEN_ENV, CODEGEN)
+    mode = {True: "on", False: "off", "true": "on", "false": "off", "on": "on", "off": "off",
+            "auto": "auto"}.get(value.lower() if isinstance(value, str) else value)
+    if mode is None:
+        raise ValueError(f"codegen = {value!r}: expected auto, on (true) or off (false)")
+    return mode
+
+
 def transcribe(problem: MinTimeProblem, method: Collocation, solver: dict) -> TranscribedProblem:
     """The NLP for ``problem``'s structure, built once per process and reused."""
     key = (problem.structure_key(), method.key(), tuple(sorted(solver.items())))
     tp = _CACHE.get(key)
+    if tp is not None and isinstance(tp, TranscribedProblem) and tp.library_ready():
+        log.info("the compiled NLP is ready: switching to it")
+        tp = None
     if tp is None:
         if solver.get("name") == "fatrop" or solver.get("stagewise"):
             from .stagewise import StagewiseProblem  # fatrop needs the stage-wise form

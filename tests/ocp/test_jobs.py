@@ -107,3 +107,31 @@ def test_job_validation(tmp_path, over, key):
     data = coarse(ROOT / "configs/paper_6dof.yaml", **over)
     with pytest.raises(ConfigError, match=key):
         job_from_dict(data, "job.yaml")
+
+
+def test_ocp_sampled_table_reexports_with_the_ocp_timing(tmp_path):
+    """A table that is the OCP's own jerk-limited motion sampled at the cycle is re-exported at
+    another cycle by sampling that motion again (not by TOPP-RA + Ruckig): the new table
+    verifies row by row, ends within one cycle of the original, and agrees with the original
+    table at the times both have (every 4 ms), up to the tiny stretch that rounds the duration
+    to whole cycles."""
+    from ocp.export import read_setpoints_csv, reexport
+    from ocp.tables import verify_table
+
+    path = ROOT / "configs" / "puma560_path.yaml"
+    job = job_from_dict(coarse(path), str(path))
+    summary = run_job(job, tmp_path, plots=False)
+    assert summary["status"] == "solved", summary.get("reason")
+    assert summary["profile_timing"] == "OCP (sampled)"
+    _, orig = read_setpoints_csv(tmp_path / "setpoints.csv")
+    _, tab = read_setpoints_csv(reexport(tmp_path, cycle=job.cycle / 2))
+    robot = job.robot
+    rep = verify_table(robot, tab, job.cycle / 2, start_q=orig.position[0],
+                       target_q=orig.position[-1], effort_scale=job.torque_scale)
+    assert rep["ok"], rep["violations"]
+    assert abs(tab.time[-1] - orig.time[-1]) <= job.cycle + 1e-12
+    # TOPP-RA + Ruckig would give another timing: its own duration is in the summary
+    common = min(orig.time.size, (tab.time.size + 1) // 2)
+    dq = np.abs(tab.position[: 2 * common - 1: 2] - orig.position[:common])
+    span = np.ptp(orig.position, axis=0).max()
+    assert dq.max() <= 0.01 * span, dq.max() / span  # measured 0.0037

@@ -764,7 +764,7 @@ def test_compiled_nlp_is_cached_on_disk_and_solves_the_same(tmp_path, monkeypatc
     from ocp.transcription import TranscribedProblem
 
     monkeypatch.setenv("CYCLEOPT_CACHE", str(tmp_path))
-    solver = {**SOLVER_TIGHT, "codegen": True}
+    solver = {**SOLVER_TIGHT, "codegen": True}  # on: compile now, in this process
     method = Collocation(10, "hermite_simpson", 3)
     results = []
     before = dict(codegen.STATS)
@@ -782,6 +782,79 @@ def test_compiled_nlp_is_cached_on_disk_and_solves_the_same(tmp_path, monkeypatc
     assert len(list(tmp_path.glob("nlp_*.so"))) == 1
     for t, exact in results:
         assert abs(rel(t, exact)) <= ANALYTIC_REL, (t, exact)
+
+
+def _wait_for_background_compile(cache, timeout=300.0):
+    deadline = time.monotonic() + timeout
+    while list(cache.glob("nlp_*.lock")):
+        assert time.monotonic() < deadline, "the background compilation did not finish"
+        time.sleep(0.5)
+
+
+def test_auto_codegen_compiles_in_background_and_later_builds_load_it(tmp_path, monkeypatch):
+    """codegen auto (the default outside the tests): the first build of a structure is
+    interpreted and starts a background compilation; once it is done, a build of a problem
+    differing only in numbers loads the library (a cache hit: the set-up time it saves is
+    measured in benchmarks/ocp.py), solves to the closed form, and ``transcribe`` swaps its cached interpreted NLP for the compiled one."""
+    from models import codegen
+    from ocp import transcription
+    from ocp.transcription import TranscribedProblem, transcribe
+
+    monkeypatch.setenv("CYCLEOPT_CACHE", str(tmp_path))
+    monkeypatch.delenv("CYCLEOPT_CODEGEN")
+    solver = dict(SOLVER_TIGHT)  # no codegen key: the default, auto
+    method = Collocation(12, "hermite_simpson", 3)
+
+    def problem_of(mass, effort, d):
+        robot = one_joint_robot("prismatic_z", mass, effort)
+        q0, q1 = np.array([0.0]), np.array([d])
+        return MinTimeProblem(robot, "free", q0, robot.tool_position(q1), q_target=q1)
+
+    first = problem_of(2.0, 10.0, 0.5)
+    monkeypatch.setattr(transcription, "_CACHE", {})
+    tp = transcribe(first, method, solver)
+    assert tp.codegen == "auto" and not tp.compiled
+    assert len(list(tmp_path.glob("nlp_*.lock"))) == 1  # the compiler runs
+    assert not tp.library_ready()
+    _wait_for_background_compile(tmp_path)
+    assert not list(tmp_path.glob("*.failed")), [f.read_text() for f in tmp_path.glob("*.failed")]
+    assert len(list(tmp_path.glob("nlp_*.so"))) == 1
+    assert tp.library_ready()
+    swapped = transcribe(first, method, solver)
+    assert swapped is not tp and swapped.compiled
+    for mass, effort, d in ((2.0, 10.0, 0.5), (3.0, 40.0, 0.3)):
+        problem = problem_of(mass, effort, d)
+        hits = codegen.STATS["cache_hits"]
+        tp2 = TranscribedProblem(problem, method, solver)
+        assert tp2.compiled and codegen.STATS["cache_hits"] == hits + 1
+        res = tp2.solve(problem, initial_guess(problem, tp2))
+        assert res.success, res.status
+        exact = 2.0 * math.sqrt(d * mass / effort)
+        assert abs(rel(res.cycle_time, exact)) <= ANALYTIC_REL, (res.cycle_time, exact)
+    assert not list(tmp_path.glob("nlp_*.lock"))  # nothing more was started
+
+
+def test_auto_codegen_failure_is_recorded_and_not_retried(tmp_path, monkeypatch):
+    """A compiler that fails leaves ``nlp_<key>.failed`` with the reason and no library; the
+    next build runs interpreted without starting another compilation."""
+    from ocp.transcription import TranscribedProblem
+
+    monkeypatch.setenv("CYCLEOPT_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", "false")  # a 'compiler' that always fails
+    solver = {**SOLVER_TIGHT, "codegen": "auto"}
+    robot = one_joint_robot("prismatic_z", 2.0, 10.0)
+    q0, q1 = np.array([0.0]), np.array([0.4])
+    problem = MinTimeProblem(robot, "free", q0, robot.tool_position(q1), q_target=q1)
+    method = Collocation(6, "hermite_simpson", 3)
+    TranscribedProblem(problem, method, solver)
+    _wait_for_background_compile(tmp_path)
+    failed = list(tmp_path.glob("nlp_*.failed"))
+    assert len(failed) == 1 and "compiling the NLP failed" in failed[0].read_text()
+    assert not list(tmp_path.glob("nlp_*.so"))
+    tp = TranscribedProblem(problem, method, solver)
+    assert not tp.compiled and not list(tmp_path.glob("nlp_*.lock"))
+    res = tp.solve(problem, initial_guess(problem, tp))
+    assert res.success and abs(rel(res.cycle_time, 2 * math.sqrt(0.4 * 2.0 / 10.0))) <= ANALYTIC_REL
 
 
 # ------------------------------------------------------------------------------------------------
