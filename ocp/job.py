@@ -73,9 +73,35 @@ class Job:
 
     @property
     def digest(self) -> str:
-        """Hash of the resolved job (robot included): the identity of a study case."""
-        text = json.dumps(self.raw, sort_keys=True, default=str)
+        """Hash of the resolved job (robot included) and of the code that solves it
+        (``code_version``): the identity of a study case, so that a finished case is reused
+        only by the same job on the same code."""
+        text = json.dumps({"job": self.raw, "code": code_version()}, sort_keys=True,
+                          default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+_CODE_VERSION: list[str] = []
+
+
+def code_version() -> str:
+    """Hash of cycleopt's own source (models/, ocp/) and of the versions of the libraries that
+    shape a result (casadi, numpy, toppra, ruckig); computed once per process."""
+    if not _CODE_VERSION:
+        import importlib.metadata as md
+
+        h = hashlib.sha256()
+        root = Path(__file__).resolve().parents[1]
+        for pkg in ("models", "ocp"):
+            for f in sorted((root / pkg).glob("*.py")):
+                h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\1")
+        for dist in ("casadi", "numpy", "toppra", "ruckig"):
+            try:
+                h.update(f"{dist}={md.version(dist)}".encode())
+            except md.PackageNotFoundError:
+                h.update(f"{dist}=?".encode())
+        _CODE_VERSION.append(h.hexdigest()[:16])
+    return _CODE_VERSION[0]
 
 
 def read_job_dict(path) -> dict:

@@ -496,3 +496,16 @@ def test_payload_example_runs(tmp_path):
                 if float(r["payload_kg"]) == v["payload_kg"] and float(r["drive"]) == v["drive"]]
         assert len(mine) == 3
         assert e["robots"] == math.ceil(sum(mine) / takt)
+
+
+def test_case_digest_changes_with_the_code_version(monkeypatch):
+    """A finished case is reused only on the same code: the digest hashes the source of models/
+    and ocp/ (and library versions) as well as the job."""
+    from ocp import job as job_mod
+    from ocp.job import load_job
+
+    job = load_job(ROOT / "configs" / "paper_6dof.yaml")
+    before = job.digest
+    assert load_job(ROOT / "configs" / "paper_6dof.yaml").digest == before  # stable
+    monkeypatch.setattr(job_mod, "_CODE_VERSION", ["another-version"])
+    assert job.digest != before
