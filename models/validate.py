@@ -68,10 +68,15 @@ class Checker:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.fail(path, value, "expected an integer" if integer else "expected a number")
             return None
-        if integer and not float(value).is_integer():
+        try:
+            as_float = float(value)
+        except OverflowError:  # an integer beyond the double range
+            self.fail(path, value, "expected a finite number")
+            return None
+        if integer and not as_float.is_integer():
             self.fail(path, value, "expected an integer")
             return None
-        if not math.isfinite(float(value)):
+        if not math.isfinite(as_float):
             self.fail(path, value, "expected a finite number")
             return None
         if positive and not value > 0:
@@ -112,6 +117,26 @@ class Checker:
         return None if any(v is None for v in out) else out
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that rejects a mapping with the same key twice (YAML says keys are unique;
+    PyYAML would silently keep the last one)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = {}
+        for key_node, _ in node.value:
+            try:
+                key = self.construct_object(key_node, deep=True)
+                hash(key)
+            except TypeError:
+                continue  # an unhashable key: PyYAML reports it itself
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (first at line {seen[key] + 1})",
+                    key_node.start_mark)
+            seen[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep=deep)
+
+
 def read_yaml(path, what: str = "file") -> dict:
     """Read a YAML mapping; every failure is a one-line ConfigError naming the file."""
     p = Path(path)
@@ -125,7 +150,7 @@ def read_yaml(path, what: str = "file") -> dict:
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{src}: cannot read {what} ({exc.__class__.__name__}: {exc})") from exc
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

@@ -48,6 +48,7 @@ def _cmd_solve(args) -> int:
 
     from .export import clear_outputs
 
+    _out_dir(args.out)
     try:
         job = load_job(args.job)
     except ConfigError:
@@ -105,6 +106,7 @@ def _progress_bar(quiet: bool):
 def _cmd_study(args) -> int:
     from .study import StudyInterrupted, finished, load_study, run_study, variant_label
 
+    _out_dir(args.out)
     study = load_study(args.study)
     out = Path(args.out) if args.out else Path("results") / study.name
     if args.scheduler and args.workers:
@@ -183,8 +185,21 @@ def _cmd_cache(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's bad-input convention: one line on stderr, exit 2."""
+
+    def error(self, message):
+        self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def _out_dir(value: str | None) -> None:
+    """--out must be a folder (or not exist yet): ConfigError, exit 2, for a file."""
+    if value is not None and Path(value).exists() and not Path(value).is_dir():
+        raise ConfigError(f"--out {value}: is a file, expected a folder for the outputs")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="cycleopt", description=__doc__.splitlines()[0])
+    p = _Parser(prog="cycleopt", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help="show tracebacks and debug logging")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("model", help="validate a robot file and print its joint table")

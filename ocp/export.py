@@ -339,6 +339,22 @@ def _stale_tables(out_dir: Path) -> list[Path]:
     return sorted(p for p in out_dir.glob("setpoints*") if p.suffix in (".csv", ".json", ".npz"))
 
 
+def _remove_plots(out_dir: Path) -> list[Path]:
+    """Remove an earlier run's job plots (``plots/*.png``; the folder too if that empties it):
+    plots of another run next to this run's summary would be a wrong picture of it."""
+    plots = out_dir / "plots"
+    gone = []
+    if plots.is_dir():
+        for p in sorted(plots.glob("*.png")):
+            p.unlink(missing_ok=True)
+            gone.append(p)
+        try:
+            plots.rmdir()
+        except OSError:
+            pass  # something else lives there: keep it
+    return gone
+
+
 def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, retimed=None,
                   settings: dict | None = None,
                   ocp_pieces: QuarticPieces | None = None) -> dict[str, Path]:
@@ -386,6 +402,7 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
             p.unlink(missing_ok=True)
     if RETIMED_FILE not in contents:
         (out / RETIMED_FILE).unlink(missing_ok=True)
+    _remove_plots(out)  # the caller writes this run's plots after the data
     _commit(pairs + [(sum_tmp, out / SUMMARY_FILE)])
     written = {name: out / name for name in contents}
     written[SUMMARY_FILE] = out / SUMMARY_FILE
@@ -394,7 +411,7 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
 
 def write_failure(out_dir, summary: dict) -> Path:
     """Write summary.json of a failed job ("status": "failed") and remove every table
-    (setpoints*.csv/json/npz) and retimed.npz an earlier run left."""
+    (setpoints*.csv/json/npz), retimed.npz and plot (plots/*.png) an earlier run left."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = dict(summary)
@@ -403,13 +420,14 @@ def write_failure(out_dir, summary: dict) -> Path:
     (out / SUMMARY_FILE).unlink(missing_ok=True)
     for p in _stale_tables(out) + [out / RETIMED_FILE]:
         p.unlink(missing_ok=True)
+    _remove_plots(out)
     os.replace(tmp, out / SUMMARY_FILE)
     return out / SUMMARY_FILE
 
 
 def clear_outputs(out_dir) -> list[Path]:
     """Remove what an earlier run left in ``out_dir`` that would look like this run's result
-    (summary.json, setpoints*.csv/json/npz, retimed.npz); nothing is written. Used when a job is
+    (summary.json, setpoints*.csv/json/npz, retimed.npz, plots/*.png); nothing is written. Used when a job is
     rejected as bad input, so that no success-looking output survives a failed run."""
     out = Path(out_dir)
     if not out.is_dir():
@@ -419,7 +437,7 @@ def clear_outputs(out_dir) -> list[Path]:
         if p.exists():
             p.unlink()
             gone.append(p)
-    return gone
+    return gone + _remove_plots(out)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -473,6 +491,11 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
         cycle = float(stored_cycle)
     if not (math.isfinite(cycle) and cycle > 0):
         raise ConfigError(f"export: cycle = {cycle}, must be a positive number of seconds")
+    from .job import cycle_problem
+
+    why = cycle_problem(robot, float(cycle))  # the stored robot has the job's scaled limits
+    if why:
+        raise ConfigError(f"export: --cycle = {cycle}, {why}")
     effort_scale = float(settings.get("effort_scale") or 1.0)
 
     table = None
@@ -516,6 +539,9 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
                                           margins=margins, **kwargs)
                 res = prof.smoothed
         table = res.trajectory
+    from .tables import clamp_to_limits
+
+    table = clamp_to_limits(robot, table)
     report = verify_table(robot, table, cycle, start_q=start_q, target_q=target_q,
                           effort_scale=effort_scale,
                           jerk_limit=jerk_limits(robot, settings.get("default_jerk"))[0])

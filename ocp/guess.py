@@ -58,6 +58,27 @@ def follow_path(robot, q_start, points, iterations: int = 8):
     return qs
 
 
+def follow_pose_path(robot, q_start, points, keyframes: int = 21):
+    """Joints along gripper points (M, 3) that also keep the tool's start orientation:
+    inverse kinematics with the rotation at ``keyframes`` points spread along the path (each
+    seeded by the previous), joints interpolated linearly in path length in between."""
+    from models.kinematics import inverse_kinematics
+
+    points = np.asarray(points, float)
+    r0 = robot.forward_kinematics(np.asarray(q_start, float))[0:3, 0:3]
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    if arc[-1] <= 0:
+        return np.tile(np.asarray(q_start, float), (len(points), 1))
+    keys = np.linspace(0.0, arc[-1], keyframes)
+    kq = [np.asarray(q_start, float)]
+    for a in keys[1:]:
+        i = min(int(np.searchsorted(arc, a)), len(points) - 1)
+        q, _ = inverse_kinematics(robot, points[i], seed=kq[-1], rotation=r0, restarts=2)
+        kq.append(q)
+    kq = np.array(kq)
+    return np.column_stack([np.interp(arc, keys, kq[:, j]) for j in range(kq.shape[1])])
+
+
 def initial_guess(problem: MinTimeProblem, tp: TranscribedProblem, q_end_hint=None) -> dict:
     """Guess for ``tp.solve``: the law's gripper points at the node times, joints by IK."""
     robot = problem.robot
@@ -89,7 +110,8 @@ def initial_guess(problem: MinTimeProblem, tp: TranscribedProblem, q_end_hint=No
             pts = p0 + np.outer(sig, pT - p0)
             z = sig[:, None]
             zd = (np.where(s < 0.5, 4 * s, 4 * (1 - s)) / t_total)[:, None]
-        q = follow_path(robot, problem.q_start, pts)
+        q = (follow_pose_path(robot, problem.q_start, pts) if problem.keep_orientation
+             else follow_path(robot, problem.q_start, pts))
         q[0] = problem.q_start
         if problem.q_target is not None:  # blend the IK path into the requested final joints
             blend = sigma_min_jerk(s)[0] if problem.jerk_limited else sigma_rest_to_rest(s)

@@ -32,7 +32,8 @@ LAW_KEYS = ("type", "initial_velocity", "orientation")
 LIMIT_KEYS = ("torque_scale", "velocity_scale", "acceleration_scale", "jerk_scale")
 TRANSCRIPTION_KEYS = ("intervals", "scheme", "degree", "jerk")
 SOLVER_KEYS = ("name", "max_iter", "tol", "print_level", "max_cpu_time", "codegen")
-POST_KEYS = ("cycle", "retime", "smooth", "gridpoints", "timing")
+POST_KEYS = ("cycle", "timing", "path_tolerance", "orientation_tolerance")
+MIN_CYCLE = 1e-5  # s: the finest controller cycle accepted (100 kHz)
 TIMINGS = ("law", "fastest")
 
 
@@ -63,13 +64,13 @@ class Job:
     degree: int
     solver: dict
     cycle: float
-    retime: bool
-    smooth: bool
     compare: list[str]
     plots: bool
     raw: dict = field(repr=False, default_factory=dict)
     ocp_jerk: bool = True  # transcription.jerk: the robot's jerk limits in the OCP
     timing: str = "law"  # postprocess.timing: keep accel_decel's timing (law) or the fastest table
+    path_tolerance: float = 0.005  # m: how far the OCP and the table may leave the law's path
+    orientation_tolerance: float = 0.01  # rad: the same for orientation: keep
 
     @property
     def digest(self) -> str:
@@ -79,6 +80,31 @@ class Job:
         text = json.dumps({"job": self.raw, "code": code_version()}, sort_keys=True,
                           default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def cycle_problem(robot, cycle: float, acceleration_scale: float = 1.0,
+                  jerk_scale: float = 1.0) -> str | None:
+    """Why ``cycle`` cannot be the controller cycle of a jerk-limited table of ``robot``, or
+    None: it must be at least MIN_CYCLE and at most the shortest acceleration ramp a_j / J_j
+    (limits x scales), else a table cannot show a jerk-limited motion."""
+    from .smooth import UNLIMITED_ACCELERATION
+    from .tables import jerk_limits
+
+    if cycle < MIN_CYCLE:
+        return (f"expected at least {MIN_CYCLE:g} s (a controller cycle; a finer table is "
+                "millions of rows)")
+    rlim = robot.limits
+    jerk = jerk_limits(robot)[0] * jerk_scale
+    acc = np.where(np.isfinite(rlim.acceleration), rlim.acceleration * acceleration_scale,
+                   UNLIMITED_ACCELERATION)
+    ramp = acc / jerk
+    j = int(np.argmin(ramp))
+    if cycle > ramp[j]:
+        return (f"expected at most {ramp[j]:.6g} s: joint {robot.joint_names[j]} ramps its "
+                f"acceleration from 0 to its limit {acc[j]:.6g} in {ramp[j]:.6g} s at its "
+                f"jerk limit {jerk[j]:.6g} (limits x scales); a coarser table cannot show "
+                f"a jerk-limited motion")
+    return None
 
 
 _CODE_VERSION: list[str] = []
@@ -221,6 +247,8 @@ def job_from_dict(data: dict, source: str) -> Job:
                                    positive=True, default=300.0),
         "codegen": sv.get("codegen"),  # None: $CYCLEOPT_CODEGEN, else auto (transcription)
     }
+    if isinstance(solver["print_level"], int) and solver["print_level"] > 12:
+        chk.fail("solver.print_level", solver["print_level"], "expected 0 to 12 (IPOPT's range)")
     if not (solver["codegen"] is None or isinstance(solver["codegen"], bool)
             or solver["codegen"] == "auto"):
         chk.fail("solver.codegen", solver["codegen"], "expected auto, true or false")
@@ -229,28 +257,14 @@ def job_from_dict(data: dict, source: str) -> Job:
     if robot is not None and cycle is not None and all(
             isinstance(scales.get(k), (int, float)) and scales[k] > 0
             for k in ("acceleration_scale", "jerk_scale")):
-        # a jerk-limited table needs at least one cycle per acceleration ramp (a_j / J_j)
-        from .smooth import UNLIMITED_ACCELERATION
-        from .tables import jerk_limits
-
-        rlim = robot.limits
-        jerk = jerk_limits(robot)[0] * scales["jerk_scale"]
-        acc = np.where(np.isfinite(rlim.acceleration),
-                       rlim.acceleration * scales["acceleration_scale"], UNLIMITED_ACCELERATION)
-        ramp = acc / jerk
-        j = int(np.argmin(ramp))
-        if cycle > ramp[j]:
-            chk.fail("postprocess.cycle", cycle,
-                     f"expected at most {ramp[j]:.6g} s: joint {robot.joint_names[j]} ramps its "
-                     f"acceleration from 0 to its limit {acc[j]:.6g} in {ramp[j]:.6g} s at its "
-                     f"jerk limit {jerk[j]:.6g} (limits x scales); a coarser table cannot show "
-                     f"a jerk-limited motion")
-    retime = pp.get("retime", True)
+        why = cycle_problem(robot, cycle, scales["acceleration_scale"], scales["jerk_scale"])
+        if why:
+            chk.fail("postprocess.cycle", cycle, why)
     timing = chk.string(pp.get("timing"), "postprocess.timing", TIMINGS, default="law")
-    smooth = pp.get("smooth", True)
-    for key, val in (("retime", retime), ("smooth", smooth)):
-        if not isinstance(val, bool):
-            chk.fail(f"postprocess.{key}", val, "expected true or false")
+    path_tol = chk.number(pp.get("path_tolerance"), "postprocess.path_tolerance", positive=True,
+                          default=0.005)
+    ori_tol = chk.number(pp.get("orientation_tolerance"), "postprocess.orientation_tolerance",
+                         positive=True, default=0.01)
     compare = raw.get("compare", []) or []
     if not isinstance(compare, list):
         chk.fail("compare", compare, f"expected a list of strategies ({', '.join(COMPARE)})")
@@ -273,6 +287,7 @@ def job_from_dict(data: dict, source: str) -> Job:
         acceleration_scale=scales["acceleration_scale"], jerk_scale=scales["jerk_scale"],
         intervals=intervals, scheme=scheme, degree=degree, solver=solver, cycle=cycle,
         ocp_jerk=bool(ocp_jerk), timing=timing or "law",
-        retime=bool(retime), smooth=bool(smooth), compare=list(compare), plots=bool(plots),
+        path_tolerance=path_tol or 0.005, orientation_tolerance=ori_tol or 0.01,
+        compare=list(compare), plots=bool(plots),
         raw=raw,
     )

@@ -30,6 +30,20 @@ HINTS = {
 }
 
 
+def _fewer_directions_at(robot, q) -> bool:
+    """True when the tool can move in fewer directions at ``q`` than it can anywhere (a
+    one-joint arm: 1 at a point of its circle, 2 in its plane). A position target there would
+    be more equations than the joints can meet at the last node, so the target is imposed as
+    the joints the inverse kinematics found (for such an arm they are the target's only
+    neighbourhood solution)."""
+    from .transcription import motion_basis
+
+    jac = np.reshape(robot.tool_jacobian(q), (3, robot.n_dof))
+    sv = np.linalg.svd(jac, compute_uv=False)
+    local = int(np.sum(sv > 1e-9 * max(float(sv.max(initial=0.0)), 1.0)))
+    return local < motion_basis(robot).shape[1]
+
+
 def build_problem(job: Job, robot=None) -> tuple[MinTimeProblem, np.ndarray | None]:
     """The MinTimeProblem of a job (IK for position endpoints); ConfigError if unreachable."""
     from .tables import robot_with_scaled_limits
@@ -39,12 +53,15 @@ def build_problem(job: Job, robot=None) -> tuple[MinTimeProblem, np.ndarray | No
                                               jerk=job.jerk_scale)
     q_start, _ = resolve_endpoint(robot, job.start, "start", job.source)
     q_target, p_target = resolve_endpoint(robot, job.target, "target", job.source, seed=q_start)
+    fix_joints = job.target.joints is not None or _fewer_directions_at(robot, q_target)
     problem = MinTimeProblem(
         robot=robot, law=job.law, q_start=q_start, p_target=p_target,
-        q_target=q_target if job.target.joints is not None else None,
+        q_target=q_target if fix_joints else None,
         initial_velocity=job.initial_velocity, keep_orientation=job.keep_orientation,
         effort_scale=job.torque_scale, source=job.source, limit_jerk=job.ocp_jerk)
     problem.check_feasible()
+    if problem.q_target_hint is not None and job.target.joints is None:
+        q_target = problem.q_target_hint  # the target joints that keep the start orientation
     return problem, q_target
 
 
@@ -56,6 +73,41 @@ def _versions() -> dict:
     return {"python": platform.python_version(), "casadi": casadi.__version__,
             "numpy": np.__version__, "toppra": getattr(toppra, "__version__", "?"),
             "ruckig": getattr(ruckig, "__version__", "?")}
+
+
+def _path_error(job: Job, problem: MinTimeProblem, figures: dict, what: str) -> str | None:
+    """Why ``what`` (OCP check or table verification figures) leaves the law's path or the kept
+    orientation by more than the job's tolerances, or None."""
+    res_m = figures.get("law_residual_m")
+    if problem.law != "free" and res_m is not None and res_m > job.path_tolerance:
+        return (f"{what} leaves the law's path by {res_m * 1e3:.3f} mm "
+                f"(postprocess.path_tolerance {job.path_tolerance * 1e3:g} mm)")
+    ori = figures.get("orientation_residual_rad")
+    if ori is not None and ori > job.orientation_tolerance:
+        return (f"{what} turns the tool by {ori:.4g} rad from its start orientation "
+                f"(postprocess.orientation_tolerance {job.orientation_tolerance:g} rad)")
+    return None
+
+
+def _path_figures(problem: MinTimeProblem, res, table) -> dict:
+    """law_residual_m (and orientation_residual_rad with orientation: keep) of a table."""
+    from .verify import distance_to_law_path, orientation_residual
+
+    robot = problem.robot
+    out = {"law_residual_m": distance_to_law_path(problem, res,
+                                                  robot.tool_position(table.position))}
+    if problem.keep_orientation:
+        out["orientation_residual_rad"] = orientation_residual(robot, problem.q_start,
+                                                               table.position)
+    return out
+
+
+def _path_hint(job: Job) -> str:
+    hint = ("the law holds at the collocation points only; between them the motion strays: "
+            "raise transcription.intervals")
+    if job.scheme == "radau":
+        hint += " or use transcription.scheme hermite_simpson"
+    return hint
 
 
 def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = None) -> dict:
@@ -101,7 +153,13 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
 
     ocp_check = verify_ocp(problem, res)
     summary["ocp_verification"] = ocp_check
-    ocp_ok = ocp_check["max_torque_ratio"] <= 1.01 and ocp_check["max_velocity_ratio"] <= 1.01
+    path_error = _path_error(job, problem, ocp_check, "the OCP solution (between its nodes)")
+    if path_error:
+        return fail(path_error, hint=_path_hint(job))
+    def ratio(key):  # None when the robot has no such limit
+        return float(ocp_check.get(key) or 0.0)
+
+    ocp_ok = ratio("max_torque_ratio") <= 1.01 and ratio("max_velocity_ratio") <= 1.01
 
     from .smooth import executable_profile, sampled_profile, smooth
     from .tables import verify_table
@@ -127,8 +185,8 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         # same motion slowed by the factor that brings the dense check back within the limits)
         from .trajectory import time_scaled
 
-        r = max(ocp_check["max_velocity_ratio"], np.sqrt(ocp_check["max_acceleration_ratio"]),
-                np.sqrt(ocp_check["max_torque_ratio"]), 1.0)
+        r = max(ratio("max_velocity_ratio"), np.sqrt(ratio("max_acceleration_ratio")),
+                np.sqrt(ratio("max_torque_ratio")), 1.0)
         for scale in dict.fromkeys((1.0, r * (1 + 1e-4), r * 1.003)):
             try:
                 traj = res.trajectory if scale == 1.0 else time_scaled(res.trajectory, scale)
@@ -140,6 +198,15 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
             except (SolveError, ValueError) as exc:
                 log.info("law-timed smoothing failed (%s)", exc)
                 law_timed = None
+    if law_timed is not None:
+        # a candidate that keeps the timing but strays from the law's path (Ruckig tracking a
+        # motion with acceleration steps) is no candidate: the TOPP-RA table is used instead
+        stray = _path_error(job, problem, _path_figures(problem, res, law_timed.trajectory),
+                            "the law-timed table")
+        if stray:
+            log.info("%s; using the TOPP-RA table", stray)
+            summary["law_timed_rejected"] = stray
+            law_timed = None
     try:
         prof = executable_profile(robot, res.trajectory, job.cycle, effort_scale=job.torque_scale)
     except SolveError as exc:
@@ -166,12 +233,17 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     summary["profile_timing"] = ("TOPP-RA" if law_timed is None else
                                  "OCP (sampled)" if problem.jerk_limited else "law (OCP)")
     summary["ocp_jerk_limited"] = problem.jerk_limited
-    table = smoothed.trajectory
+    from .tables import clamp_to_limits
+
+    table = clamp_to_limits(robot, smoothed.trajectory)
     q_end = res.q[-1]
     ver = verify_table(robot, table, job.cycle, start_q=problem.q_start, target_q=q_end,
                        effort_scale=job.torque_scale, jerk_limit=smoothed.jerk_limit)
-    tool = robot.tool_position(table.position)
-    ver["law_residual_m"] = distance_to_law_path(problem, res, tool)
+    ver.update(_path_figures(problem, res, table))
+    path_error = _path_error(job, problem, ver, "the setpoint table")
+    if path_error:
+        ver["ok"] = False
+        ver.setdefault("violations", []).insert(0, path_error)
     summary.update({
         "cycle_time_s": table.duration,
         "retimed_cycle_time_s": retimed.duration if retimed is not None else None,

@@ -40,6 +40,7 @@ class MinTimeProblem:
     velocity_scale: float = 1.0
     source: str = "<job>"
     limit_jerk: bool = False  # jerk limits of the robot file in the OCP (free, path; jobs: on)
+    q_target_hint: np.ndarray | None = None  # target joints found by check_orientation
 
     @property
     def n_dof(self) -> int:
@@ -110,7 +111,69 @@ class MinTimeProblem:
                     f"gravity, its effort limit (x torque_scale) is {lim[i]:.1f}")
         if problems:
             raise ConfigError(problems, src)
+        self.check_initial_velocity(src)
         self.check_law_path(src)
+        self.check_orientation(src)
+
+    def check_initial_velocity(self, source: str | None = None, tol: float = 1e-6) -> None:
+        """Reject an initial gripper velocity the arm cannot have at its start pose (not in the
+        span of the tool Jacobian there: e.g. off the circle of a one-joint arm)."""
+        if self.law != "constant_acceleration" or not np.any(self.v0 != 0):
+            return
+        src = source or self.source
+        jac = np.reshape(self.robot.tool_jacobian(self.q_start), (3, self.n_dof))
+        qd, *_ = np.linalg.lstsq(jac, self.v0, rcond=None)
+        gap = float(np.linalg.norm(jac @ qd - self.v0))
+        if gap > tol * max(1.0, float(np.linalg.norm(self.v0))):
+            raise ConfigError(
+                f"{src}: law.initial_velocity = {np.round(self.v0, 6).tolist()} m/s: the gripper "
+                f"cannot move that way at the start pose (the nearest velocity the joints can "
+                f"give is {gap:.4g} m/s off); give a velocity along the directions the tool can "
+                f"move in there", src)
+
+    def check_orientation(self, source: str | None = None, samples: int = 21,
+                          pos_tol: float = 1e-5, rot_tol: float = 1e-4) -> None:
+        """``orientation: keep``: reject a target (and, for the straight-line laws, a point of
+        the segment) that the tool cannot reach with its start orientation; the nearest
+        reachable pose is reported. Sets ``q_target_hint`` (the target joints with that
+        orientation) for the initial guess."""
+        if not self.keep_orientation:
+            return
+        src = source or self.source
+        r0 = self.robot.forward_kinematics(self.q_start)[0:3, 0:3]
+
+        def angle(q):
+            r = self.robot.forward_kinematics(q)[0:3, 0:3]
+            return float(np.arccos(np.clip((np.trace(r0.T @ r) - 1.0) / 2.0, -1.0, 1.0)))
+
+        if self.q_target is not None:
+            a = angle(self.q_target)
+            if a > rot_tol:
+                raise ConfigError(
+                    f"{src}: law.orientation = keep, but target.joints turn the tool by "
+                    f"{a:.4g} rad from its start orientation; give a target with the start "
+                    f"orientation or drop orientation: keep", src)
+            self.q_target_hint = self.q_target
+            return
+        line = self.law in ("path", "accel_decel") or (
+            self.law == "constant_acceleration" and not np.any(self.v0 != 0))
+        fractions = np.linspace(0.0, 1.0, samples)[1:] if line else np.array([1.0])
+        p0, p1 = self.p_start, self.p_target
+        q = self.q_start
+        for f in fractions:
+            point = p0 + f * (p1 - p0)
+            q_new, dist = inverse_kinematics(self.robot, point, seed=q, rotation=r0)
+            a = angle(q_new)
+            if dist > pos_tol or a > rot_tol:
+                where = ("the target" if f == 1.0 else
+                         f"{100 * f:.0f} % of the way along the straight line, "
+                         f"{np.round(point, 4).tolist()},")
+                raise ConfigError(
+                    f"{src}: law.orientation = keep: {where} cannot be reached with the tool's "
+                    f"start orientation within the joint limits (nearest: {dist * 1e3:.1f} mm "
+                    f"and {a:.3g} rad off); move the target or drop orientation: keep", src)
+            q = q_new
+        self.q_target_hint = q
 
     def check_law_path(self, source: str | None = None, samples: int = 41,
                        tol: float = 1e-3) -> None:

@@ -577,10 +577,11 @@ def sampled_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
                            effort_scale=effort_scale, jerk_limit=jerk)
         if ver["ok"]:
             break
-        grow = max(ver.get("max_velocity_ratio", 1.0),
-                   np.sqrt(max(ver.get("max_acceleration_ratio", 1.0), 1.0)),
-                   np.cbrt(max(ver.get("max_jerk_ratio", 1.0), 1.0)),
-                   np.sqrt(max(ver.get("max_torque_ratio", 1.0), 1.0)), 1.0)
+        def ratio(key):  # None when the robot has no such limit
+            return max(float(ver.get(key) or 1.0), 1.0)
+
+        grow = max(ratio("max_velocity_ratio"), np.sqrt(ratio("max_acceleration_ratio")),
+                   np.cbrt(ratio("max_jerk_ratio")), np.sqrt(ratio("max_torque_ratio")), 1.0)
         scale = s * max(grow, 1.0 + 1e-4) * (1.0 + 1e-6)
     status = "ok" if ver["ok"] else "verification_failed"
     message = "" if ver["ok"] else "; ".join(ver["violations"][:3])

@@ -93,9 +93,30 @@ def verify_ocp(problem: MinTimeProblem, res: OcpResult, dense_factor: int = 10) 
         out["law_residual_m"] = distance_to_law_path(problem, res, tool)
     else:
         out["law_residual_m"] = 0.0
+    if problem.keep_orientation:
+        out["orientation_residual_rad"] = orientation_residual(robot, problem.q_start, q)
     out["target_error_m"] = float(np.linalg.norm(tool[-1] - problem.p_target))
     out["simulation_drift"] = simulate_drift(problem, res)
     return out
+
+
+def orientation_residual(robot, q_start, q) -> float:
+    """Largest rotation angle [rad] between the tool frame at joint positions ``q`` (M, n) and
+    the tool frame at ``q_start`` (what ``orientation: keep`` holds)."""
+    q = np.atleast_2d(np.asarray(q, float))
+    fn = _rotation_fn(robot.geometry, robot.n_dof)
+    r0 = np.array(fn(np.asarray(q_start, float))).reshape(3, 3, order="F")
+    rs = np.array(fn.map(q.shape[0])(q.T)).reshape(3, 3, -1, order="F")
+    cos = (np.einsum("ij,ijk->k", r0, rs) - 1.0) / 2.0  # (tr(R0^T R) - 1) / 2
+    return float(np.max(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
+@lru_cache(maxsize=8)
+def _rotation_fn(geom, n: int):
+    from models.dynamics import tool_pose
+
+    qs = ca.SX.sym("q", n)
+    return ca.Function("tool_rotation", [qs], [ca.vec(tool_pose(geom, qs)[0:3, 0:3])])
 
 
 def simulate_drift(problem: MinTimeProblem, res: OcpResult) -> dict:

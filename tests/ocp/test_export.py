@@ -241,3 +241,13 @@ def test_reexport_retimes_again_when_the_stored_timing_fails(tmp_path, solved):
                        effort_scale=0.40)
     assert rep["ok"], rep["violations"]
     assert tab.time[-1] > prof.smoothed.duration      # slower: less torque
+
+
+def test_reexport_cycle_outside_the_jerk_limited_range_is_bad_input(tmp_path, solved):
+    """--cycle must be at least MIN_CYCLE (a 1 ns cycle once ran to 13 GB) and at most the
+    shortest acceleration ramp a_j / J_j, as for a job's postprocess.cycle."""
+    _write(tmp_path, solved)
+    with pytest.raises(ConfigError, match="expected at least 1e-05 s"):
+        reexport(tmp_path, cycle=1e-9)
+    with pytest.raises(ConfigError, match="expected at most"):
+        reexport(tmp_path, cycle=0.5)

@@ -102,6 +102,11 @@ def test_solver_failure_exits_1_without_table(tmp_path):
     ({"start": {"joints": [0, 3.14, 4.71]}}, r"start\.joints"),
     ({"start": {"joints": [0, 9.0, 4.71, 0, 0, 3.14]}}, r"start\.joints\[1\]"),
     ({"bogus": 1}, r"bogus"),
+    ({"solver": {"print_level": 99}}, r"solver\.print_level = 99, expected 0 to 12"),
+    ({"postprocess": {"gridpoints": 10}}, r"postprocess\.gridpoints.*unknown key"),
+    ({"postprocess": {"cycle": 1e-9}}, r"postprocess\.cycle = 1e-09, expected at least"),
+    ({"postprocess": {"path_tolerance": 0}}, r"postprocess\.path_tolerance"),
+    ({"limits": {"torque_scale": 10**400}}, r"limits\.torque_scale = 1000.*finite number"),
 ])
 def test_job_validation(tmp_path, over, key):
     data = coarse(ROOT / "configs/paper_6dof.yaml", **over)
@@ -135,3 +140,95 @@ def test_ocp_sampled_table_reexports_with_the_ocp_timing(tmp_path):
     dq = np.abs(tab.position[: 2 * common - 1: 2] - orig.position[:common])
     span = np.ptp(orig.position, axis=0).max()
     assert dq.max() <= 0.01 * span, dq.max() / span  # measured 0.0037
+
+
+def test_duplicate_yaml_key_is_bad_input(tmp_path):
+    """YAML keys are unique; PyYAML would keep the last one silently."""
+    text = (ROOT / "configs" / "paper_6dof.yaml").read_text()
+    job = tmp_path / "job.yaml"
+    job.write_text(text.replace("robot: robots/", "law: {type: free}\nrobot: "
+                                + str(ROOT / "configs" / "robots") + "/", 1))
+    res = run_cli("solve", str(job), "--out", str(tmp_path / "out"))
+    assert res.returncode == 2, res.stderr
+    line = res.stderr.strip()
+    assert len(line.splitlines()) == 1 and "duplicate key 'law'" in line, line
+
+
+def test_cli_usage_errors_are_one_line_exit_2(tmp_path):
+    res = run_cli("export", str(tmp_path), "--cycle", "abc")
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "invalid float value: 'abc'" in res.stderr
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("x")
+    res = run_cli("solve", str(ROOT / "configs" / "paper_6dof.yaml"), "--out", str(a_file))
+    assert res.returncode == 2 and "is a file, expected a folder" in res.stderr, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_bad_input_clears_an_earlier_runs_plots(tmp_path):
+    out = tmp_path / "out"
+    (out / "plots").mkdir(parents=True)
+    (out / "plots" / "efforts.png").write_bytes(b"old")
+    (out / "summary.json").write_text('{"status": "solved"}')
+    data = coarse(ROOT / "configs/paper_6dof.yaml", target={"position": [3.0, 0.0, 0.5]})
+    res = run_cli("solve", str(write_job(tmp_path, data)), "--out", str(out))
+    assert res.returncode == 2
+    assert not (out / "summary.json").exists() and not (out / "plots").exists()
+
+
+def test_path_tolerance_is_enforced(tmp_path):
+    """A law residual above postprocess.path_tolerance is a failed job (exit 1 semantics:
+    status failed, no table), the residual and the tolerance named in the reason."""
+    path = ROOT / "configs" / "puma560_path.yaml"
+    data = coarse(path, postprocess={"path_tolerance": 1e-12})
+    summary = run_job(job_from_dict(data, str(path)), tmp_path, plots=False)
+    assert summary["status"] == "failed"
+    assert "leaves the law's path by" in summary["reason"]
+    assert "path_tolerance" in summary["reason"] and "intervals" in summary["hint"]
+    assert not (tmp_path / "setpoints.csv").exists()
+    # with the default tolerance the same job solves, its residuals within it
+    summary = run_job(job_from_dict(coarse(path), str(path)), tmp_path, plots=False)
+    assert summary["status"] == "solved"
+    assert summary["ocp_verification"]["law_residual_m"] <= 0.005
+    assert summary["verification"]["law_residual_m"] <= 0.005
+
+
+def test_keep_orientation_target_that_cannot_keep_it_is_bad_input():
+    """orientation: keep with a target the tool cannot reach in its start orientation: exit 2
+    with the nearest pose (checked before solving). Target given in joints that turn the tool:
+    the angle is named."""
+    path = ROOT / "configs" / "paper_6dof_free.yaml"
+    data = coarse(path, law={"type": "free", "orientation": "keep"})
+    with pytest.raises(ConfigError, match="cannot be reached with the tool's start orientation"):
+        from ocp.pipeline import build_problem
+
+        build_problem(job_from_dict(data, str(path)))
+    start = data["start"]["joints"]
+    turned = list(start)
+    turned[5] += 0.3  # the last joint turns the tool about its own axis
+    data = coarse(path, law={"type": "free", "orientation": "keep"},
+                  target={"joints": turned})
+    with pytest.raises(ConfigError, match=r"turn the tool by 0\.3 rad"):
+        build_problem(job_from_dict(data, str(path)))
+
+
+def test_robot_without_acceleration_limits(tmp_path):
+    """The acceleration limit is optional. The free law solves (its OCP-sampled table verifies
+    row by row); accel_decel must not crash (it once took the square root of a missing ratio):
+    without an acceleration limit its torque-limited acceleration steps are far beyond what the
+    jerk limit can follow near the line, so it fails honestly, naming the path tolerance."""
+    robot = yaml.safe_load((ROOT / "configs" / "robots" / "paper_6dof.yaml").read_text())
+    for joint in robot["joints"]:
+        joint["limits"].pop("acceleration", None)
+    data = coarse(ROOT / "configs/paper_6dof.yaml", law={"type": "free"})
+    data["robot"] = robot
+    summary = run_job(job_from_dict(data, "job.yaml"), tmp_path, plots=False)
+    assert summary["status"] == "solved", summary.get("reason")
+    assert summary["ocp_verification"]["max_acceleration_ratio"] is None
+    assert summary["verification"]["max_jerk_ratio"] <= 1 + 1e-6
+    data = coarse(ROOT / "configs/paper_6dof.yaml")
+    data["robot"] = robot
+    summary = run_job(job_from_dict(data, "job.yaml"), tmp_path / "ad", plots=False)
+    assert summary["status"] in ("solved", "failed")
+    if summary["status"] == "failed":
+        assert "path_tolerance" in summary["reason"], summary["reason"]

@@ -951,3 +951,66 @@ def test_accel_decel_table_keeps_the_law_timing_unless_fastest():
     assert law["cycle_time_s"] >= law["ocp_cycle_time_s"] - 1e-9
     assert law["verification"]["law_residual_m"] <= 5e-3
     assert fastest["cycle_time_s"] <= law["cycle_time_s"] + 1e-9
+
+
+# ------------------------------------------------------------------------------------------------
+# arms that move the tool in fewer directions than the law has
+# ------------------------------------------------------------------------------------------------
+def test_one_joint_arm_position_target_free_law_matches_closed_form(tmp_path):
+    """A revolute arm's tool moves on a circle: at the target it has 1 direction, the law 2
+    (its plane). The position target is then imposed as the IK joints (else 2 equations on 1
+    joint at the last node: IPOPT declared it infeasible). T* = 2 sqrt(theta I / tau)."""
+    from ocp.job import job_from_dict
+
+    inertia, tau, theta = 0.5, 10.0, 1.0
+    robot_doc = {"name": "one", "gravity": [0.0, 0.0, -9.81], "joints": [{
+        "name": "j1", "type": "revolute_z",
+        "limits": {"position": [-3.0, 3.0], "velocity": 100.0, "effort": tau},
+        "link": {"mass": 3.0, "inertia": [0.2, 0.3, inertia, 0, 0, 0]}}],
+        "tool": {"offset": [0.4, 0.0, 0.0]}}
+    target = [0.4 * math.cos(theta), 0.4 * math.sin(theta), 0.0]
+    job = job_from_dict({"name": "one", "robot": robot_doc, "start": {"joints": [0.0]},
+                         "target": {"position": target}, "law": {"type": "free"},
+                         "transcription": {"intervals": 20, "jerk": False},
+                         "solver": {"tol": 1e-10}}, "job.yaml")
+    from ocp.pipeline import build_problem
+
+    problem, _ = build_problem(job)
+    assert problem.q_target is not None and problem.q_target[0] == pytest.approx(theta, abs=1e-6)
+    res = solve_problem(problem, Collocation(20, "hermite_simpson"), job.solver)
+    assert res.success, res.status
+    assert abs(rel(res.cycle_time, 2 * math.sqrt(theta * inertia / tau))) <= ANALYTIC_REL
+
+
+def test_initial_velocity_the_arm_cannot_have_is_bad_input():
+    """constant_acceleration with v0 off the tool's possible directions at the start pose
+    (radial on a one-joint arm): exit 2 before solving, with how far off it is."""
+    robot = one_joint_robot("revolute_z", 3.0, 10.0, inertia=[0.2, 0.3, 0.5, 0, 0, 0],
+                            tool=(0.4, 0.0, 0.0))
+    q1 = np.array([0.5])
+    radial = np.array([0.1, 0.0, 0.0])  # the tool at q = 0 is at (0.4, 0, 0): radial is x
+    problem = MinTimeProblem(robot, "constant_acceleration", np.array([0.0]),
+                             robot.tool_position(q1), initial_velocity=radial)
+    with pytest.raises(ConfigError, match=r"initial_velocity = \[0\.1, 0\.0, 0\.0\].*0\.1 m/s off"):
+        problem.check_initial_velocity("job.yaml")
+    tangential = MinTimeProblem(robot, "constant_acceleration", np.array([0.0]),
+                                robot.tool_position(q1), initial_velocity=np.array([0, 0.1, 0]))
+    tangential.check_initial_velocity("job.yaml")  # accepted
+
+
+def test_clamp_to_limits_moves_only_rounding_level_overshoots():
+    from ocp.tables import clamp_to_limits
+    from ocp.trajectory import Trajectory
+
+    robot = one_joint_robot("prismatic_z", 1.0, 100.0, velocity=1.0, acceleration=2.0,
+                            position=(0.0, 1.0))
+    t = np.arange(4) * 0.004
+    q = np.array([[0.0], [1.0 + 1e-9], [-1e-3], [0.5]])
+    qd = np.array([[0.0], [1.0 + 1e-8], [1.5], [0.0]])
+    qdd = np.array([[0.0], [-2.0 - 1e-9], [0.0], [0.0]])
+    out = clamp_to_limits(robot, Trajectory(t, q, qd, qdd, np.zeros((4, 1))))
+    assert out.position[1, 0] == 1.0 and out.position[2, 0] == -1e-3  # far out: left alone
+    assert out.velocity[1, 0] == 1.0 and out.velocity[2, 0] == 1.5
+    assert out.acceleration[1, 0] == -2.0
+    assert np.allclose(out.effort, robot.inverse_dynamics(out.position, out.velocity,
+                                                          out.acceleration))
