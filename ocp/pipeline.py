@@ -92,8 +92,8 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     if not res.success:
         hint = HINTS.get(res.status, "")
         if job.scheme == "radau" and job.law != "free":
-            hint = ("Radau collocation converges poorly with the straight-line laws (known "
-                    "issue, README): use transcription.scheme hermite_simpson; " + hint)
+            hint = ("with Radau, try transcription.scheme hermite_simpson (the default, the "
+                    "better tested scheme) or another degree; " + hint)
         return fail(f"solver status {res.status}", hint=hint)
 
     from .verify import distance_to_law_path, verify_ocp

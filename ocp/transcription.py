@@ -18,10 +18,13 @@ Decision vector, in this order (unpacked by ``Layout.unpack``, never by index ar
     w      (3,)      constant_acceleration only: gripper acceleration [m/s^2]
 
 Constraints (scaled to order one): collocation defects, efforts tau/tau_ref at the control
-points (bounds = +-effort limit / tau_ref at solve time), the law (Radau: position at every
-node after the first; Hermite-Simpson: position and velocity at the interval ends, see the law
-section), boundary conditions (bounds), the law's own end condition. The law rows are
-projected on the directions the tool can move in (``motion_basis``).
+points (bounds = +-effort limit / tau_ref at solve time), the law (Hermite-Simpson: position and
+velocity at the interval ends; Radau: position at the interval ends and velocity at the last
+d - 1 collocation points of each interval; see the law section), boundary conditions (bounds),
+the law's own end condition. The law rows are projected on the directions the tool can move in
+(``motion_basis``). Both schemes impose d rows per interval and task direction, the joint
+polynomial's d free values per joint, so a non-redundant arm with a fully timed law has exactly
+the degrees of freedom it needs; rows the boundary bounds already give are dropped.
 
 Each constraint group is one mapped SX function (of an interval, a control point or a node), so
 the MX graph stays small. By default IPOPT gets it expanded to one SX graph (fastest to
@@ -339,13 +342,26 @@ class TranscribedProblem:
             add(lo_, "ge0")
 
         # ----- the law on the tool point --------------------------------------------------
-        # Radau: the law's position at every node (the interpolating polynomial through the
-        # nodes then carries consistent velocities and accelerations). Hermite-Simpson: the
-        # law's position and velocity at the interval ends only; the midpoint state is the
-        # cubic Hermite midpoint of the ends, so it follows the law to O(h^4). Imposing the
-        # position at HS midpoints as well ties each interval's joint accelerations to
-        # sigma's second differences through an undamped recurrence: they zig-zag, and the
-        # torque peaks make T several per cent too long (tests/ocp/test_ocp.py).
+        # Hermite-Simpson: the law's position and velocity at the interval ends only; the
+        # midpoint state is the cubic Hermite midpoint of the ends, so it follows the law to
+        # O(h^4). Imposing the position at HS midpoints as well ties each interval's joint
+        # accelerations to sigma's second differences through an undamped recurrence: they
+        # zig-zag, and the torque peaks make T several per cent too long (tests/ocp/test_ocp.py).
+        # Radau (degree d): the law's position at the interval end and its velocity
+        # (J qd = law velocity) at the collocation points 2..d (the end included), d rows per
+        # interval. With qd = q' at the collocation points, the Radau quadrature (exact to
+        # degree 2d - 2) makes the one velocity not imposed follow to O(h^(2d-1)), so qd
+        # interpolates the law's velocity at all d + 1 points and the accelerations at the
+        # control points (where the efforts are bounded) are O(h^d). The former index-3 form
+        # (position at every node) left the accelerations at O(h^(d-1)), zig-zagging from
+        # interval to interval: paper path law T 1.7 % / 0.9 % too long at 20 / 40 intervals,
+        # accel_decel did not converge, and a non-redundant arm got one row per task direction
+        # too many (the last node's velocity, already zero by bounds). Measured alternatives
+        # (results/bench/radau.md): velocity at every collocation point without positions
+        # (positions drift; Error_In_Step_Computation on the paper constant_acceleration job at
+        # 40 intervals), position at the end + velocity at the d - 1 interior points (needs a
+        # special last interval; Solved_To_Acceptable_Level on paper accel_decel), position +
+        # velocity at the end + acceleration rows inside (larger residual); all gave this T.
         q_sym, qd_sym = ca.SX.sym("q", n), ca.SX.sym("qd", n)
         pose = tool_pose(robot.geometry, q_sym)
         basis = motion_basis(robot)  # (3, r): the directions the tool can move in at all
@@ -359,13 +375,17 @@ class TranscribedProblem:
         wmat = ca.mtimes(r_sym.T, rdot)  # skew: the body angular velocity
         hs = method.scheme != "radau"
         last = K - 1
-        law_nodes = [i for i in range(1, K) if not hs or mesh.nodes[i][2] == 1.0]
-        if self.target_joints:
-            law_nodes = [i for i in law_nodes if i != last]  # the last node is fixed by bounds
-        # velocity rows at the HS interval ends; the last one only where the end is not at
-        # rest by bounds (constant_acceleration ends moving)
-        vel_nodes = [i for i in range(1, K) if hs and mesh.nodes[i][2] == 1.0
-                     and (i != last or self.law == "constant_acceleration")]
+        rest_end = self.law != "constant_acceleration"  # qd(T) = 0 by bounds
+        if hs:
+            law_nodes = [i for i in range(1, K) if mesh.nodes[i][2] == 1.0]
+            if self.target_joints:
+                law_nodes = [i for i in law_nodes if i != last]  # fixed by bounds
+            # velocity rows at the HS interval ends; the last one only where the end is not
+            # at rest by bounds (constant_acceleration ends moving)
+            vel_nodes = [i for i in range(1, K) if mesh.nodes[i][2] == 1.0
+                         and (i != last or not rest_end)]
+        else:
+            law_nodes, vel_nodes = radau_law_nodes(mesh, rest_end, self.target_joints)
         if self.law == "free":
             law_nodes = [last] if not self.target_joints else []
         self.law_nodes, self.vel_nodes = law_nodes, vel_nodes
@@ -659,6 +679,24 @@ class TranscribedProblem:
         eff = problem.robot.inverse_dynamics(q_s, qd_s, qdd_s)
         return Trajectory(times, q, qd, qdd_s, eff, label="ocp", interpolant=interp)
 
+
+
+def radau_law_nodes(mesh: Mesh, rest_end: bool, target_joints: bool):
+    """(position nodes, velocity nodes) of the Radau law rows: the law's position at every
+    interval end and its velocity at the interval's last d - 1 collocation points (all but the
+    first), i.e. d rows per interval and task direction; rows the bounds already give are
+    dropped (the last position if the target is given in joints, the last velocity if the end
+    is at rest), as for Hermite-Simpson. See the law section of ``TranscribedProblem``."""
+    d = mesh.tau.size - 1
+    ivals = [(k, i) for k, nk in enumerate(mesh.intervals) for i in range(nk)]
+    pos = [mesh.index[(k, i, d)] for k, i in ivals]
+    vel = [mesh.index[(k, i, j)] for k, i in ivals for j in range(2, d + 1)]
+    last = pos[-1]
+    if target_joints:
+        pos = pos[:-1]
+    if rest_end:
+        vel = [j for j in vel if j != last]
+    return pos, vel
 
 _CACHE: dict = {}
 REGULARISATION = 1e-6

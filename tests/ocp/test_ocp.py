@@ -484,6 +484,96 @@ def test_accel_decel_matches_reference_puma():
 
 
 # ------------------------------------------------------------------------------------------------
+# 4b. Radau against Hermite-Simpson on the straight-line laws
+# ------------------------------------------------------------------------------------------------
+# Fixed bug, kept as the reason these tests exist: Radau imposed the law's position at every node
+# (index-3 form). Paper arm, path law: T = 0.7105 / 0.6881 / 0.6827 s at 10 / 20 / 40 intervals
+# against 0.6766 s (HS, 80); accel_decel did not converge (Maximum_CpuTime_Exceeded at 20 and 50);
+# on a non-redundant arm (3-joint PUMA below) the NLP had more equality rows than variables.
+RADAU_HS_REL = 2e-3          # Radau (d = 3, 20 intervals) vs Hermite-Simpson (brief: 0.2 %)
+RADAU_MESH_REL = 5e-4        # |T_20 - T_40| / T_40 of Radau itself (index-3 form: 8e-3)
+RADAU_LAW_M = 2e-5           # law residual on verify_ocp's dense grid, 20 intervals [m]
+PUMA3_Q0 = np.array([0.0, -0.8, 1.2])
+PUMA3_STEP = np.array([0.1, 0.15, -0.1])
+HS_REFERENCE_INTERVALS = {"path": 40, "accel_decel": 50, "constant_acceleration": 40}
+
+
+def puma3_robot():
+    """The PUMA 560's first three joints, tool 0.1 m beyond the wrist centre: three joints for the
+    three coordinates of the gripper point (non-redundant; the law leaves no joint free)."""
+    data = yaml.safe_load((ROBOTS / "puma560.yaml").read_text())
+    data["name"] = "puma3"
+    data["joints"] = data["joints"][:3]
+    data["tool"] = {"offset": [0.0, 0.0, 0.1]}
+    return robot_from_dict(data, "<test puma3>")
+
+
+_PUMA3: dict = {}
+
+
+def puma3_solution(law: str, intervals: int = 20, scheme: str = "radau", degree: int = 3):
+    key = (law, intervals, scheme, degree)
+    if key not in _PUMA3:
+        robot = puma3_robot()
+        target = robot.tool_position(PUMA3_Q0) + PUMA3_STEP
+        problem = MinTimeProblem(robot, law, PUMA3_Q0.copy(), target)
+        res = solve_problem(problem, Collocation(intervals, scheme, degree), SOLVER,
+                            q_end_hint=reachable_end(robot, PUMA3_Q0, target))
+        _PUMA3[key] = (robot, problem, res)
+    return _PUMA3[key]
+
+
+def check_radau_against_hs(label, problem, rad, hs, law_m=RADAU_LAW_M):
+    from ocp.verify import verify_ocp
+
+    assert hs.success, f"{label}: Hermite-Simpson {hs.status}"
+    assert rad.status == "Solve_Succeeded", f"{label}: Radau {rad.status}"
+    gap = rel(rad.cycle_time, hs.cycle_time)
+    residual = verify_ocp(problem, rad)["law_residual_m"]
+    print(f"\n{label}: T_radau = {rad.cycle_time:.6f} s ({rad.iterations} iterations), "
+          f"T_hs = {hs.cycle_time:.6f} s, gap {gap:+.3%}, dense law residual {residual:.2e} m")
+    assert abs(gap) <= RADAU_HS_REL, f"{label}: {rad.cycle_time:.6f} vs {hs.cycle_time:.6f}"
+    assert residual <= law_m, f"{label}: dense law residual {residual:.3e} m"
+
+
+@pytest.mark.parametrize("law", ["path", "accel_decel", "constant_acceleration"])
+def test_radau_matches_hermite_simpson_paper(law):
+    """Paper arm (redundant): Radau d = 3 at 20 intervals gives Hermite-Simpson's T (40 / 50
+    intervals) within 0.2 %, IPOPT converges, and the law holds between the nodes."""
+    _, problem, rad, _ = paper_solution(law, 20, "radau")
+    _, _, hs, _ = paper_solution(law, HS_REFERENCE_INTERVALS[law])
+    check_radau_against_hs(f"paper {law}", problem, rad, hs)
+
+
+@pytest.mark.parametrize("law", ["path", "accel_decel", "constant_acceleration"])
+def test_radau_matches_hermite_simpson_non_redundant(law):
+    """3-joint PUMA: the law rows take every joint degree of freedom (fully timed laws), so a
+    wrong row count is infeasible here; Radau and Hermite-Simpson agree."""
+    _, problem, rad = puma3_solution(law, 20, "radau")
+    _, _, hs = puma3_solution(law, 40, "hermite_simpson")
+    check_radau_against_hs(f"puma3 {law}", problem, rad, hs)
+
+
+def test_radau_path_law_mesh_convergence():
+    """Radau's own T on the paper path law barely moves from 20 to 40 intervals."""
+    t20 = paper_solution("path", 20, "radau")[2]
+    t40 = paper_solution("path", 40, "radau")[2]
+    assert t20.success and t40.success, (t20.status, t40.status)
+    change = abs(rel(t20.cycle_time, t40.cycle_time))
+    assert change <= RADAU_MESH_REL, (t20.cycle_time, t40.cycle_time)
+
+
+@pytest.mark.parametrize("degree", [2, 4])
+def test_radau_other_degrees_non_redundant(degree):
+    """Degrees 2 and 4 (1 and 3 velocity rows per interval besides the end position); degree 2
+    is a lower-order interpolant (measured residual 3.3e-5 m, degree 3: 2.5e-7 m, 4: 3.6e-9 m)."""
+    _, problem, rad = puma3_solution("accel_decel", 20, "radau", degree)
+    _, _, hs = puma3_solution("accel_decel", 40, "hermite_simpson")
+    check_radau_against_hs(f"puma3 accel_decel, degree {degree}", problem, rad, hs,
+                           law_m=1e-4 if degree == 2 else RADAU_LAW_M)
+
+
+# ------------------------------------------------------------------------------------------------
 # 5. the cases file
 # ------------------------------------------------------------------------------------------------
 CASES_DATA = yaml.safe_load(CASES_FILE.read_text())
