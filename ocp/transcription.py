@@ -680,7 +680,6 @@ class TranscribedProblem:
         return Trajectory(times, q, qd, qdd_s, eff, label="ocp", interpolant=interp)
 
 
-
 def radau_law_nodes(mesh: Mesh, rest_end: bool, target_joints: bool):
     """(position nodes, velocity nodes) of the Radau law rows: the law's position at every
     interval end and its velocity at the interval's last d - 1 collocation points (all but the
@@ -697,6 +696,7 @@ def radau_law_nodes(mesh: Mesh, rest_end: bool, target_joints: bool):
     if rest_end:
         vel = [j for j in vel if j != last]
     return pos, vel
+
 
 _CACHE: dict = {}
 REGULARISATION = 1e-6
