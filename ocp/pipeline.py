@@ -89,6 +89,46 @@ def _path_error(job: Job, problem: MinTimeProblem, figures: dict, what: str) -> 
     return None
 
 
+def _free_law_with_ptp(job: Job, problem: MinTimeProblem, method, res):
+    """The free law's OCP against the effort-limited Ruckig point-to-point move to the same
+    joints (``compare.ptp_move``, an independent feasible motion): if that move is faster, the
+    OCP is solved again from it (its motion at the mesh's nodes) and the better solution kept.
+    Returns (ptp result or None, OCP result); ``stats["ptp"]`` says what happened."""
+    from .compare import ptp_move
+    from .transcription import transcribe
+
+    q_end = problem.q_target if problem.q_target is not None else res.q[-1]
+    try:
+        ptp = ptp_move(problem.robot, problem.q_start, q_end, job.cycle,
+                       effort_scale=job.torque_scale)
+    except (SolveError, ValueError, RuntimeError) as exc:
+        log.info("point-to-point reference failed: %s", exc)
+        return None, res
+    info = {"status": ptp.status, "cycle_time_s": ptp.duration,
+            "continuous_duration_s": ptp.continuous_duration}
+    if ptp.ok and ptp.continuous_duration is not None and \
+            ptp.continuous_duration < res.cycle_time * (1 - 1e-3):
+        tp = transcribe(problem, method, job.solver)
+        T = float(ptp.table.duration)
+        times = tp.mesh.node_times(np.full(tp.n_phases, T / tp.n_phases))
+        q, qd, qdd = ptp.table.sample(times)
+        qd[0] = qd[-1] = 0.0
+        again = tp.solve(problem, {"T": np.full(tp.n_phases, T / tp.n_phases), "q": q, "qd": qd,
+                                   "qdd": qdd[tp.mesh.control_nodes]})
+        info.update({"resolved_status": again.status, "resolved_cycle_time_s": again.cycle_time,
+                     "resolved_iterations": again.iterations})
+        if again.success and again.cycle_time < res.cycle_time:
+            again.iterations += res.iterations
+            again.solve_time += res.solve_time
+            again.stats["attempts"] = list(res.stats.get("attempts", [])) + [
+                {"intervals": method.intervals, "start": "ptp", "status": again.status,
+                 "iterations": again.iterations - res.iterations}]
+            again.stats["wall_time_s"] = res.stats.get("wall_time_s")
+            res = again
+    res.stats["ptp"] = info
+    return ptp, res
+
+
 def _path_figures(problem: MinTimeProblem, res, table) -> dict:
     """law_residual_m (and orientation_residual_rad with orientation: keep) of a table."""
     from .verify import distance_to_law_path, orientation_residual
@@ -134,10 +174,15 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
 
     method = Collocation(job.intervals, job.scheme, job.degree)
     res = solve_problem(problem, method, job.solver, q_end_hint=q_target_hint)
+    ptp = None
+    if job.law == "free" and not problem.keep_orientation and res.success:
+        ptp, res = _free_law_with_ptp(job, problem, method, res)
     summary.update({"ocp_cycle_time_s": res.cycle_time, "ocp_durations_s": res.durations.tolist(),
                     "solve_time_s": res.solve_time, "setup_time_s": res.setup_time,
                     "compiled_nlp": bool(res.stats.get("compiled_nlp", False)),
                     "iterations": res.iterations, "solver_status": res.status})
+    if "ptp" in res.stats:
+        summary["ptp_reference"] = res.stats["ptp"]
     if res.law_acceleration is not None:
         summary["law_acceleration_m_s2"] = res.law_acceleration.tolist()
         v_end = problem.v0 + res.law_acceleration * res.cycle_time
@@ -232,11 +277,25 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
             prof.status = "ok"
     summary["profile_timing"] = ("TOPP-RA" if law_timed is None else
                                  "OCP (sampled)" if problem.jerk_limited else "law (OCP)")
+    if ptp is not None and ptp.ok and ptp.table is not None and \
+            ptp.duration < smoothed.trajectory.duration - 0.5 * job.cycle:
+        # free law: the jerk-limited point-to-point move verifies and is faster than the
+        # table made from the OCP's motion (a local optimum, or a scheme without jerk rows)
+        from dataclasses import replace as _replace
+
+        smoothed = _replace(smoothed, trajectory=ptp.table, jerk_limit=ptp.jerk_limit,
+                            duration=float(ptp.duration),
+                            overhead_s=float(ptp.duration) - res.cycle_time,
+                            max_joint_deviation=np.zeros(robot.n_dof),
+                            max_joint_deviation_max=0.0, max_gripper_deviation_mm=0.0)
+        summary["profile_timing"] = "point-to-point (Ruckig)"
     summary["ocp_jerk_limited"] = problem.jerk_limited
     from .tables import clamp_to_limits
 
     table = clamp_to_limits(robot, smoothed.trajectory)
     q_end = res.q[-1]
+    if summary["profile_timing"] == "point-to-point (Ruckig)":
+        q_end = ptp.table.position[-1]  # the joints it was planned to (same gripper target)
     ver = verify_table(robot, table, job.cycle, start_q=problem.q_start, target_q=q_end,
                        effort_scale=job.torque_scale, jerk_limit=smoothed.jerk_limit)
     ver.update(_path_figures(problem, res, table))
@@ -260,7 +319,12 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
                                       retimed.duration if retimed is not None else float("nan"),
                                       ocp_ok, law_timed is not None, problem.jerk_limited,
                                       table.duration)
-    if not prof.ok or not ver["ok"]:
+    if summary["profile_timing"] == "point-to-point (Ruckig)":
+        summary["postprocess"] += (
+            f" The jerk-limited point-to-point move to the same joints (Ruckig, limits scaled "
+            f"by {ptp.scale:.4g} until every effort holds) takes {ptp.duration:.4f} s, faster "
+            f"than that table: it is the setpoint table.")
+    if not (prof.ok or summary["profile_timing"] == "point-to-point (Ruckig)") or not ver["ok"]:
         return fail("the setpoint table failed row-by-row verification: "
                     + "; ".join(ver.get("violations", [])[:3]))
     summary["status"] = "solved"
