@@ -505,6 +505,21 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
         if names != list(robot.joint_names):
             raise ConfigError(f"{d / 'setpoints.csv'}: joints {names}, robot has "
                               f"{robot.joint_names}")
+    if table is None and settings.get("timing") == "ptp":
+        # the table was the effort-limited point-to-point move: plan it again at this cycle
+        from .compare import ptp_move
+
+        start_q = np.asarray(settings["ptp_start_q"], float)
+        target_q = np.asarray(settings["ptp_target_q"], float)
+        ptp = ptp_move(robot, start_q, target_q, cycle, effort_scale=effort_scale)
+        if not ptp.ok:
+            raise VerificationError(f"{d}: the point-to-point move at cycle {cycle} s: "
+                                    f"{ptp.reason}", report=ptp.verification)
+        table = ptp.table
+        settings = {**settings, "default_jerk": None}
+        jerk_override = ptp.jerk_limit
+    else:
+        jerk_override = None
     pieces = read_ocp_pieces(rp) if settings.get("timing") == "ocp" else None
     if table is None and pieces is not None:
         # the table was the OCP's own (jerk-limited) motion sampled at the cycle: sample it
@@ -544,7 +559,8 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
     table = clamp_to_limits(robot, table)
     report = verify_table(robot, table, cycle, start_q=start_q, target_q=target_q,
                           effort_scale=effort_scale,
-                          jerk_limit=jerk_limits(robot, settings.get("default_jerk"))[0])
+                          jerk_limit=jerk_override if jerk_override is not None else
+                          jerk_limits(robot, settings.get("default_jerk"))[0])
     if not report["ok"]:
         raise VerificationError(f"{d}: the table at cycle {cycle} s fails verification: "
                                 + "; ".join(report["violations"][:5]), report=report)

@@ -341,6 +341,11 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
             pieces = res.trajectory.interpolant
             settings.update({"timing": "ocp", "cycle": float(job.cycle),
                              "effort_scale": float(job.torque_scale)})
+        if summary["profile_timing"] == "point-to-point (Ruckig)":
+            settings.update({"timing": "ptp", "cycle": float(job.cycle),
+                             "effort_scale": float(job.torque_scale),
+                             "ptp_start_q": table.position[0].tolist(),
+                             "ptp_target_q": table.position[-1].tolist()})
         write_outputs(out, robot, table, summary, retimed=retimed, settings=settings,
                       ocp_pieces=pieces)
         if summary.get("compare") and (job.plots if plots is None else plots):

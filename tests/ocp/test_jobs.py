@@ -232,3 +232,27 @@ def test_robot_without_acceleration_limits(tmp_path):
     assert summary["status"] in ("solved", "failed")
     if summary["status"] == "failed":
         assert "path_tolerance" in summary["reason"], summary["reason"]
+
+
+@pytest.mark.parametrize("scheme", ["hermite_simpson", "radau"])
+def test_free_law_table_is_never_slower_than_the_point_to_point_move(tmp_path, scheme):
+    """The free law fixes only the end points, so the effort-limited jerk-limited Ruckig move
+    between the same joints (compare.ptp_move, verified row by row) is one admissible table:
+    the job's table must not be slower. Radau has no jerk rows, so its OCP table is TOPP-RA +
+    Ruckig smoothing and is the case where the point-to-point table wins. A re-export at
+    another cycle keeps the chosen timing (within one cycle)."""
+    from ocp.export import read_setpoints_csv, reexport
+
+    path = ROOT / "configs" / "paper_6dof_free.yaml"
+    data = coarse(path)
+    data["transcription"]["scheme"] = scheme
+    job = job_from_dict(data, str(path))
+    summary = run_job(job, tmp_path, plots=False)
+    assert summary["status"] == "solved", summary.get("reason")
+    ref = summary["ptp_reference"]
+    assert ref["status"] == "solved"
+    assert summary["cycle_time_s"] <= ref["cycle_time_s"] + 1e-12, (summary["profile_timing"],
+                                                                     summary["cycle_time_s"], ref)
+    _, tab = read_setpoints_csv(reexport(tmp_path, cycle=job.cycle / 2))
+    assert abs(tab.time[-1] - summary["cycle_time_s"]) <= job.cycle + 1e-12, \
+        (summary["profile_timing"], tab.time[-1], summary["cycle_time_s"])
