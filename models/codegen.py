@@ -288,6 +288,9 @@ NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_grad", "nlp_jac_g", "nlp_h
 NLP_FLAGS = ("-O1",)
 #: A lock older than this is from a compiler process that died: it is ignored.
 LOCK_MAX_AGE_S = 1800.0
+#: At most this many background compilations at once (per cache folder): a study over many
+#: structures compiles them one after the other, on later runs, instead of all at once.
+MAX_BACKGROUND_COMPILES = 1
 
 
 def nlp_oracle(nlp: dict) -> ca.Function:
@@ -356,7 +359,8 @@ def compile_nlp_in_background(oracle: ca.Function, cache_dir: Path | None = None
     cache (``python -m models.codegen``), so that the next process of this structure loads it.
 
     Returns the process, or None when nothing was started: the library exists, another process
-    holds its lock (``nlp_<key>.lock``, younger than ``LOCK_MAX_AGE_S``), an earlier attempt
+    holds its lock (``nlp_<key>.lock``, younger than ``LOCK_MAX_AGE_S``), MAX_BACKGROUND_COMPILES
+    compilations are already running in this cache, an earlier attempt
     failed (``nlp_<key>.failed`` holds the reason; delete it to retry), or there is no compiler
     or no writable cache (logged). The process outlives its parent; it writes its output to
     ``nlp_<key>.log`` and removes the lock when it ends.
@@ -370,6 +374,11 @@ def compile_nlp_in_background(oracle: ca.Function, cache_dir: Path | None = None
         cache.mkdir(parents=True, exist_ok=True)
     except (ModelError, OSError) as err:
         log.info("codegen: not compiling the NLP in the background: %s", err)
+        return None
+    busy = _fresh_locks(cache)
+    if len(busy) >= MAX_BACKGROUND_COMPILES:
+        log.info("codegen: %d background compilation(s) running; not starting another",
+                 len(busy))
         return None
     lock = cache / f"nlp_{key}.lock"
     if not _take_lock(lock):
@@ -395,6 +404,18 @@ def compile_nlp_in_background(oracle: ca.Function, cache_dir: Path | None = None
         return None
     log.info("codegen: compiling the NLP in the background (pid %d) -> %s", proc.pid, lib.name)
     return proc
+
+
+def _fresh_locks(cache: Path) -> list[Path]:
+    """The locks of compilations still running (younger than LOCK_MAX_AGE_S)."""
+    out = []
+    for f in cache.glob("nlp_*.lock"):
+        try:
+            if time.time() - f.stat().st_mtime < LOCK_MAX_AGE_S:
+                out.append(f)
+        except FileNotFoundError:  # finished meanwhile
+            pass
+    return out
 
 
 def _take_lock(lock: Path) -> bool:
@@ -464,7 +485,7 @@ def cache_summary(cache_dir: Path | None = None) -> dict:
     return {"path": str(cache),
             "libraries": sum(f.suffix == ".so" for f in files),
             "bytes": sum(f.stat().st_size for f in files),
-            "compiling": sum(f.suffix == ".lock" for f in files),
+            "compiling": len(_fresh_locks(cache)) if cache.is_dir() else 0,
             "failed": sum(f.suffix == ".failed" for f in files)}
 
 
@@ -474,8 +495,7 @@ def clear_cache(cache_dir: Path | None = None) -> int:
     cache = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
     if not cache.is_dir():
         return 0
-    busy = {f.stem for f in cache.glob("*.lock")
-            if time.time() - f.stat().st_mtime < LOCK_MAX_AGE_S}
+    busy = {f.stem for f in _fresh_locks(cache)}
     removed = 0
     for f in cache.iterdir():
         if f.is_file() and f.stem not in busy:

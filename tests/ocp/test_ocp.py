@@ -1104,3 +1104,21 @@ def test_clamp_to_limits_moves_only_rounding_level_overshoots():
     assert out.acceleration[1, 0] == -2.0
     assert np.allclose(out.effort, robot.inverse_dynamics(out.position, out.velocity,
                                                           out.acceleration))
+
+
+def test_auto_codegen_runs_one_background_compilation_at_a_time(tmp_path, monkeypatch):
+    """A second structure built while one compilation runs does not start another (a study
+    over many structures must not start them all at once); it is interpreted."""
+    from models import codegen
+    from ocp.transcription import TranscribedProblem
+
+    monkeypatch.setenv("CYCLEOPT_CACHE", str(tmp_path))
+    (tmp_path / "nlp_other.lock").write_text("1\n")  # a compilation in progress
+    robot = one_joint_robot("prismatic_z", 2.0, 10.0)
+    q0, q1 = np.array([0.0]), np.array([0.4])
+    problem = MinTimeProblem(robot, "free", q0, robot.tool_position(q1), q_target=q1)
+    tp = TranscribedProblem(problem, Collocation(7, "hermite_simpson"),
+                            {**SOLVER_TIGHT, "codegen": "auto"})
+    assert not tp.compiled
+    assert [f.name for f in tmp_path.glob("nlp_*.lock")] == ["nlp_other.lock"]
+    assert codegen.cache_summary(tmp_path)["compiling"] == 1
