@@ -49,17 +49,14 @@ _EPS = np.finfo(float).eps
 
 
 def clamp_to_limits(robot: Robot, traj: Trajectory, tol: float = 1e-6) -> Trajectory:
-    """The table with every position, |velocity| and |acceleration| that lies beyond its limit
-    by at most the verification tolerance (``tol`` x range for positions, ``tol`` x limit for
-    the others) set onto the limit, and the efforts recomputed; values further out are left
-    for ``verify_table`` to report. The rounding-level overshoots of the smoothing and sampling
-    stages (1e-8 rad) then do not reach a controller or a strict check."""
+    """The table with every |velocity| and |acceleration| that lies beyond its limit by at most
+    the verification tolerance (``tol`` x limit) set onto the limit, and the efforts
+    recomputed; values further out are left for ``verify_table`` to report. The changes are
+    far inside the column-consistency bounds (J c^2 / 12, J c / 4). Positions are not clamped:
+    moving one row by even 1e-6 rad breaks |(p[k+1] - p[k]) / c - mean(v)| <= J c^2 / 12 (a
+    few 1e-5 rad/s at a 4 ms cycle), so a position may exceed its limit by up to ``tol`` x
+    range, as ``verify_table`` allows."""
     lim = robot.limits
-    q = np.array(traj.position, dtype=float)
-    lo, hi = lim.position_lower[None, :], lim.position_upper[None, :]
-    slack = tol * (hi - lo)
-    q = np.where((q > hi) & (q <= hi + slack), hi, q)
-    q = np.where((q < lo) & (q >= lo - slack), lo, q)
     cols = []
     for arr, limit in ((traj.velocity, lim.velocity), (traj.acceleration, lim.acceleration)):
         a = np.array(arr, dtype=float)
@@ -67,13 +64,11 @@ def clamp_to_limits(robot: Robot, traj: Trajectory, tol: float = 1e-6) -> Trajec
         near = np.isfinite(lv) & (np.abs(a) > lv) & (np.abs(a) <= lv * (1 + tol))
         a[near] = np.sign(a[near]) * lv[near]
         cols.append(a)
-    changed = not (np.array_equal(q, traj.position) and np.array_equal(cols[0], traj.velocity)
-                   and np.array_equal(cols[1], traj.acceleration))
-    if not changed:
+    if np.array_equal(cols[0], traj.velocity) and np.array_equal(cols[1], traj.acceleration):
         return traj
-    eff = np.reshape(robot.inverse_dynamics(q, cols[0], cols[1]), q.shape)
-    return dataclasses.replace(traj, position=q, velocity=cols[0], acceleration=cols[1],
-                               effort=eff)
+    eff = np.reshape(robot.inverse_dynamics(traj.position, cols[0], cols[1]),
+                     traj.position.shape)
+    return dataclasses.replace(traj, velocity=cols[0], acceleration=cols[1], effort=eff)
 
 
 class _Findings:

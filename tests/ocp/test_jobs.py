@@ -54,6 +54,31 @@ def test_example_job_solves(path, tmp_path):
     assert js["joint_names"] == names and len(js["points"]) == len(rows)
 
 
+@pytest.mark.parametrize("path", JOBS, ids=[p.stem for p in JOBS])
+def test_example_job_solves_at_its_own_mesh(path, tmp_path):
+    """The example jobs as shipped (their own intervals; the compare strategies left out, they
+    are tested in test_compare.py): solved, and the table re-read from the CSV holds every
+    effort, velocity and position limit."""
+    data = read_job_dict(path)
+    data.pop("compare", None)
+    job = job_from_dict(data, str(path))
+    summary = run_job(job, tmp_path, plots=False)
+    assert summary["status"] == "solved", summary.get("reason")
+    with open(tmp_path / "setpoints.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    names = job.robot.joint_names
+    q = np.array([[float(r[f"{j}_position"]) for j in names] for r in rows])
+    qd = np.array([[float(r[f"{j}_velocity"]) for j in names] for r in rows])
+    qdd = np.array([[float(r[f"{j}_acceleration"]) for j in names] for r in rows])
+    lim = job.robot.limits
+    tau = job.robot.inverse_dynamics(q, qd, qdd)
+    assert np.all(np.abs(tau) <= lim.effort * job.torque_scale * (1 + 1e-6))
+    assert np.all(np.abs(qd) <= lim.velocity * job.velocity_scale * (1 + 1e-6))
+    span = lim.position_upper - lim.position_lower
+    assert np.all(q >= lim.position_lower - 1e-6 * span)
+    assert np.all(q <= lim.position_upper + 1e-6 * span)
+
+
 def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "ocp.cli", *args], capture_output=True,
                           text=True, cwd=ROOT, timeout=600)

@@ -1099,8 +1099,8 @@ def test_clamp_to_limits_moves_only_rounding_level_overshoots():
     qd = np.array([[0.0], [1.0 + 1e-8], [1.5], [0.0]])
     qdd = np.array([[0.0], [-2.0 - 1e-9], [0.0], [0.0]])
     out = clamp_to_limits(robot, Trajectory(t, q, qd, qdd, np.zeros((4, 1))))
-    assert out.position[1, 0] == 1.0 and out.position[2, 0] == -1e-3  # far out: left alone
-    assert out.velocity[1, 0] == 1.0 and out.velocity[2, 0] == 1.5
+    assert np.array_equal(out.position, q)  # positions: never moved (column consistency)
+    assert out.velocity[1, 0] == 1.0 and out.velocity[2, 0] == 1.5  # far out: left alone
     assert out.acceleration[1, 0] == -2.0
     assert np.allclose(out.effort, robot.inverse_dynamics(out.position, out.velocity,
                                                           out.acceleration))
