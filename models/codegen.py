@@ -381,7 +381,8 @@ def compile_nlp_in_background(oracle: ca.Function, cache_dir: Path | None = None
                  len(busy))
         return None
     lock = cache / f"nlp_{key}.lock"
-    if not _take_lock(lock):
+    token = _take_lock(lock)
+    if token is None:
         return None
     src = cache / f"nlp_{key}.casadi"
     try:
@@ -389,7 +390,8 @@ def compile_nlp_in_background(oracle: ca.Function, cache_dir: Path | None = None
         oracle.save(str(tmp))
         os.replace(tmp, src)
         cmd = [sys.executable, "-m", "models.codegen", "nlp", str(src), "--key", key,
-               "--cache", str(cache), "--lock", str(lock), f"--flags={' '.join(flags)}"]
+               "--cache", str(cache), "--lock", str(lock), "--token", token,
+               f"--flags={' '.join(flags)}"]
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parents[1])  # so that -m models.codegen resolves
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH")
@@ -400,7 +402,7 @@ def compile_nlp_in_background(oracle: ca.Function, cache_dir: Path | None = None
                                     start_new_session=True)
     except (OSError, RuntimeError) as err:
         log.info("codegen: cannot start the background compiler: %s", err)
-        lock.unlink(missing_ok=True)
+        _release_lock(lock, token)
         return None
     log.info("codegen: compiling the NLP in the background (pid %d) -> %s", proc.pid, lib.name)
     return proc
@@ -418,8 +420,11 @@ def _fresh_locks(cache: Path) -> list[Path]:
     return out
 
 
-def _take_lock(lock: Path) -> bool:
-    """Create ``lock`` exclusively (replacing a stale one); False if another process has it."""
+def _take_lock(lock: Path) -> str | None:
+    """Create ``lock`` exclusively (replacing a stale one) holding a fresh token; the token, or
+    None if another process has the lock. Only the holder of the token removes the lock."""
+    import secrets
+
     for _ in range(2):
         try:
             fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
@@ -429,15 +434,25 @@ def _take_lock(lock: Path) -> bool:
             except FileNotFoundError:
                 continue
             if age < LOCK_MAX_AGE_S:
-                return False
+                return None
             lock.unlink(missing_ok=True)
             continue
         except OSError:
-            return False
+            return None
+        token = f"{os.getpid()}-{secrets.token_hex(8)}"
         with os.fdopen(fd, "w") as fh:
-            fh.write(f"{os.getpid()}\n")
-        return True
-    return False
+            fh.write(token + "\n")
+        return token
+    return None
+
+
+def _release_lock(lock: Path, token: str | None) -> None:
+    """Remove ``lock`` if it still holds ``token`` (a stale-lock takeover keeps its own)."""
+    try:
+        if token is None or lock.read_text().strip() == token:
+            lock.unlink(missing_ok=True)
+    except FileNotFoundError:
+        pass
 
 
 def _background_main(argv=None) -> int:
@@ -453,6 +468,7 @@ def _background_main(argv=None) -> int:
     s.add_argument("--key", required=True)
     s.add_argument("--cache", required=True)
     s.add_argument("--lock")
+    s.add_argument("--token")
     s.add_argument("--flags", default=" ".join(NLP_FLAGS), help="e.g. --flags=-O1")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
@@ -469,13 +485,14 @@ def _background_main(argv=None) -> int:
         compile_nlp(oracle, cache_dir=cache, flags=flags)
         return 0
     except Exception as err:  # noqa: BLE001 - any failure is recorded, never retried blindly
-        (cache / f"nlp_{args.key}.failed").write_text(f"{type(err).__name__}: {err}\n")
+        if cache.is_dir():  # (a cache removed meanwhile is no compiler failure)
+            (cache / f"nlp_{args.key}.failed").write_text(f"{type(err).__name__}: {err}\n")
         log.error("%s", err)
         return 1
     finally:
         src.unlink(missing_ok=True)
         if args.lock:
-            Path(args.lock).unlink(missing_ok=True)
+            _release_lock(Path(args.lock), args.token)
 
 
 def cache_summary(cache_dir: Path | None = None) -> dict:
@@ -501,8 +518,9 @@ def clear_cache(cache_dir: Path | None = None) -> int:
         if f.is_file() and f.stem not in busy:
             f.unlink(missing_ok=True)
             removed += 1
-        elif f.is_dir() and f.name.startswith("."):
-            shutil.rmtree(f, ignore_errors=True)
+        elif f.is_dir() and f.name.startswith(".") and not any(
+                f.name.startswith(f".nlp{stem[4:]}.") for stem in busy):
+            shutil.rmtree(f, ignore_errors=True)  # work folders, except a running compile's
     return removed
 
 

@@ -242,6 +242,12 @@ def main(argv=None) -> int:
         for name in ("models", "ocp", "cycleopt"):
             logging.getLogger(name).setLevel(logging.DEBUG)
     try:
+        import os
+
+        from .transcription import CODEGEN_ENV, codegen_mode
+
+        if os.environ.get(CODEGEN_ENV):
+            codegen_mode({})  # a bad $CYCLEOPT_CODEGEN is bad input, before any work
         return int(args.func(args) or 0)
     except ConfigError as exc:
         if args.debug:

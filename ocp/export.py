@@ -498,6 +498,9 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
         raise ConfigError(f"export: --cycle = {cycle}, {why}")
     effort_scale = float(settings.get("effort_scale") or 1.0)
 
+    if settings.get("timing") == "ptp":  # the point-to-point table's own end joints
+        start_q = np.asarray(settings["ptp_start_q"], float)
+        target_q = np.asarray(settings["ptp_target_q"], float)
     table = None
     if stored_cycle is not None and float(cycle) == float(stored_cycle) \
             and (d / "setpoints.csv").is_file():
@@ -509,8 +512,6 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
         # the table was the effort-limited point-to-point move: plan it again at this cycle
         from .compare import ptp_move
 
-        start_q = np.asarray(settings["ptp_start_q"], float)
-        target_q = np.asarray(settings["ptp_target_q"], float)
         ptp = ptp_move(robot, start_q, target_q, cycle, effort_scale=effort_scale)
         if not ptp.ok:
             raise VerificationError(f"{d}: the point-to-point move at cycle {cycle} s: "

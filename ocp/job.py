@@ -250,8 +250,8 @@ def job_from_dict(data: dict, source: str) -> Job:
     if isinstance(solver["print_level"], int) and solver["print_level"] > 12:
         chk.fail("solver.print_level", solver["print_level"], "expected 0 to 12 (IPOPT's range)")
     if not (solver["codegen"] is None or isinstance(solver["codegen"], bool)
-            or solver["codegen"] == "auto"):
-        chk.fail("solver.codegen", solver["codegen"], "expected auto, true or false")
+            or solver["codegen"] in ("auto", "on", "off")):
+        chk.fail("solver.codegen", solver["codegen"], "expected auto, true (on) or false (off)")
     pp = section("postprocess", POST_KEYS)
     cycle = chk.number(pp.get("cycle"), "postprocess.cycle", positive=True, default=0.004)
     if robot is not None and cycle is not None and all(

@@ -89,11 +89,16 @@ def _path_error(job: Job, problem: MinTimeProblem, figures: dict, what: str) -> 
     return None
 
 
+PTP_RESOLVE_GAIN = 0.02  # the OCP keeps jerk <= 0.97 J: ~1 % slower than a full-jerk move
+
+
 def _free_law_with_ptp(job: Job, problem: MinTimeProblem, method, res):
     """The free law's OCP against the effort-limited Ruckig point-to-point move to the same
-    joints (``compare.ptp_move``, an independent feasible motion): if that move is faster, the
-    OCP is solved again from it (its motion at the mesh's nodes) and the better solution kept.
-    Returns (ptp result or None, OCP result); ``stats["ptp"]`` says what happened."""
+    joints (``compare.ptp_move``, an independent feasible motion). If that move is more than
+    PTP_RESOLVE_GAIN faster (beyond what the OCP's jerk margin OCP_JERK_MARGIN costs), the OCP
+    landed in a poorer local optimum: it is solved again from the move (its motion at the
+    mesh's nodes) and that solution kept if it is really better (by 1e-3). Returns (ptp result
+    or None, OCP result); ``stats["ptp"]`` says what happened."""
     from .compare import ptp_move
     from .transcription import transcribe
 
@@ -107,7 +112,7 @@ def _free_law_with_ptp(job: Job, problem: MinTimeProblem, method, res):
     info = {"status": ptp.status, "cycle_time_s": ptp.duration,
             "continuous_duration_s": ptp.continuous_duration}
     if ptp.ok and ptp.continuous_duration is not None and \
-            ptp.continuous_duration < res.cycle_time * (1 - 1e-3):
+            ptp.continuous_duration < res.cycle_time * (1 - PTP_RESOLVE_GAIN):
         tp = transcribe(problem, method, job.solver)
         T = float(ptp.table.duration)
         times = tp.mesh.node_times(np.full(tp.n_phases, T / tp.n_phases))
@@ -117,7 +122,7 @@ def _free_law_with_ptp(job: Job, problem: MinTimeProblem, method, res):
                                    "qdd": qdd[tp.mesh.control_nodes]})
         info.update({"resolved_status": again.status, "resolved_cycle_time_s": again.cycle_time,
                      "resolved_iterations": again.iterations})
-        if again.success and again.cycle_time < res.cycle_time:
+        if again.success and again.cycle_time < res.cycle_time * (1 - 1e-3):
             again.iterations += res.iterations
             again.solve_time += res.solve_time
             again.stats["attempts"] = list(res.stats.get("attempts", [])) + [
@@ -140,6 +145,68 @@ def _path_figures(problem: MinTimeProblem, res, table) -> dict:
         out["orientation_residual_rad"] = orientation_residual(robot, problem.q_start,
                                                                table.position)
     return out
+
+
+PATH_REPAIR_ATTEMPTS = 4
+PATH_REPAIR_BISECTIONS = 3
+
+
+def _keep_on_path(job: Job, problem: MinTimeProblem, res, retimed, smoothed, prof, summary):
+    """Ruckig's jerk-limited tracking of the TOPP-RA motion strays from the law's path roughly
+    in proportion to the motion's speed squared (the filter cuts the corners of the joint path).
+    If the table leaves the path (or the kept orientation) by more than the job's tolerance,
+    smooth the same motion slowed by s ~ sqrt(error / tolerance) (x 1.1), up to
+    PATH_REPAIR_ATTEMPTS times; the first table within the tolerance is used and
+    ``summary["path_repair"]`` says by how much it was slowed. Else the original stands (and
+    fails the check, with a hint)."""
+    from .retime import retimed_trajectory
+    from .smooth import smooth
+    from .trajectory import time_scaled
+
+    def excess(traj):
+        fig = _path_figures(problem, res, traj)
+        r = [fig["law_residual_m"] / job.path_tolerance if problem.law != "free" else 0.0]
+        if "orientation_residual_rad" in fig:
+            r.append(fig["orientation_residual_rad"] / job.orientation_tolerance)
+        return max(r)
+
+    ratio = excess(smoothed.trajectory)
+    if ratio <= 1.0 or retimed.motion is None:
+        return smoothed
+    base = retimed_trajectory(problem.robot, retimed.motion)
+    tried = []
+
+    def attempt(scale):
+        try:
+            cand = smooth(problem.robot, time_scaled(base, scale), job.cycle,
+                          effort_scale=job.torque_scale, **prof.smooth_kwargs)
+        except (SolveError, ValueError) as exc:
+            tried.append({"scale": scale, "status": str(exc)[:200]})
+            return None, np.inf
+        r = excess(cand.trajectory) if cand.ok else np.inf
+        tried.append({"scale": scale, "status": cand.status, "path_ratio": r,
+                      "duration_s": cand.duration})
+        return cand, r
+
+    lo, hi, best = 1.0, 1.0, None
+    for _ in range(PATH_REPAIR_ATTEMPTS):  # grow the slow-down until the table holds the path
+        hi *= max(1.1, 1.1 * np.sqrt(ratio if np.isfinite(ratio) else 4.0))
+        best, ratio = attempt(hi)
+        if best is not None and ratio <= 1.0:
+            break
+        lo = hi
+    else:
+        summary["path_repair"] = {"time_scale": None, "attempts": tried}
+        return smoothed
+    for _ in range(PATH_REPAIR_BISECTIONS):  # then the least slow-down that does
+        mid = np.sqrt(lo * hi)
+        cand, r = attempt(mid)
+        if cand is not None and r <= 1.0:
+            best, hi = cand, mid
+        else:
+            lo = mid
+    summary["path_repair"] = {"time_scale": hi, "attempts": tried}
+    return best
 
 
 def _path_hint(job: Job) -> str:
@@ -289,6 +356,8 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
                             max_joint_deviation=np.zeros(robot.n_dof),
                             max_joint_deviation_max=0.0, max_gripper_deviation_mm=0.0)
         summary["profile_timing"] = "point-to-point (Ruckig)"
+    if summary["profile_timing"] == "TOPP-RA" and retimed is not None and prof.ok:
+        smoothed = _keep_on_path(job, problem, res, retimed, smoothed, prof, summary)
     summary["ocp_jerk_limited"] = problem.jerk_limited
     from .tables import clamp_to_limits
 
@@ -319,14 +388,26 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
                                       retimed.duration if retimed is not None else float("nan"),
                                       ocp_ok, law_timed is not None, problem.jerk_limited,
                                       table.duration)
+    if (summary.get("path_repair") or {}).get("time_scale"):
+        summary["postprocess"] += (
+            f" Ruckig's table of the TOPP-RA motion left the law's path by more than "
+            f"postprocess.path_tolerance; the motion was slowed by "
+            f"{summary['path_repair']['time_scale']:.4f} so that it stays within it.")
     if summary["profile_timing"] == "point-to-point (Ruckig)":
         summary["postprocess"] += (
             f" The jerk-limited point-to-point move to the same joints (Ruckig, limits scaled "
             f"by {ptp.scale:.4g} until every effort holds) takes {ptp.duration:.4f} s, faster "
             f"than that table: it is the setpoint table.")
     if not (prof.ok or summary["profile_timing"] == "point-to-point (Ruckig)") or not ver["ok"]:
+        extra = {}
+        if path_error:
+            extra["hint"] = ("the jerk-limited table cuts the corners of the OCP's joint path"
+                             + (" even slowed down (summary path_repair)"
+                                if summary.get("path_repair") else "")
+                             + ": raise postprocess.path_tolerance, or limits that let the "
+                             "arm follow the line (acceleration and jerk limits)")
         return fail("the setpoint table failed row-by-row verification: "
-                    + "; ".join(ver.get("violations", [])[:3]))
+                    + "; ".join(ver.get("violations", [])[:3]), **extra)
     summary["status"] = "solved"
     if job.compare:
         _compare(job, summary)

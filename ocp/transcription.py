@@ -722,6 +722,8 @@ REGULARISATION = 1e-6
 OCP_JERK_MARGIN = 0.97
 CODEGEN = "auto"  # default of solver.codegen (see codegen_mode and the module docstring)
 CODEGEN_ENV = "CYCLEOPT_CODEGEN"  # overrides that default: auto | on | off
+CODEGEN_VALUES = {True: "on", False: "off", "true": "on", "false": "off", "on": "on",
+                  "off": "off", "auto": "auto"}
 EXPAND = True  # expand the NLP to one SX graph (see results/bench/ocp.md for the trade-off)
 
 
@@ -770,13 +772,15 @@ def codegen_mode(solver: dict) -> str:
     key: ``$CYCLEOPT_CODEGEN`` if set, else ``CODEGEN``."""
     import os
 
+    from models.errors import ConfigError
+
     value = solver.get("codegen")
+    where = "solver.codegen"
     if value is None:
-        value = os.environ.get(CODEGEN_ENV, CODEGEN)
-    mode = {True: "on", False: "off", "true": "on", "false": "off", "on": "on", "off": "off",
-            "auto": "auto"}.get(value.lower() if isinstance(value, str) else value)
+        value, where = os.environ.get(CODEGEN_ENV) or CODEGEN, f"${CODEGEN_ENV}"  # "" = unset
+    mode = CODEGEN_VALUES.get(value.strip().lower() if isinstance(value, str) else value)
     if mode is None:
-        raise ValueError(f"codegen = {value!r}: expected auto, on (true) or off (false)")
+        raise ConfigError(f"{where} = {value!r}: expected auto, on (true) or off (false)")
     return mode
 
 

@@ -134,7 +134,14 @@ def simulate_drift(problem: MinTimeProblem, res: OcpResult) -> dict:
         h = times[k + 1] - times[k]
         if h <= 0:
             continue
-        x = np.array(sim(x0=x, p=np.concatenate([tau_n[k], tau_n[k + 1], [h], theta]))["xf"]).ravel()
+        try:
+            x = np.array(sim(x0=x, p=np.concatenate([tau_n[k], tau_n[k + 1], [h],
+                                                       theta]))["xf"]).ravel()
+        except RuntimeError as exc:  # CVODES gave up (stiff or diverging open-loop motion)
+            return {"failed": f"the forward simulation stopped in interval {k}: "
+                              f"{str(exc).splitlines()[0][:200]}",
+                    "max_joint_drift": None, "final_joint_drift": None,
+                    "final_gripper_drift_m": None}
         worst_q = max(worst_q, float(np.max(np.abs(x[:n] - q_n[k + 1]))))
     tool_end = robot.tool_position(x[:n])
     return {"max_joint_drift": worst_q,

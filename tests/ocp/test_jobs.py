@@ -281,3 +281,31 @@ def test_free_law_table_is_never_slower_than_the_point_to_point_move(tmp_path, s
     _, tab = read_setpoints_csv(reexport(tmp_path, cycle=job.cycle / 2))
     assert abs(tab.time[-1] - summary["cycle_time_s"]) <= job.cycle + 1e-12, \
         (summary["profile_timing"], tab.time[-1], summary["cycle_time_s"])
+
+
+def test_table_that_strays_from_the_line_is_slowed_until_it_holds_the_tolerance(tmp_path):
+    """Ruckig's jerk-limited tracking of the TOPP-RA motion cuts the corners of the joint path;
+    on this accel_decel move (robustness sweep) the table left the line by ~9 mm. The pipeline
+    slows the motion by the least factor (bisection) that keeps the table within
+    postprocess.path_tolerance; the distance is recomputed here from the CSV's joints."""
+    from ocp.export import read_setpoints_csv
+    from ocp.pipeline import build_problem
+
+    data = coarse(ROOT / "configs/paper_6dof.yaml",
+                  target={"position": [0.24222583034260164, -0.35406051448940884,
+                                       0.8942844249710551]})
+    job = job_from_dict(data, "job.yaml")
+    summary = run_job(job, tmp_path, plots=False)
+    assert summary["status"] == "solved", summary.get("reason")
+    repair = summary.get("path_repair")
+    assert repair and repair["time_scale"] > 1.0, summary["profile_timing"]
+    _, tab = read_setpoints_csv(tmp_path / "setpoints.csv")
+    problem, _ = build_problem(job)
+    p0, p1 = problem.p_start, problem.p_target
+    pts = job.robot.tool_position(tab.position)
+    s = np.clip((pts - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)), 0, 1)
+    dist = np.linalg.norm(pts - (p0 + np.outer(s, p1 - p0)), axis=1).max()
+    assert dist <= job.path_tolerance, dist
+    # the least slow-down: the bisection's last failing scale strayed beyond the tolerance
+    failing = [a for a in repair["attempts"] if a.get("path_ratio", 0) > 1.0]
+    assert failing and max(a["scale"] for a in failing) < repair["time_scale"]
