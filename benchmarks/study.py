@@ -6,7 +6,11 @@ path law. For each: a warm in-process reference (``run_job`` on WARM cases after
 the NLP built), then the whole study with 1 and with 2 local workers into a fresh directory:
 cases per minute, per-case overhead (study wall time x workers / cases - the mean in-worker case
 time), the NLP set-ups paid, CPU time used by the workers, and the 2-worker scaling.
-Run: python benchmarks/study.py [--law accel_decel path] [--workers 1 2]
+Each configuration runs twice: with the NLP interpreted (``CYCLEOPT_CODEGEN=off``: what a
+machine without a C compiler, or the first run of a structure, gets) and compiled (the default
+``codegen: auto`` with the structure's library already in a fresh disk cache, as after a first
+run).
+Run: python benchmarks/study.py [--law accel_decel path] [--workers 1 2] [--nlp interpreted compiled]
 """
 
 from __future__ import annotations
@@ -106,24 +110,50 @@ def _commit() -> str:
     return rev + (" (with uncommitted changes)" if dirty.strip() else "")
 
 
+def _nlp_mode(mode: str, study, cache: str) -> None:
+    """Set the environment the workers inherit; for "compiled", compile the study's structure
+    into ``cache`` first (the case jobs share one structure)."""
+    if mode == "interpreted":
+        os.environ["CYCLEOPT_CODEGEN"] = "off"
+        return
+    os.environ["CYCLEOPT_CODEGEN"] = "auto"
+    os.environ["CYCLEOPT_CACHE"] = cache
+    from ocp.pipeline import build_problem
+    from ocp.transcription import Collocation, TranscribedProblem
+
+    job = job_from_dict(study.cases[0].job, study.source)
+    problem, _ = build_problem(job)
+    tp = TranscribedProblem(problem, Collocation(job.intervals, job.scheme, job.degree),
+                            {**job.solver, "codegen": True})
+    assert tp.compiled, "no C compiler: the compiled mode cannot be measured"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--law", nargs="+", default=["accel_decel", "path"])
     ap.add_argument("--workers", nargs="+", type=int, default=[1, 2])
+    ap.add_argument("--nlp", nargs="+", default=["interpreted", "compiled"],
+                    choices=["interpreted", "compiled"])
     args = ap.parse_args()
     header = _machine.markdown_header("Study benchmark: 100-case workspace grid, paper robot")
     header += f"Code: commit {_commit()}.\n\n"
     results = []
-    for law in args.law:
-        study = load(law)
-        ref = warm_reference(study)
-        print(law, ref, flush=True)
-        runs = []
-        for w in args.workers:
-            r = run(study, w)
-            print(law, r, flush=True)
-            runs.append(r)
-        results.append((law, ref, runs))
+    cache = tempfile.mkdtemp(prefix="cycleopt-bench-cache-")
+    from ocp import transcription
+
+    for mode in args.nlp:
+        for law in args.law:
+            study = load(law)
+            _nlp_mode(mode, study, cache)
+            transcription._CACHE.clear()
+            ref = warm_reference(study)
+            print(mode, law, ref, flush=True)
+            runs = []
+            for w in args.workers:
+                r = run(study, w)
+                print(mode, law, r, flush=True)
+                runs.append(r)
+            results.append((f"{law}, {mode}", ref, runs))
     lines = [header,
              f"Study: `{STUDY.relative_to(ROOT)}` (the paper move, {len(study.cases)} targets on a "
              "10 x 10 grid in the plane z = 0.75 m, 20 intervals); rows per law. Each study run "
@@ -168,8 +198,8 @@ def main() -> None:
                          f"{ref['cold_s']:.2f} s. Estimate, not a measurement: with both cores "
                          f"free, 2 workers at the 1-worker case time plus the 2-worker "
                          f"overhead would run {est:.0f} cases/min.")
-    main2 = next((r["cpm"] for law, _, runs in results for r in runs
-                  if law == "accel_decel" and r["workers"] == 2), float("nan"))
+    main2 = max((r["cpm"] for law, _, runs in results for r in runs
+                 if law.startswith("accel_decel") and r["workers"] == 2), default=float("nan"))
     lines += ["", f"Target (issue 5): >= {TARGET:.0f} cases per minute on 2 cores for the paper "
               f"study (accel_decel, the paper's law): {'met' if main2 >= TARGET else 'NOT met'} "
               f"({main2:.1f} cases/min).", "",
