@@ -151,44 +151,41 @@ PATH_REPAIR_ATTEMPTS = 4
 PATH_REPAIR_BISECTIONS = 3
 
 
-def _keep_on_path(job: Job, problem: MinTimeProblem, res, retimed, smoothed, prof, summary):
-    """Ruckig's jerk-limited tracking of the TOPP-RA motion strays from the law's path roughly
-    in proportion to the motion's speed squared (the filter cuts the corners of the joint path).
-    If the table leaves the path (or the kept orientation) by more than the job's tolerance,
-    smooth the same motion slowed by s ~ sqrt(error / tolerance) (x 1.1), up to
-    PATH_REPAIR_ATTEMPTS times; the first table within the tolerance is used and
-    ``summary["path_repair"]`` says by how much it was slowed. Else the original stands (and
-    fails the check, with a hint)."""
-    from .retime import retimed_trajectory
+def _path_excess(job: Job, problem: MinTimeProblem, res, traj) -> float:
+    """max(law residual / path_tolerance, orientation residual / orientation_tolerance) of a
+    table: above 1 it leaves the law's path (or the kept orientation)."""
+    fig = _path_figures(problem, res, traj)
+    r = [fig["law_residual_m"] / job.path_tolerance if problem.law != "free" else 0.0]
+    if "orientation_residual_rad" in fig:
+        r.append(fig["orientation_residual_rad"] / job.orientation_tolerance)
+    return max(r)
+
+
+def _least_slowdown(job: Job, problem: MinTimeProblem, res, base, ratio: float,
+                    smooth_kwargs: dict, start: float = 1.0):
+    """Ruckig's jerk-limited tracking strays from the law's path roughly in proportion to the
+    motion's speed squared (the filter cuts the corners of the joint path). Smooth ``base``
+    slowed by s, grown by max(1.1, 1.1 sqrt(excess)) up to PATH_REPAIR_ATTEMPTS times until the
+    table verifies and holds the tolerances, then bisected PATH_REPAIR_BISECTIONS times towards
+    the least such s. Returns (SmoothResult or None, s or None, attempts)."""
     from .smooth import smooth
     from .trajectory import time_scaled
 
-    def excess(traj):
-        fig = _path_figures(problem, res, traj)
-        r = [fig["law_residual_m"] / job.path_tolerance if problem.law != "free" else 0.0]
-        if "orientation_residual_rad" in fig:
-            r.append(fig["orientation_residual_rad"] / job.orientation_tolerance)
-        return max(r)
-
-    ratio = excess(smoothed.trajectory)
-    if ratio <= 1.0 or retimed.motion is None:
-        return smoothed
-    base = retimed_trajectory(problem.robot, retimed.motion)
     tried = []
 
     def attempt(scale):
         try:
             cand = smooth(problem.robot, time_scaled(base, scale), job.cycle,
-                          effort_scale=job.torque_scale, **prof.smooth_kwargs)
+                          effort_scale=job.torque_scale, **smooth_kwargs)
         except (SolveError, ValueError) as exc:
             tried.append({"scale": scale, "status": str(exc)[:200]})
             return None, np.inf
-        r = excess(cand.trajectory) if cand.ok else np.inf
+        r = _path_excess(job, problem, res, cand.trajectory) if cand.ok else np.inf
         tried.append({"scale": scale, "status": cand.status, "path_ratio": r,
                       "duration_s": cand.duration})
         return cand, r
 
-    lo, hi, best = 1.0, 1.0, None
+    lo, hi, best = start, start, None
     for _ in range(PATH_REPAIR_ATTEMPTS):  # grow the slow-down until the table holds the path
         hi *= max(1.1, 1.1 * np.sqrt(ratio if np.isfinite(ratio) else 4.0))
         best, ratio = attempt(hi)
@@ -196,8 +193,7 @@ def _keep_on_path(job: Job, problem: MinTimeProblem, res, retimed, smoothed, pro
             break
         lo = hi
     else:
-        summary["path_repair"] = {"time_scale": None, "attempts": tried}
-        return smoothed
+        return None, None, tried
     for _ in range(PATH_REPAIR_BISECTIONS):  # then the least slow-down that does
         mid = np.sqrt(lo * hi)
         cand, r = attempt(mid)
@@ -205,8 +201,23 @@ def _keep_on_path(job: Job, problem: MinTimeProblem, res, retimed, smoothed, pro
             best, hi = cand, mid
         else:
             lo = mid
-    summary["path_repair"] = {"time_scale": hi, "attempts": tried}
-    return best
+    return best, hi, tried
+
+
+def _keep_on_path(job: Job, problem: MinTimeProblem, res, retimed, smoothed, prof, summary):
+    """The TOPP-RA + Ruckig table, made again from the TOPP-RA motion slowed by the least factor
+    that keeps it within the path (and orientation) tolerances if it leaves them
+    (``_least_slowdown``; ``summary["path_repair"]`` says by how much). Else the original
+    stands (and fails the check, with a hint)."""
+    from .retime import retimed_trajectory
+
+    ratio = _path_excess(job, problem, res, smoothed.trajectory)
+    if ratio <= 1.0 or retimed.motion is None:
+        return smoothed
+    base = retimed_trajectory(problem.robot, retimed.motion)
+    best, scale, tried = _least_slowdown(job, problem, res, base, ratio, prof.smooth_kwargs)
+    summary["path_repair"] = {"time_scale": scale, "attempts": tried}
+    return best if best is not None else smoothed
 
 
 def _path_hint(job: Job) -> str:
@@ -310,9 +321,21 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
             except (SolveError, ValueError) as exc:
                 log.info("law-timed smoothing failed (%s)", exc)
                 law_timed = None
+    if law_timed is not None and not problem.jerk_limited and \
+            _path_excess(job, problem, res, law_timed.trajectory) > 1.0:
+        # the law-timed table strays from the path (Ruckig tracking the law's acceleration
+        # steps): the same law, slowed by the least factor that keeps it on the path
+        scale0 = float(summary.get("law_time_scale", 1.0))
+        best, scale, tried = _least_slowdown(
+            job, problem, res, res.trajectory,
+            _path_excess(job, problem, res, law_timed.trajectory), {}, start=scale0)
+        summary["law_path_repair"] = {"time_scale": scale, "attempts": tried}
+        if best is not None:
+            law_timed = best
+            summary["law_time_scale"] = scale
     if law_timed is not None:
-        # a candidate that keeps the timing but strays from the law's path (Ruckig tracking a
-        # motion with acceleration steps) is no candidate: the TOPP-RA table is used instead
+        # a candidate that keeps the timing but still strays from the law's path is no
+        # candidate: the TOPP-RA table is used instead
         stray = _path_error(job, problem, _path_figures(problem, res, law_timed.trajectory),
                             "the law-timed table")
         if stray:

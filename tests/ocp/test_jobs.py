@@ -309,3 +309,28 @@ def test_table_that_strays_from_the_line_is_slowed_until_it_holds_the_tolerance(
     # the least slow-down: the bisection's last failing scale strayed beyond the tolerance
     failing = [a for a in repair["attempts"] if a.get("path_ratio", 0) > 1.0]
     assert failing and max(a["scale"] for a in failing) < repair["time_scale"]
+
+
+def test_law_timed_table_that_strays_keeps_the_law_slowed(tmp_path):
+    """accel_decel with postprocess.timing law: Ruckig tracking the law's acceleration steps
+    strays from the line; the table is the same law slowed by the least factor that keeps it
+    within path_tolerance (profile_timing stays 'law (OCP)'), checked from the CSV."""
+    from ocp.export import read_setpoints_csv
+    from ocp.pipeline import build_problem
+    from ocp.study import load_study
+
+    study = load_study(ROOT / "configs" / "studies" / "workspace.yaml")
+    job = job_from_dict(study.cases[0].job, study.source)
+    summary = run_job(job, tmp_path, plots=False)
+    assert summary["status"] == "solved", summary.get("reason")
+    assert summary["profile_timing"] == "law (OCP)"
+    repair = summary.get("law_path_repair")
+    assert repair and repair["time_scale"] > 1.0
+    assert summary["law_time_scale"] == repair["time_scale"]
+    _, tab = read_setpoints_csv(tmp_path / "setpoints.csv")
+    problem, _ = build_problem(job)
+    p0, p1 = problem.p_start, problem.p_target
+    pts = job.robot.tool_position(tab.position)
+    s = np.clip((pts - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)), 0, 1)
+    assert np.linalg.norm(pts - (p0 + np.outer(s, p1 - p0)), axis=1).max() <= job.path_tolerance
+    assert tab.time[-1] >= summary["ocp_cycle_time_s"] * repair["time_scale"] - 1e-9
