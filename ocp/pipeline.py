@@ -149,6 +149,9 @@ def _path_figures(problem: MinTimeProblem, res, table) -> dict:
 
 PATH_REPAIR_ATTEMPTS = 4
 PATH_REPAIR_BISECTIONS = 3
+#: A table slowed more than this to stay on the path is no repair (the OCP's cycle time would
+#: mean little): the job then fails on path_tolerance with a hint instead.
+MAX_PATH_SLOWDOWN = 1.5
 
 
 def _path_excess(job: Job, problem: MinTimeProblem, res, traj) -> float:
@@ -165,9 +168,9 @@ def _least_slowdown(job: Job, problem: MinTimeProblem, res, base, ratio: float,
                     smooth_kwargs: dict, start: float = 1.0):
     """Ruckig's jerk-limited tracking strays from the law's path roughly in proportion to the
     motion's speed squared (the filter cuts the corners of the joint path). Smooth ``base``
-    slowed by s, grown by max(1.1, 1.1 sqrt(excess)) up to PATH_REPAIR_ATTEMPTS times until the
-    table verifies and holds the tolerances, then bisected PATH_REPAIR_BISECTIONS times towards
-    the least such s. Returns (SmoothResult or None, s or None, attempts)."""
+    slowed by s, grown by max(1.1, 1.1 sqrt(excess)) up to PATH_REPAIR_ATTEMPTS times (s at most
+    MAX_PATH_SLOWDOWN x ``start``) until the table verifies and holds the tolerances, then
+    bisected PATH_REPAIR_BISECTIONS times towards the least such s. Returns (SmoothResult or None, s or None, attempts)."""
     from .smooth import smooth
     from .trajectory import time_scaled
 
@@ -186,8 +189,11 @@ def _least_slowdown(job: Job, problem: MinTimeProblem, res, base, ratio: float,
         return cand, r
 
     lo, hi, best = start, start, None
+    cap = start * MAX_PATH_SLOWDOWN
     for _ in range(PATH_REPAIR_ATTEMPTS):  # grow the slow-down until the table holds the path
-        hi *= max(1.1, 1.1 * np.sqrt(ratio if np.isfinite(ratio) else 4.0))
+        if hi >= cap:
+            return None, None, tried
+        hi = min(hi * max(1.1, 1.1 * np.sqrt(ratio if np.isfinite(ratio) else 4.0)), cap)
         best, ratio = attempt(hi)
         if best is not None and ratio <= 1.0:
             break
