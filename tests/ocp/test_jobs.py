@@ -28,6 +28,28 @@ def coarse(path: Path, **over) -> dict:
     return data
 
 
+def csv_columns(path: Path, names):
+    """(rows, q, qd, qdd) of a setpoints.csv read with the csv module (not the exporter's
+    reader), arrays (rows, n) in joint order ``names``."""
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    cols = [np.array([[float(r[f"{j}_{what}"]) for j in names] for r in rows])
+            for what in ("position", "velocity", "acceleration")]
+    return (rows, *cols)
+
+
+def distance_to_segment(job, q) -> float:
+    """Largest distance [m] of the gripper at joints ``q`` (M, n) from the job's straight
+    segment start -> target, computed here from the tool positions."""
+    from ocp.pipeline import build_problem
+
+    problem, _ = build_problem(job)
+    p0, p1 = problem.p_start, problem.p_target
+    pts = job.robot.tool_position(q)
+    s = np.clip((pts - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)), 0, 1)
+    return float(np.linalg.norm(pts - (p0 + np.outer(s, p1 - p0)), axis=1).max())
+
+
 @pytest.mark.parametrize("path", JOBS, ids=[p.stem for p in JOBS])
 def test_example_job_solves(path, tmp_path):
     job = job_from_dict(coarse(path), str(path))
@@ -39,12 +61,8 @@ def test_example_job_solves(path, tmp_path):
     assert ver["max_velocity_ratio"] <= 1 + 1e-6
     assert ver["max_jerk_ratio"] <= 1 + 1e-6
     # the table is read back and its efforts recomputed independently of the exporter
-    with open(tmp_path / "setpoints.csv") as fh:
-        rows = list(csv.DictReader(fh))
     names = job.robot.joint_names
-    q = np.array([[float(r[f"{j}_position"]) for j in names] for r in rows])
-    qd = np.array([[float(r[f"{j}_velocity"]) for j in names] for r in rows])
-    qdd = np.array([[float(r[f"{j}_acceleration"]) for j in names] for r in rows])
+    rows, q, qd, qdd = csv_columns(tmp_path / "setpoints.csv", names)
     tau = job.robot.inverse_dynamics(q, qd, qdd)
     assert np.all(np.abs(tau) <= job.robot.limits.effort * job.torque_scale * (1 + 1e-6))
     t = np.array([float(r["time"]) for r in rows])
@@ -64,12 +82,8 @@ def test_example_job_solves_at_its_own_mesh(path, tmp_path):
     job = job_from_dict(data, str(path))
     summary = run_job(job, tmp_path, plots=False)
     assert summary["status"] == "solved", summary.get("reason")
-    with open(tmp_path / "setpoints.csv") as fh:
-        rows = list(csv.DictReader(fh))
     names = job.robot.joint_names
-    q = np.array([[float(r[f"{j}_position"]) for j in names] for r in rows])
-    qd = np.array([[float(r[f"{j}_velocity"]) for j in names] for r in rows])
-    qdd = np.array([[float(r[f"{j}_acceleration"]) for j in names] for r in rows])
+    rows, q, qd, qdd = csv_columns(tmp_path / "setpoints.csv", names)
     lim = job.robot.limits
     tau = job.robot.inverse_dynamics(q, qd, qdd)
     assert np.all(np.abs(tau) <= lim.effort * job.torque_scale * (1 + 1e-6))
@@ -289,7 +303,6 @@ def test_table_that_strays_from_the_line_is_slowed_until_it_holds_the_tolerance(
     slows the motion by the least factor (bisection) that keeps the table within
     postprocess.path_tolerance; the distance is recomputed here from the CSV's joints."""
     from ocp.export import read_setpoints_csv
-    from ocp.pipeline import build_problem
 
     data = coarse(ROOT / "configs/paper_6dof.yaml",
                   target={"position": [0.24222583034260164, -0.35406051448940884,
@@ -300,11 +313,7 @@ def test_table_that_strays_from_the_line_is_slowed_until_it_holds_the_tolerance(
     repair = summary.get("path_repair")
     assert repair and repair["time_scale"] > 1.0, summary["profile_timing"]
     _, tab = read_setpoints_csv(tmp_path / "setpoints.csv")
-    problem, _ = build_problem(job)
-    p0, p1 = problem.p_start, problem.p_target
-    pts = job.robot.tool_position(tab.position)
-    s = np.clip((pts - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)), 0, 1)
-    dist = np.linalg.norm(pts - (p0 + np.outer(s, p1 - p0)), axis=1).max()
+    dist = distance_to_segment(job, tab.position)
     assert dist <= job.path_tolerance, dist
     # the least slow-down: the bisection's last failing scale strayed beyond the tolerance
     failing = [a for a in repair["attempts"] if a.get("path_ratio", 0) > 1.0]
@@ -316,7 +325,6 @@ def test_law_timed_table_that_strays_keeps_the_law_slowed(tmp_path):
     strays from the line; the table is the same law slowed by the least factor that keeps it
     within path_tolerance (profile_timing stays 'law (OCP)'), checked from the CSV."""
     from ocp.export import read_setpoints_csv
-    from ocp.pipeline import build_problem
     from ocp.study import load_study
 
     study = load_study(ROOT / "configs" / "studies" / "workspace.yaml")
@@ -328,9 +336,5 @@ def test_law_timed_table_that_strays_keeps_the_law_slowed(tmp_path):
     assert repair and repair["time_scale"] > 1.0
     assert summary["law_time_scale"] == repair["time_scale"]
     _, tab = read_setpoints_csv(tmp_path / "setpoints.csv")
-    problem, _ = build_problem(job)
-    p0, p1 = problem.p_start, problem.p_target
-    pts = job.robot.tool_position(tab.position)
-    s = np.clip((pts - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)), 0, 1)
-    assert np.linalg.norm(pts - (p0 + np.outer(s, p1 - p0)), axis=1).max() <= job.path_tolerance
+    assert distance_to_segment(job, tab.position) <= job.path_tolerance
     assert tab.time[-1] >= summary["ocp_cycle_time_s"] * repair["time_scale"] - 1e-9
