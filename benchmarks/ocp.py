@@ -24,10 +24,11 @@ _machine = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_machine)
 markdown_header = _machine.markdown_header
 
-from ocp.job import load_job  # noqa: E402
-from ocp.pipeline import build_problem  # noqa: E402
-from ocp.solve import solve_problem  # noqa: E402
-from ocp.transcription import _CACHE, Collocation  # noqa: E402
+from ocp.app.job import load_job  # noqa: E402
+from ocp.app.pipeline import build_problem  # noqa: E402
+from ocp.problem.solve import solve_problem  # noqa: E402
+from ocp.problem.build import _CACHE  # noqa: E402
+from ocp.problem.transcription import Collocation  # noqa: E402
 
 RUNS = 5
 COMPILED: dict = {}  # intervals -> compiled solve median of the same job (a later process)
@@ -63,8 +64,8 @@ def _child(n: int, torque_scale: float) -> None:
     import dataclasses
     import json
 
-    from ocp.guess import initial_guess
-    from ocp.transcription import TranscribedProblem
+    from ocp.problem.guess import initial_guess
+    from ocp.problem.transcription import TranscribedProblem
 
     job = load_job(ROOT / "configs" / "paper_6dof.yaml")
     job = dataclasses.replace(job, torque_scale=torque_scale)  # a job differing in numbers

@@ -1,5 +1,5 @@
 """Radau vs Hermite-Simpson on the straight-line laws: T, IPOPT status / iterations, dense law
-residual and effort ratio (ocp.verify), paper arm and a non-redundant 3-joint PUMA.
+residual and effort ratio (ocp.problem.verify), paper arm and a non-redundant 3-joint PUMA.
 
     PYTHONPATH=. python -m benchmarks.radau_laws ROBOT LAW SCHEME[:DEGREE] N...
 
@@ -19,10 +19,10 @@ import yaml
 from models import load_robot
 from models.kinematics import inverse_kinematics
 from models.loader import robot_from_dict
-from ocp.problem import MinTimeProblem
-from ocp.solve import solve_problem
-from ocp.transcription import Collocation
-from ocp.verify import verify_ocp
+from ocp.problem.min_time import MinTimeProblem
+from ocp.problem.solve import solve_problem
+from ocp.problem.transcription import Collocation
+from ocp.problem.verify import verify_ocp
 
 ROOT = Path(__file__).resolve().parents[1]
 SOLVER = {"name": "ipopt", "max_iter": 3000, "tol": 1e-8, "print_level": 0, "max_cpu_time": 60.0}

@@ -34,9 +34,9 @@ _spec = importlib.util.spec_from_file_location("_machine", ROOT / "benchmarks" /
 _machine = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_machine)
 
-from ocp.job import job_from_dict  # noqa: E402
-from ocp.pipeline import run_job  # noqa: E402
-from ocp.study import assign, load_study, parse_key, run_study  # noqa: E402
+from ocp.app.job import job_from_dict  # noqa: E402
+from ocp.app.pipeline import run_job  # noqa: E402
+from ocp.app.study import assign, load_study, parse_key, run_study  # noqa: E402
 
 STUDY = ROOT / "configs" / "studies" / "workspace.yaml"
 WARM = 8  # warm in-process cases for the reference
@@ -118,8 +118,8 @@ def _nlp_mode(mode: str, study, cache: str) -> None:
         return
     os.environ["CYCLEOPT_CODEGEN"] = "auto"
     os.environ["CYCLEOPT_CACHE"] = cache
-    from ocp.pipeline import build_problem
-    from ocp.transcription import Collocation, TranscribedProblem
+    from ocp.app.pipeline import build_problem
+    from ocp.problem.transcription import Collocation, TranscribedProblem
 
     job = job_from_dict(study.cases[0].job, study.source)
     problem, _ = build_problem(job)
@@ -139,7 +139,7 @@ def main() -> None:
     header += f"Code: commit {_commit()}.\n\n"
     results = []
     cache = tempfile.mkdtemp(prefix="cycleopt-bench-cache-")
-    from ocp import transcription
+    import ocp.problem.build as transcription
 
     for mode in args.nlp:
         for law in args.law:

@@ -76,3 +76,40 @@ def inverse_kinematics(robot, position, seed=None, rotation=None, restarts: int 
         if score < 1e-9:
             break
     return best[0], best[2]
+
+
+def follow_path(robot, q_start, points, iterations: int = 8):
+    """Damped least-squares IK along gripper points (M, 3), each seeded by the previous."""
+    lo, hi = robot.limits.position_lower, robot.limits.position_upper
+    qs = np.zeros((len(points), robot.n_dof))
+    q = np.asarray(q_start, float).copy()
+    lam = 1e-4
+    for k, target in enumerate(points):
+        for _ in range(iterations):
+            err = target - robot.tool_position(q)
+            if np.linalg.norm(err) < 1e-10:
+                break
+            jac = robot.tool_jacobian(q)
+            step = jac.T @ np.linalg.solve(jac @ jac.T + lam * np.eye(3), err)
+            q = np.clip(q + step, lo, hi)
+        qs[k] = q
+    return qs
+
+
+def follow_pose_path(robot, q_start, points, keyframes: int = 21):
+    """Joints along gripper points (M, 3) that also keep the tool's start orientation:
+    inverse kinematics with the rotation at ``keyframes`` points spread along the path (each
+    seeded by the previous), joints interpolated linearly in path length in between."""
+    points = np.asarray(points, float)
+    r0 = robot.forward_kinematics(np.asarray(q_start, float))[0:3, 0:3]
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    if arc[-1] <= 0:
+        return np.tile(np.asarray(q_start, float), (len(points), 1))
+    keys = np.linspace(0.0, arc[-1], keyframes)
+    kq = [np.asarray(q_start, float)]
+    for a in keys[1:]:
+        i = min(int(np.searchsorted(arc, a)), len(points) - 1)
+        q, _ = inverse_kinematics(robot, points[i], seed=kq[-1], rotation=r0, restarts=2)
+        kq.append(q)
+    kq = np.array(kq)
+    return np.column_stack([np.interp(arc, keys, kq[:, j]) for j in range(kq.shape[1])])

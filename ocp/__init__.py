@@ -6,8 +6,8 @@ The entry points other code relies on, imported on first use (``import ocp`` sta
 
 from importlib import import_module
 
-_API = {"load_job": "ocp.job", "read_job_dict": "ocp.job", "job_from_dict": "ocp.job",
-        "run_job": "ocp.pipeline"}
+_API = {"load_job": "ocp.app.job", "read_job_dict": "ocp.app.job", "job_from_dict": "ocp.app.job",
+        "run_job": "ocp.app.pipeline"}
 
 
 def __getattr__(name):

@@ -1,4 +1,4 @@
-"""`python -m ocp.cli model FILE`: the joint table, total mass and reach; bad input exits 2."""
+"""`python -m ocp.app.cli model FILE`: the joint table, total mass and reach; bad input exits 2."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ PAPER_FILE = ROOT / "configs" / "robots" / "paper_6dof.yaml"
 
 
 def run_model(path, *extra):
-    return subprocess.run([sys.executable, "-m", "ocp.cli", *extra, "model", str(path)],
+    return subprocess.run([sys.executable, "-m", "ocp.app.cli", *extra, "model", str(path)],
                           capture_output=True, text=True, cwd=ROOT, timeout=120, check=False)
 
 

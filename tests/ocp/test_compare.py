@@ -1,4 +1,4 @@
-"""ocp.compare (job key ``compare:``) against references it does not compute itself.
+"""ocp.app.compare (job key ``compare:``) against references it does not compute itself.
 
 References:
 
@@ -30,9 +30,9 @@ import ruckig
 from models import load_robot
 from models.errors import ConfigError, SolveError
 from models.loader import robot_from_dict
-from ocp import compare as cmp
-from ocp.job import job_from_dict, read_job_dict
-from ocp.pipeline import build_problem, run_job
+import ocp.app.compare as cmp
+from ocp.app.job import job_from_dict, read_job_dict
+from ocp.app.pipeline import build_problem, run_job
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOTS = ROOT / "configs" / "robots"
@@ -395,7 +395,7 @@ def test_gantry_compare_end_to_end(tmp_path):
                                                          rel=DURATION_REL)
     # the job's OCP keeps the jerk limit (transcription.jerk, at OCP_JERK_MARGIN x J): its T is
     # the jerk-limited closed form at that jerk, to the mesh error (switches off the nodes)
-    from ocp.transcription import OCP_JERK_MARGIN
+    from ocp.problem.transcription import OCP_JERK_MARGIN
 
     assert by["free"]["ocp_cycle_time_s"] == pytest.approx(
         jerk_limited_time(0.5, 1.0, 10.0, OCP_JERK_MARGIN * 100.0), rel=2e-3)

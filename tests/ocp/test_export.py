@@ -1,4 +1,4 @@
-"""ocp.tables (row-by-row verification) and ocp.export (files, atomic writes, re-export)."""
+"""ocp.profile.tables (row-by-row verification) and ocp.app.export (files, atomic writes, re-export)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from models import ConfigError, load_robot
 from models.loader import robot_from_dict
-from ocp.export import (
+from ocp.app.export import (
     csv_header,
     read_setpoints_csv,
     read_setpoints_json,
@@ -19,9 +19,9 @@ from ocp.export import (
     write_failure,
     write_outputs,
 )
-from ocp.smooth import executable_profile
-from ocp.tables import verify_table
-from ocp.trajectory import Trajectory
+from ocp.profile.smooth import executable_profile
+from ocp.profile.tables import verify_table
+from ocp.profile.trajectory import Trajectory
 
 from .test_retime import ROBOTS, rest_to_rest
 

@@ -14,8 +14,8 @@ import pytest
 import yaml
 
 from models.errors import ConfigError
-from ocp.job import job_from_dict, read_job_dict
-from ocp.pipeline import run_job
+from ocp.app.job import job_from_dict, read_job_dict
+from ocp.app.pipeline import run_job
 
 ROOT = Path(__file__).resolve().parents[2]
 JOBS = sorted(p for p in (ROOT / "configs").glob("*.yaml"))
@@ -41,7 +41,7 @@ def csv_columns(path: Path, names):
 def distance_to_segment(job, q) -> float:
     """Largest distance [m] of the gripper at joints ``q`` (M, n) from the job's straight
     segment start -> target, computed here from the tool positions."""
-    from ocp.pipeline import build_problem
+    from ocp.app.pipeline import build_problem
 
     problem, _ = build_problem(job)
     p0, p1 = problem.p_start, problem.p_target
@@ -94,7 +94,7 @@ def test_example_job_solves_at_its_own_mesh(path, tmp_path):
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "ocp.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "ocp.app.cli", *args], capture_output=True,
                           text=True, cwd=ROOT, timeout=600)
 
 
@@ -159,8 +159,8 @@ def test_ocp_sampled_table_reexports_with_the_ocp_timing(tmp_path):
     verifies row by row, ends within one cycle of the original, and agrees with the original
     table at the times both have (every 4 ms), up to the tiny stretch that rounds the duration
     to whole cycles."""
-    from ocp.export import read_setpoints_csv, reexport
-    from ocp.tables import verify_table
+    from ocp.app.export import read_setpoints_csv, reexport
+    from ocp.profile.tables import verify_table
 
     path = ROOT / "configs" / "puma560_path.yaml"
     job = job_from_dict(coarse(path), str(path))
@@ -239,7 +239,7 @@ def test_keep_orientation_target_that_cannot_keep_it_is_bad_input():
     path = ROOT / "configs" / "paper_6dof_free.yaml"
     data = coarse(path, law={"type": "free", "orientation": "keep"})
     with pytest.raises(ConfigError, match="cannot be reached with the tool's start orientation"):
-        from ocp.pipeline import build_problem
+        from ocp.app.pipeline import build_problem
 
         build_problem(job_from_dict(data, str(path)))
     start = data["start"]["joints"]
@@ -280,7 +280,7 @@ def test_free_law_table_is_never_slower_than_the_point_to_point_move(tmp_path, s
     the job's table must not be slower. Radau has no jerk rows, so its OCP table is TOPP-RA +
     Ruckig smoothing and is the case where the point-to-point table wins. A re-export at
     another cycle keeps the chosen timing (within one cycle)."""
-    from ocp.export import read_setpoints_csv, reexport
+    from ocp.app.export import read_setpoints_csv, reexport
 
     path = ROOT / "configs" / "paper_6dof_free.yaml"
     data = coarse(path)
@@ -302,7 +302,7 @@ def test_table_that_strays_from_the_line_is_slowed_until_it_holds_the_tolerance(
     on this accel_decel move (robustness sweep) the table left the line by ~9 mm. The pipeline
     slows the motion by the least factor (bisection) that keeps the table within
     postprocess.path_tolerance; the distance is recomputed here from the CSV's joints."""
-    from ocp.export import read_setpoints_csv
+    from ocp.app.export import read_setpoints_csv
 
     data = coarse(ROOT / "configs/paper_6dof.yaml",
                   target={"position": [0.24222583034260164, -0.35406051448940884,
@@ -324,8 +324,8 @@ def test_law_timed_table_that_strays_keeps_the_law_slowed(tmp_path):
     """accel_decel with postprocess.timing law: Ruckig tracking the law's acceleration steps
     strays from the line; the table is the same law slowed by the least factor that keeps it
     within path_tolerance (profile_timing stays 'law (OCP)'), checked from the CSV."""
-    from ocp.export import read_setpoints_csv
-    from ocp.study import load_study
+    from ocp.app.export import read_setpoints_csv
+    from ocp.app.study import load_study
 
     study = load_study(ROOT / "configs" / "studies" / "workspace.yaml")
     job = job_from_dict(study.cases[0].job, study.source)

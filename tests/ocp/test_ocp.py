@@ -1,4 +1,4 @@
-"""The minimum-time OCP (ocp.problem / ocp.transcription / ocp.solve) against answers it does not
+"""The minimum-time OCP (ocp.problem.min_time / ocp.problem.transcription / ocp.problem.solve) against answers it does not
 compute itself.
 
 References, none of them produced by the code under test:
@@ -9,7 +9,7 @@ References, none of them produced by the code under test:
 * the paper arm's free-law move: the gripper's azimuth is q1 + const (every joint after q1 keeps
   the tool in the y-z plane of frame 1), so q1 must turn by atan2(0.35, 0.25) and T >= the
   velocity/acceleration trapezoid of q1; the other joints are not binding, so T* equals it;
-* TOPP-RA (ocp.retime, a second solver) on the OCP's own joint path;
+* TOPP-RA (ocp.profile.retime, a second solver) on the OCP's own joint path;
 * for accel_decel, a brute-force reference: the law's timing has two parameters (T1, T2), so along
   an IK path of the segment the minimum T follows from a bisection per T1 / T and a 1-D search,
   with every limit checked on a dense grid (numpy / scipy only).
@@ -36,12 +36,12 @@ from models import load_robot
 from models.errors import ConfigError
 from models.kinematics import inverse_kinematics
 from models.loader import robot_from_dict
-from ocp.guess import initial_guess
-from ocp.job import job_from_dict, load_job
-from ocp.problem import MinTimeProblem
-from ocp.retime import retime
-from ocp.solve import solve_problem
-from ocp.transcription import Collocation
+from ocp.problem.guess import initial_guess
+from ocp.app.job import job_from_dict, load_job
+from ocp.problem.min_time import MinTimeProblem
+from ocp.profile.retime import retime
+from ocp.problem.solve import solve_problem
+from ocp.problem.transcription import Collocation
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOTS = ROOT / "configs" / "robots"
@@ -524,7 +524,7 @@ def puma3_solution(law: str, intervals: int = 20, scheme: str = "radau", degree:
 
 
 def check_radau_against_hs(label, problem, rad, hs, law_m=RADAU_LAW_M):
-    from ocp.verify import verify_ocp
+    from ocp.problem.verify import verify_ocp
 
     assert hs.success, f"{label}: Hermite-Simpson {hs.status}"
     assert rad.status == "Solve_Succeeded", f"{label}: Radau {rad.status}"
@@ -646,7 +646,7 @@ def test_case(case):
 
 
 # ------------------------------------------------------------------------------------------------
-# 6. job validation (ocp.job)
+# 6. job validation (ocp.app.job)
 # ------------------------------------------------------------------------------------------------
 def paper_robot_mapping() -> dict:
     return yaml.safe_load((ROBOTS / "paper_6dof.yaml").read_text())
@@ -851,7 +851,7 @@ def test_compiled_nlp_is_cached_on_disk_and_solves_the_same(tmp_path, monkeypatc
     symbolic set-up of the solver); a problem differing only in numbers (mass, effort, target)
     reuses it too, and both reach the bang-bang closed form 2 sqrt(d m / F)."""
     from models import codegen
-    from ocp.transcription import TranscribedProblem
+    from ocp.problem.transcription import TranscribedProblem
 
     monkeypatch.setenv("CYCLEOPT_CACHE", str(tmp_path))
     solver = {**SOLVER_TIGHT, "codegen": True}  # on: compile now, in this process
@@ -887,8 +887,9 @@ def test_auto_codegen_compiles_in_background_and_later_builds_load_it(tmp_path, 
     differing only in numbers loads the library (a cache hit: the set-up time it saves is
     measured in benchmarks/ocp.py), solves to the closed form, and ``transcribe`` swaps its cached interpreted NLP for the compiled one."""
     from models import codegen
-    from ocp import transcription
-    from ocp.transcription import TranscribedProblem, transcribe
+    import ocp.problem.build as transcription
+    from ocp.problem.build import transcribe
+    from ocp.problem.transcription import TranscribedProblem
 
     monkeypatch.setenv("CYCLEOPT_CACHE", str(tmp_path))
     monkeypatch.delenv("CYCLEOPT_CODEGEN")
@@ -927,7 +928,7 @@ def test_auto_codegen_compiles_in_background_and_later_builds_load_it(tmp_path, 
 def test_auto_codegen_failure_is_recorded_and_not_retried(tmp_path, monkeypatch):
     """A compiler that fails leaves ``nlp_<key>.failed`` with the reason and no library; the
     next build runs interpreted without starting another compilation."""
-    from ocp.transcription import TranscribedProblem
+    from ocp.problem.transcription import TranscribedProblem
 
     monkeypatch.setenv("CYCLEOPT_CACHE", str(tmp_path))
     monkeypatch.setenv("CC", "false")  # a 'compiler' that always fails
@@ -954,7 +955,7 @@ def test_auto_codegen_failure_is_recorded_and_not_retried(tmp_path, monkeypatch)
 def test_stagewise_form_matches_closed_form_and_collocation(solver_name):
     """The stage-wise (explicit quadratic-acceleration) HS form, solved by fatrop or IPOPT:
     the bang-bang closed form on one joint, and the collocation form's T on the paper arm."""
-    from ocp.stagewise import StagewiseProblem
+    from ocp.problem.stagewise import StagewiseProblem
 
     robot = one_joint_robot("prismatic_z", 2.0, 10.0)
     q0, q1 = np.array([0.0]), np.array([0.5])
@@ -985,7 +986,7 @@ def test_jerk_limited_ocp_matches_ruckig(law):
     4 (d / (2 J))^(1/3). 20 intervals put the jerk switches (T/4, 3T/4) on nodes."""
     import ruckig
 
-    from ocp.transcription import OCP_JERK_MARGIN
+    from ocp.problem.transcription import OCP_JERK_MARGIN
 
     d, jerk = 0.5, 40.0
     data = {"name": "one-jerk", "gravity": [0.0, 0.0, 0.0], "joints": [{
@@ -1028,7 +1029,7 @@ def test_postprocess_timing_is_validated():
 def test_accel_decel_table_keeps_the_law_timing_unless_fastest():
     """timing: law -> the table is the OCP motion with its own timing (never shorter than the
     law's T; the gripper on the segment); timing: fastest -> never longer than that table."""
-    from ocp.pipeline import run_job
+    from ocp.app.pipeline import run_job
 
     out = {}
     for timing in ("law", "fastest"):
@@ -1050,7 +1051,7 @@ def test_one_joint_arm_position_target_free_law_matches_closed_form(tmp_path):
     """A revolute arm's tool moves on a circle: at the target it has 1 direction, the law 2
     (its plane). The position target is then imposed as the IK joints (else 2 equations on 1
     joint at the last node: IPOPT declared it infeasible). T* = 2 sqrt(theta I / tau)."""
-    from ocp.job import job_from_dict
+    from ocp.app.job import job_from_dict
 
     inertia, tau, theta = 0.5, 10.0, 1.0
     robot_doc = {"name": "one", "gravity": [0.0, 0.0, -9.81], "joints": [{
@@ -1063,7 +1064,7 @@ def test_one_joint_arm_position_target_free_law_matches_closed_form(tmp_path):
                          "target": {"position": target}, "law": {"type": "free"},
                          "transcription": {"intervals": 20, "jerk": False},
                          "solver": {"tol": 1e-10}}, "job.yaml")
-    from ocp.pipeline import build_problem
+    from ocp.app.pipeline import build_problem
 
     problem, _ = build_problem(job)
     assert problem.q_target is not None and problem.q_target[0] == pytest.approx(theta, abs=1e-6)
@@ -1089,8 +1090,8 @@ def test_initial_velocity_the_arm_cannot_have_is_bad_input():
 
 
 def test_clamp_to_limits_moves_only_rounding_level_overshoots():
-    from ocp.tables import clamp_to_limits
-    from ocp.trajectory import Trajectory
+    from ocp.profile.tables import clamp_to_limits
+    from ocp.profile.trajectory import Trajectory
 
     robot = one_joint_robot("prismatic_z", 1.0, 100.0, velocity=1.0, acceleration=2.0,
                             position=(0.0, 1.0))
@@ -1110,7 +1111,7 @@ def test_auto_codegen_runs_one_background_compilation_at_a_time(tmp_path, monkey
     """A second structure built while one compilation runs does not start another (a study
     over many structures must not start them all at once); it is interpreted."""
     from models import codegen
-    from ocp.transcription import TranscribedProblem
+    from ocp.problem.transcription import TranscribedProblem
 
     monkeypatch.setenv("CYCLEOPT_CACHE", str(tmp_path))
     (tmp_path / "nlp_other.lock").write_text("1\n")  # a compilation in progress

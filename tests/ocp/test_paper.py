@@ -13,7 +13,7 @@ import csv
 import numpy as np
 import pytest
 
-from ocp import paper
+import ocp.app.paper as paper
 
 # named tolerances of this file (paper units)
 CLOSED_FORM_ABS = 1e-9        # rad: q4, q6 against the closed forms (CVODES at 1e-12, csv 12 digits)
@@ -23,7 +23,7 @@ ENERGY_REL = 1e-8             # drift of T + P - Q.(q - q0) relative to max T
 MOMENTUM_REL = 2e-8           # joint-1 momentum against Q1 t, relative to max |Q1 t|
 STRUCTURE_ABS = 1e-6          # structural zeros of rows 4, 6 (round-off at |bias| ~ 1e8)
 
-# the paper's data, restated here (not imported) so that a typo in ocp.paper shows
+# the paper's data, restated here (not imported) so that a typo in ocp.app.paper shows
 A1, A2, A3, A4, A5 = 30.0, 50.0, 30.0, 20.0, 20.0
 M_KG = np.array([200.0, 100.0, 30.0, 20.0, 10.0, 30.0])
 G0 = 981.0

@@ -1,4 +1,4 @@
-"""ocp.plots: every figure is written as a valid PNG, atomically, and no figure stays open."""
+"""ocp.app.plots: every figure is written as a valid PNG, atomically, and no figure stays open."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from models import load_robot
-from ocp.plots import write_bar_chart, write_job_plots, write_study_plots
-from ocp.trajectory import Trajectory
+from ocp.app.plots import write_bar_chart, write_job_plots, write_study_plots
+from ocp.profile.trajectory import Trajectory
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MIN_BYTES = 10_000  # an empty 110-dpi canvas is a few kB; a drawn figure is tens of kB

@@ -2,7 +2,7 @@
 
 * Seeded random moves on both robot files (numpy Generator, seed in every message): every
   exported ``setpoints.csv`` is read back with the csv module and checked row by row here, not
-  by ``ocp.tables.verify_table``: time = k * cycle exactly, positions and velocities within the
+  by ``ocp.profile.tables.verify_table``: time = k * cycle exactly, positions and velocities within the
   limits, accelerations and jerks by finite differences of the columns within the limits,
   efforts recomputed by ``robot.inverse_dynamics`` within the limits and equal to the column,
   rest at both ends, start and target within 0.1 mm at the gripper (torque_scale drawn in
@@ -33,17 +33,17 @@ import toppra.constraint
 from models import load_robot
 from models.errors import ConfigError
 from models.validate import read_yaml
-from ocp import cli
-from ocp.job import job_from_dict, read_job_dict
-from ocp.pipeline import build_problem, run_job
-from ocp.tables import verify_table
-from ocp.trajectory import Trajectory
+import ocp.app.cli as cli
+from ocp.app.job import job_from_dict, read_job_dict
+from ocp.app.pipeline import build_problem, run_job
+from ocp.profile.tables import verify_table
+from ocp.profile.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOTS = ROOT / "configs" / "robots"
 PAPER_JOB = ROOT / "configs" / "paper_6dof.yaml"
 
-REL_TOL = 1e-6            # the verifier's relative tolerance on every ratio (ocp.tables)
+REL_TOL = 1e-6            # the verifier's relative tolerance on every ratio (ocp.profile.tables)
 REST_TOL = 1e-9           # first/last row velocity and acceleration, relative to the limit
 ENDPOINT_M = 1e-4         # start/target at the gripper (0.1 mm)
 TOPPRA_SLACK = 1e-3       # table duration >= TOPP-RA duration * (1 - this)

@@ -1,4 +1,4 @@
-"""ocp.retime: TOPP-RA along a fixed path, checked against closed-form minimum times and a dense
+"""ocp.profile.retime: TOPP-RA along a fixed path, checked against closed-form minimum times and a dense
 inverse-dynamics check of the returned (exact) trajectory.
 
 The reference trajectories are synthetic (no OCP): rest-to-rest quintics in joint space between
@@ -18,7 +18,7 @@ import yaml
 from scipy.optimize import brentq
 
 from models import SolveError, load_robot
-from ocp.retime import (
+from ocp.profile.retime import (
     DENSE_TOL,
     BatchedTorqueConstraint,
     RetimedMotion,
@@ -26,7 +26,7 @@ from ocp.retime import (
     path_parameter,
     retime,
 )
-from ocp.trajectory import Trajectory
+from ocp.profile.trajectory import Trajectory
 
 ROBOTS = Path(__file__).resolve().parents[2] / "configs" / "robots"
 CLOSED_FORM_REL = 1e-2          # TOPP-RA duration vs closed form (brief: 1e-2 relative)

@@ -1,4 +1,4 @@
-"""ocp.smooth: Ruckig tables at the controller cycle, every row verified.
+"""ocp.profile.smooth: Ruckig tables at the controller cycle, every row verified.
 
 Why the smoothed motion cannot be faster than TOPP-RA: TOPP-RA gives the minimum time along a
 path under the torque, velocity and acceleration limits; any jerk-limited motion along the same
@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from models import ConfigError, SolveError, load_robot
-from ocp.retime import retime
-from ocp.smooth import executable_profile, smooth
-from ocp.tables import verify_table
-from ocp.trajectory import Trajectory
+from ocp.profile.retime import retime
+from ocp.profile.smooth import executable_profile, smooth
+from ocp.profile.tables import verify_table
+from ocp.profile.trajectory import Trajectory
 
 from .test_retime import PAPER_Q0, ROBOTS, _single_joint, rest_to_rest, robot_file
 
@@ -74,7 +74,7 @@ def test_fir_reference_beats_raw_tracking():
 def test_single_joint_overhead_is_the_filter_window():
     """One joint, bang-bang TOPP-RA profile (+a, -a): the jump of 2a needs w = 2a / J
     (divided by JERK_MARGIN), and the table lasts T + w rounded up to the cycle."""
-    from ocp.smooth import JERK_MARGIN
+    from ocp.profile.smooth import JERK_MARGIN
 
     robot = load_robot(ROBOTS / "paper_6dof.yaml")
     rr = retime(robot, _single_joint(robot, PAPER_Q0, 0, 0.3), effort_scale=1e3)
@@ -161,7 +161,7 @@ def test_motion_that_does_not_move():
 
 
 def test_scaled_limits_are_kept_by_every_stage():
-    from ocp.tables import robot_with_scaled_limits
+    from ocp.profile.tables import robot_with_scaled_limits
 
     base = load_robot(ROBOTS / "puma560.yaml")
     robot = robot_with_scaled_limits(base, velocity=0.5, acceleration=0.7, jerk=0.5)
@@ -179,7 +179,7 @@ def test_ruckig_error_becomes_solve_error(monkeypatch):
     """Whatever Ruckig refuses is raised as SolveError naming the cycle, never swallowed."""
     import ruckig
 
-    import ocp.smooth as sm
+    import ocp.profile.smooth as sm
 
     class Refusing(ruckig.Ruckig):
         def update(self, inp, out):

@@ -22,8 +22,8 @@ import pytest
 import yaml
 
 from models.errors import ConfigError
-from ocp.job import job_from_dict, read_job_dict
-from ocp.study import line_sizing, load_study, run_case, run_study
+from ocp.app.job import job_from_dict, read_job_dict
+from ocp.app.study import line_sizing, load_study, run_case, run_study
 
 ROOT = Path(__file__).resolve().parents[2]
 BASE = ROOT / "configs" / "paper_6dof.yaml"
@@ -213,7 +213,7 @@ def test_plane_workspace_points(tmp_path):
 
 def test_dry_run_lists_the_cases(tmp_path):
     path = write_study(tmp_path)
-    res = subprocess.run([sys.executable, "-m", "ocp.cli", "study", str(path), "--dry-run",
+    res = subprocess.run([sys.executable, "-m", "ocp.app.cli", "study", str(path), "--dry-run",
                           "--out", str(tmp_path / "out")], capture_output=True, text=True,
                          timeout=120)
     assert res.returncode == 0, res.stderr
@@ -229,7 +229,7 @@ def test_dry_run_lists_the_cases(tmp_path):
 
 def test_bad_study_exits_2_with_one_line(tmp_path):
     path = write_study(tmp_path, axes=[{"key": "robot.joints[9].link.mass", "values": [1.0]}])
-    res = subprocess.run([sys.executable, "-m", "ocp.cli", "study", str(path)],
+    res = subprocess.run([sys.executable, "-m", "ocp.app.cli", "study", str(path)],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2
     err = res.stderr.strip().splitlines()
@@ -242,7 +242,7 @@ def test_bad_study_exits_2_with_one_line(tmp_path):
 ])
 def test_bad_study_options_exit_2(tmp_path, args, pattern):
     path = write_study(tmp_path)
-    res = subprocess.run([sys.executable, "-m", "ocp.cli", "study", str(path),
+    res = subprocess.run([sys.executable, "-m", "ocp.app.cli", "study", str(path),
                           "--out", str(tmp_path / "out"), *args],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and pattern in res.stderr
@@ -279,7 +279,7 @@ def test_six_case_study_outcomes(six):
 
 def test_study_case_matches_a_job_run_directly(six):
     """Case 4 (15 kg, second target) against run_job on the same job built by hand."""
-    from ocp.pipeline import run_job
+    from ocp.app.pipeline import run_job
 
     _, _, _, rows = six
     d = read_job_dict(BASE)
@@ -348,12 +348,12 @@ def test_changing_one_axis_value_reruns_only_its_cases(six, tmp_path):
 
 
 def test_case_error_is_recorded_not_raised(monkeypatch):
-    import ocp.pipeline
+    import ocp.app.pipeline
 
     def boom(*args, **kwargs):
         raise RuntimeError("exploded on purpose")
 
-    monkeypatch.setattr(ocp.pipeline, "run_job", boom)
+    monkeypatch.setattr(ocp.app.pipeline, "run_job", boom)
     d = read_job_dict(BASE)
     d.pop("_robot_source")
     rec = run_case(d, "test")
@@ -366,7 +366,7 @@ def test_case_error_is_recorded_not_raised(monkeypatch):
 # line sizing
 # ------------------------------------------------------------------------------------------------
 def test_line_sizing_counts_robots_by_hand():
-    from ocp.study import Line, Operation, Study
+    from ocp.app.study import Line, Operation, Study
 
     study = Study(name="l", source="s", base="b", mode="grid", axes=[], plots=False,
                   line=Line(0.6, [Operation("a", [], 1), Operation("b", [], 2)]),
@@ -443,7 +443,7 @@ def test_ctrl_c_keeps_finished_cases_and_resumes(tmp_path):
         {"key": "target.position", "values": [TARGETS[0], TARGETS[1], [0.30, -0.30, 0.70],
                                               [0.40, -0.20, 0.70]]}])
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "ocp.cli", "study", str(path), "--out", str(out),
+    cmd = [sys.executable, "-m", "ocp.app.cli", "study", str(path), "--out", str(out),
            "--workers", "1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
@@ -501,8 +501,8 @@ def test_payload_example_runs(tmp_path):
 def test_case_digest_changes_with_the_code_version(monkeypatch):
     """A finished case is reused only on the same code: the digest hashes the source of models/
     and ocp/ (and library versions) as well as the job."""
-    from ocp import job as job_mod
-    from ocp.job import load_job
+    import ocp.app.job as job_mod
+    from ocp.app.job import load_job
 
     job = load_job(ROOT / "configs" / "paper_6dof.yaml")
     before = job.digest

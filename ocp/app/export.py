@@ -40,9 +40,9 @@ from models.errors import ConfigError, VerificationError
 from models.loader import robot_from_dict
 from models.robot import Robot
 
-from .retime import RetimedMotion, RetimeResult, retimed_trajectory
-from .tables import jerk_limits, verify_table
-from .trajectory import QuarticPieces, Trajectory
+from ocp.profile.retime import RetimedMotion, RetimeResult, retimed_trajectory
+from ocp.profile.tables import jerk_limits, verify_table
+from ocp.profile.trajectory import QuarticPieces, Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -463,7 +463,7 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
     Raises ConfigError for a missing directory, a job that is not solved, missing files, a bad
     format or cycle.
     """
-    from .smooth import DEFAULT_MARGINS, executable_profile, smooth
+    from ocp.profile.smooth import DEFAULT_MARGINS, executable_profile, smooth
 
     d = Path(directory)
     if fmt not in FORMATS:
@@ -491,7 +491,7 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
         cycle = float(stored_cycle)
     if not (math.isfinite(cycle) and cycle > 0):
         raise ConfigError(f"export: cycle = {cycle}, must be a positive number of seconds")
-    from .job import cycle_problem
+    from ocp.app.job import cycle_problem
 
     why = cycle_problem(robot, float(cycle))  # the stored robot has the job's scaled limits
     if why:
@@ -510,7 +510,7 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
                               f"{robot.joint_names}")
     if table is None and settings.get("timing") == "ptp":
         # the table was the effort-limited point-to-point move: plan it again at this cycle
-        from .compare import ptp_move
+        from ocp.profile.ptp import ptp_move
 
         ptp = ptp_move(robot, start_q, target_q, cycle, effort_scale=effort_scale)
         if not ptp.ok:
@@ -525,7 +525,7 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
     if table is None and pieces is not None:
         # the table was the OCP's own (jerk-limited) motion sampled at the cycle: sample it
         # again at this cycle, so the re-export keeps the OCP's timing
-        from .smooth import sampled_profile
+        from ocp.profile.smooth import sampled_profile
 
         res = sampled_profile(robot, pieces.trajectory(robot), cycle, effort_scale=effort_scale,
                               default_jerk=settings.get("default_jerk"))
@@ -555,7 +555,7 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
                                           margins=margins, **kwargs)
                 res = prof.smoothed
         table = res.trajectory
-    from .tables import clamp_to_limits
+    from ocp.profile.tables import clamp_to_limits
 
     table = clamp_to_limits(robot, table)
     report = verify_table(robot, table, cycle, start_q=start_q, target_q=target_q,

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from models.errors import ConfigError
-from models.kinematics import inverse_kinematics
+from models.kinematics import follow_path, inverse_kinematics
 from models.robot import Robot
 
 
@@ -186,8 +186,6 @@ class MinTimeProblem:
         if self.law not in ("path", "accel_decel") and not (
                 self.law == "constant_acceleration" and not np.any(self.v0 != 0)):
             return
-        from .guess import follow_path
-
         src = source or self.source
         p0, p1 = self.p_start, self.p_target
         s = np.linspace(0.0, 1.0, samples)

@@ -8,8 +8,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .problem import MinTimeProblem
-from .transcription import OcpResult
+from ocp.problem.min_time import MinTimeProblem
+from ocp.problem.transcription import OcpResult
 
 
 def law_points(problem: MinTimeProblem, res: OcpResult, times: np.ndarray) -> np.ndarray | None:

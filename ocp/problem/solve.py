@@ -7,9 +7,10 @@ import time
 
 import numpy as np
 
-from .guess import initial_guess
-from .problem import MinTimeProblem
-from .transcription import Collocation, OcpResult, TranscribedProblem, transcribe
+from ocp.problem.guess import initial_guess
+from ocp.problem.min_time import MinTimeProblem
+from ocp.problem.build import transcribe
+from ocp.problem.transcription import Collocation, OcpResult, TranscribedProblem
 
 log = logging.getLogger(__name__)
 

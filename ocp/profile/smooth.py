@@ -60,9 +60,9 @@ import ruckig
 from models.errors import ConfigError, SolveError
 from models.robot import Robot
 
-from .retime import DENSE_TOL, RetimeResult, retime
-from .tables import jerk_limits, verify_table
-from .trajectory import Trajectory
+from ocp.profile.retime import DENSE_TOL, RetimeResult, retime
+from ocp.profile.tables import jerk_limits, verify_table
+from ocp.profile.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 

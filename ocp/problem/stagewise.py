@@ -38,8 +38,8 @@ import numpy as np
 
 from models.dynamics import tool_pose
 
-from .problem import MinTimeProblem
-from .transcription import (
+from ocp.problem.min_time import MinTimeProblem
+from ocp.problem.transcription import (
     REGULARISATION,
     Collocation,
     Layout,

@@ -11,10 +11,10 @@ import numpy as np
 
 from models.errors import SolveError
 
-from .job import Job
-from .problem import MinTimeProblem, resolve_endpoint
-from .solve import solve_problem
-from .transcription import Collocation
+from ocp.app.job import Job
+from ocp.problem.min_time import MinTimeProblem, resolve_endpoint
+from ocp.problem.solve import solve_problem
+from ocp.problem.transcription import Collocation
 
 log = logging.getLogger(__name__)
 
@@ -36,7 +36,7 @@ def _fewer_directions_at(robot, q) -> bool:
     be more equations than the joints can meet at the last node, so the target is imposed as
     the joints the inverse kinematics found (for such an arm they are the target's only
     neighbourhood solution)."""
-    from .transcription import motion_basis
+    from ocp.problem.transcription import motion_basis
 
     jac = np.reshape(robot.tool_jacobian(q), (3, robot.n_dof))
     sv = np.linalg.svd(jac, compute_uv=False)
@@ -46,7 +46,7 @@ def _fewer_directions_at(robot, q) -> bool:
 
 def build_problem(job: Job, robot=None) -> tuple[MinTimeProblem, np.ndarray | None]:
     """The MinTimeProblem of a job (IK for position endpoints); ConfigError if unreachable."""
-    from .tables import robot_with_scaled_limits
+    from ocp.profile.tables import robot_with_scaled_limits
 
     robot = robot or robot_with_scaled_limits(job.robot, velocity=job.velocity_scale,
                                               acceleration=job.acceleration_scale,
@@ -99,8 +99,8 @@ def _free_law_with_ptp(job: Job, problem: MinTimeProblem, method, res):
     landed in a poorer local optimum: it is solved again from the move (its motion at the
     mesh's nodes) and that solution kept if it is really better (by 1e-3). Returns (ptp result
     or None, OCP result); ``stats["ptp"]`` says what happened."""
-    from .compare import ptp_move
-    from .transcription import transcribe
+    from ocp.profile.ptp import ptp_move
+    from ocp.problem.build import transcribe
 
     q_end = problem.q_target if problem.q_target is not None else res.q[-1]
     try:
@@ -136,7 +136,7 @@ def _free_law_with_ptp(job: Job, problem: MinTimeProblem, method, res):
 
 def _path_figures(problem: MinTimeProblem, res, table) -> dict:
     """law_residual_m (and orientation_residual_rad with orientation: keep) of a table."""
-    from .verify import distance_to_law_path, orientation_residual
+    from ocp.problem.verify import distance_to_law_path, orientation_residual
 
     robot = problem.robot
     out = {"law_residual_m": distance_to_law_path(problem, res,
@@ -171,8 +171,8 @@ def _least_slowdown(job: Job, problem: MinTimeProblem, res, base, ratio: float,
     slowed by s, grown by max(1.1, 1.1 sqrt(excess)) up to PATH_REPAIR_ATTEMPTS times (s at most
     MAX_PATH_SLOWDOWN x ``start``) until the table verifies and holds the tolerances, then
     bisected PATH_REPAIR_BISECTIONS times towards the least such s. Returns (SmoothResult or None, s or None, attempts)."""
-    from .smooth import smooth
-    from .trajectory import time_scaled
+    from ocp.profile.smooth import smooth
+    from ocp.profile.trajectory import time_scaled
 
     tried = []
 
@@ -215,7 +215,7 @@ def _keep_on_path(job: Job, problem: MinTimeProblem, res, retimed, smoothed, pro
     that keeps it within the path (and orientation) tolerances if it leaves them
     (``_least_slowdown``; ``summary["path_repair"]`` says by how much). Else the original
     stands (and fails the check, with a hint)."""
-    from .retime import retimed_trajectory
+    from ocp.profile.retime import retimed_trajectory
 
     ratio = _path_excess(job, problem, res, smoothed.trajectory)
     if ratio <= 1.0 or retimed.motion is None:
@@ -237,7 +237,7 @@ def _path_hint(job: Job) -> str:
 def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = None) -> dict:
     """Run one job; returns the summary. Bad input raises ConfigError before anything is
     written; a failed solve or verification writes summary.json with status "failed" only."""
-    from .export import write_failure, write_outputs
+    from ocp.app.export import write_failure, write_outputs
 
     t_start = time.perf_counter()
     problem, q_target_hint = build_problem(job)
@@ -278,7 +278,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
                     "better tested scheme) or another degree; " + hint)
         return fail(f"solver status {res.status}", hint=hint)
 
-    from .verify import distance_to_law_path, verify_ocp
+    from ocp.problem.verify import distance_to_law_path, verify_ocp
 
     ocp_check = verify_ocp(problem, res)
     summary["ocp_verification"] = ocp_check
@@ -290,8 +290,8 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
 
     ocp_ok = ratio("max_torque_ratio") <= 1.01 and ratio("max_velocity_ratio") <= 1.01
 
-    from .smooth import executable_profile, sampled_profile, smooth
-    from .tables import verify_table
+    from ocp.profile.smooth import executable_profile, sampled_profile, smooth
+    from ocp.profile.tables import verify_table
 
     law_timed = None
     if problem.jerk_limited:
@@ -312,7 +312,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         # (jerk-limited at the controller cycle) and keep it if every row verifies
         # (between its nodes the OCP may exceed a limit by its discretisation error: then the
         # same motion slowed by the factor that brings the dense check back within the limits)
-        from .trajectory import time_scaled
+        from ocp.profile.trajectory import time_scaled
 
         r = max(ratio("max_velocity_ratio"), np.sqrt(ratio("max_acceleration_ratio")),
                 np.sqrt(ratio("max_torque_ratio")), 1.0)
@@ -356,7 +356,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         log.info("TOPP-RA + Ruckig failed (%s); the OCP-timed table stands", exc)
         prof = None
     if prof is None:
-        from .smooth import ExecutableProfile
+        from ocp.profile.smooth import ExecutableProfile
 
         prof = ExecutableProfile(None, law_timed, 1.0, [], "ok", float(job.cycle),
                                  float(job.torque_scale), {})
@@ -388,7 +388,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     if summary["profile_timing"] == "TOPP-RA" and retimed is not None and prof.ok:
         smoothed = _keep_on_path(job, problem, res, retimed, smoothed, prof, summary)
     summary["ocp_jerk_limited"] = problem.jerk_limited
-    from .tables import clamp_to_limits
+    from ocp.profile.tables import clamp_to_limits
 
     table = clamp_to_limits(robot, smoothed.trajectory)
     q_end = res.q[-1]
@@ -442,7 +442,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         _compare(job, summary)
     summary["wall_time_s"] = time.perf_counter() - t_start
     if write:
-        from .trajectory import QuarticPieces
+        from ocp.profile.trajectory import QuarticPieces
 
         settings = dict(prof.settings)
         pieces = None
@@ -459,15 +459,15 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         write_outputs(out, robot, table, summary, retimed=retimed, settings=settings,
                       ocp_pieces=pieces)
         if summary.get("compare") and (job.plots if plots is None else plots):
-            from .compare import write_compare_chart
+            from ocp.app.compare import write_compare_chart
 
             write_compare_chart(Path(out) / "plots" / "compare.png", summary["compare"],
                                 f"{job.name}: cycle time per strategy")  # never raises
         if job.plots if plots is None else plots:
-            from .verify import law_points
+            from ocp.problem.verify import law_points
 
             try:
-                from .plots import write_job_plots
+                from ocp.app.plots import write_job_plots
 
                 lp = law_points(problem, res, np.linspace(0, res.cycle_time, 200))
                 if problem.law == "path":
@@ -481,9 +481,9 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
 
 
 def _compare(job: Job, summary: dict) -> None:
-    """summary["compare"]: the job's ``compare:`` strategies (ocp.compare). A failure of the
+    """summary["compare"]: the job's ``compare:`` strategies (ocp.app.compare). A failure of the
     comparison is recorded in summary["compare_error"]; it never fails the job."""
-    from .compare import compare_strategies
+    from ocp.app.compare import compare_strategies
 
     t0 = time.perf_counter()
     try:

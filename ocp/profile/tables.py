@@ -37,7 +37,7 @@ import numpy as np
 from models.errors import ConfigError
 from models.robot import Robot
 
-from .trajectory import Trajectory
+from ocp.profile.trajectory import Trajectory
 
 ENDPOINT_TOL_M = 1e-4       # start/target at the gripper [m] (0.1 mm)
 JOINT_TOL = 1e-8            # start/target joint-wise [rad or m]

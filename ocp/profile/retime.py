@@ -56,7 +56,7 @@ from toppra.constraint import DiscretizationType
 from models.errors import ConfigError, SolveError
 from models.robot import Robot
 
-from .trajectory import Trajectory
+from ocp.profile.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 

@@ -106,11 +106,11 @@ def paper_robot_dict(armature=None, gravity: float = G_CM, link_inertia=None) ->
             "link": link,
         })
     return {"name": "paper-6dof-cm", "gravity": [0.0, 0.0, -float(gravity)], "joints": joints,
-            "description": "paper units: cm, kg, s (ocp.paper only)"}
+            "description": "paper units: cm, kg, s (ocp.app.paper only)"}
 
 
 def paper_robot(**kw) -> Robot:
-    return robot_from_dict(paper_robot_dict(**kw), "ocp.paper (paper units: cm, kg, s)")
+    return robot_from_dict(paper_robot_dict(**kw), "ocp.app.paper (paper units: cm, kg, s)")
 
 
 def simulate(robot: Robot, times: np.ndarray, q0=Q0, qd0=QD0, tau=Q_PAPER,

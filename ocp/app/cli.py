@@ -41,12 +41,12 @@ def _cmd_model(args) -> int:
 
 
 def _cmd_solve(args) -> int:
-    from .job import load_job
-    from .pipeline import run_job
+    from ocp.app.job import load_job
+    from ocp.app.pipeline import run_job
 
     from models.errors import ConfigError
 
-    from .export import clear_outputs
+    from ocp.app.export import clear_outputs
 
     _out_dir(args.out)
     try:
@@ -104,7 +104,7 @@ def _progress_bar(quiet: bool):
 
 
 def _cmd_study(args) -> int:
-    from .study import StudyInterrupted, finished, load_study, run_study, variant_label
+    from ocp.app.study import StudyInterrupted, finished, load_study, run_study, variant_label
 
     _out_dir(args.out)
     study = load_study(args.study)
@@ -155,7 +155,7 @@ def _cmd_study(args) -> int:
 
 
 def _cmd_paper(args) -> int:
-    from .paper import reproduce
+    from ocp.app.paper import reproduce
 
     out = Path(args.out) if args.out else Path("results") / "paper"
     reproduce(out)
@@ -164,7 +164,7 @@ def _cmd_paper(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from .export import reexport
+    from ocp.app.export import reexport
 
     path = reexport(Path(args.dir), cycle=args.cycle, fmt=args.format)
     print(f"wrote {path}")
@@ -244,7 +244,7 @@ def main(argv=None) -> int:
     try:
         import os
 
-        from .transcription import CODEGEN_ENV, codegen_mode
+        from ocp.problem.transcription import CODEGEN_ENV, codegen_mode
 
         if os.environ.get(CODEGEN_ENV):
             codegen_mode({})  # a bad $CYCLEOPT_CODEGEN is bad input, before any work

@@ -87,8 +87,8 @@ def cycle_problem(robot, cycle: float, acceleration_scale: float = 1.0,
     """Why ``cycle`` cannot be the controller cycle of a jerk-limited table of ``robot``, or
     None: it must be at least MIN_CYCLE and at most the shortest acceleration ramp a_j / J_j
     (limits x scales), else a table cannot show a jerk-limited motion."""
-    from .smooth import UNLIMITED_ACCELERATION
-    from .tables import jerk_limits
+    from ocp.profile.smooth import UNLIMITED_ACCELERATION
+    from ocp.profile.tables import jerk_limits
 
     if cycle < MIN_CYCLE:
         return (f"expected at least {MIN_CYCLE:g} s (a controller cycle; a finer table is "
@@ -117,10 +117,11 @@ def code_version() -> str:
         import importlib.metadata as md
 
         h = hashlib.sha256()
-        root = Path(__file__).resolve().parents[1]
+        root = Path(__file__).resolve().parents[2]
         for pkg in ("models", "ocp"):
-            for f in sorted((root / pkg).glob("*.py")):
-                h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\1")
+            for f in sorted((root / pkg).rglob("*.py")):
+                rel = f.relative_to(root).as_posix()
+                h.update(rel.encode() + b"\0" + f.read_bytes() + b"\1")
         for dist in ("casadi", "numpy", "toppra", "ruckig"):
             try:
                 h.update(f"{dist}={md.version(dist)}".encode())

@@ -52,8 +52,8 @@ import numpy as np
 from models.dynamics import tool_pose
 from models.errors import SolveError
 
-from .problem import MinTimeProblem
-from .trajectory import QuarticPieces, Trajectory
+from ocp.problem.min_time import MinTimeProblem
+from ocp.profile.trajectory import QuarticPieces, Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -715,7 +715,6 @@ def radau_law_nodes(mesh: Mesh, rest_end: bool, target_joints: bool):
     return pos, vel
 
 
-_CACHE: dict = {}
 REGULARISATION = 1e-6
 # the OCP keeps jerk below this x the limit (room for the sampled table's rounding, and below
 # smooth.JERK_MARGIN = 0.98 so that Ruckig's FIR reference needs no window)
@@ -782,26 +781,6 @@ def codegen_mode(solver: dict) -> str:
     if mode is None:
         raise ConfigError(f"{where} = {value!r}: expected auto, on (true) or off (false)")
     return mode
-
-
-def transcribe(problem: MinTimeProblem, method: Collocation, solver: dict) -> TranscribedProblem:
-    """The NLP for ``problem``'s structure, built once per process and reused."""
-    key = (problem.structure_key(), method.key(), tuple(sorted(solver.items())))
-    tp = _CACHE.get(key)
-    if tp is not None and isinstance(tp, TranscribedProblem) and tp.library_ready():
-        log.info("the compiled NLP is ready: switching to it")
-        tp = None
-    if tp is None:
-        if solver.get("name") == "fatrop" or solver.get("stagewise"):
-            from .stagewise import StagewiseProblem  # fatrop needs the stage-wise form
-
-            tp = StagewiseProblem(problem, method, solver)
-        else:
-            tp = TranscribedProblem(problem, method, solver)
-        _CACHE[key] = tp
-    else:
-        log.debug("reusing NLP for structure %s", key[1:])
-    return tp
 
 
 def raise_on_failure(res: OcpResult) -> None:

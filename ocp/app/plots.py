@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from .trajectory import Trajectory
+from ocp.profile.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 

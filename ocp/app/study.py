@@ -23,7 +23,7 @@ base job (the job sections ``law``, ``limits``, ``transcription``, ``solver``, `
 be absent); the last may be a key the job schema allows but the base leaves out. Setting
 ``start``/``target`` ``.position`` or ``.joints`` replaces the whole endpoint; a string value of the
 key ``robot`` is a robot file relative to the study file. Every case job is validated up front
-(``ocp.job.job_from_dict``): schema errors stop the study before anything runs. Reachability and
+(``ocp.app.job.job_from_dict``): schema errors stop the study before anything runs. Reachability and
 gravity feasibility are per-case outcomes (status ``infeasible``).
 
 A case is identified by ``Job.digest`` (a hash of its resolved job). ``run_study`` stores each
@@ -32,7 +32,7 @@ exists, and writes ``study.csv``, ``study.json``, ``line.csv`` (with ``line``) a
 
 Execution: local worker processes (``concurrent.futures.ProcessPoolExecutor``, spawn context, one
 per usable core by default) or a Dask cluster (``scheduler=ADDRESS``). Workers are long-lived: the
-NLP of a problem structure is built once per worker process (``ocp.transcription``'s cache) and the
+NLP of a problem structure is built once per worker process (``ocp.problem.transcription``'s cache) and the
 numbers that vary (payload, limits, targets) are NLP parameters and bounds. Cases are dispatched
 grouped by structure. A case that fails, is infeasible or raises is recorded with its reason; a
 lost worker leaves its case unrecorded (it runs again next time). Ctrl-C cancels what has not
@@ -64,7 +64,7 @@ import numpy as np
 from models.errors import ConfigError, CycleoptError
 from models.validate import Checker, read_yaml, short
 
-from .job import job_from_dict, read_job_dict
+from ocp.app.job import job_from_dict, read_job_dict
 
 log = logging.getLogger(__name__)
 
@@ -595,9 +595,9 @@ def run_case(job: dict, source: str) -> dict:
 
 
 def _run_case(job_dict: dict, source: str) -> dict:
-    from .export import _jsonable
-    from .pipeline import run_job
-    from .transcription import _CACHE
+    from ocp.app.export import _jsonable
+    from ocp.app.pipeline import run_job
+    from ocp.problem.build import _CACHE
 
     t0 = time.perf_counter()
     before = set(_CACHE)
@@ -761,7 +761,7 @@ def run_study(study: Study, out, *, workers: int | None = None, scheduler: str |
     ``on_progress`` is called with ``{"phase": "start"|"case"|"end", "total", "done", "failed",
     "running", "skipped", "workers"}`` (``total``/``done`` count the cases to run this time).
     """
-    from .export import atomic_write, summary_json
+    from ocp.app.export import atomic_write, summary_json
 
     out = Path(out)
     t0 = time.perf_counter()
@@ -911,8 +911,8 @@ def write_tables(study: Study, out: Path, records: dict, *, skipped: int, wall: 
                  complete: bool = True,
                  plots: bool = True) -> dict:
     """study.csv, study.json, line.csv and plots/ from the records (digest -> record)."""
-    from .export import atomic_write, summary_json
-    from .pipeline import _versions
+    from ocp.app.export import atomic_write, summary_json
+    from ocp.app.pipeline import _versions
 
     rows = []
     for c in study.cases:
@@ -957,7 +957,7 @@ def write_tables(study: Study, out: Path, records: dict, *, skipped: int, wall: 
     }
     if plots:
         try:
-            from .plots import write_bar_chart, write_study_plots
+            from ocp.app.plots import write_bar_chart, write_study_plots
 
             write_study_plots(out, rows, study.plot_axes, heatmap=study.heatmap)
             if line is not None:

@@ -1,0 +1,5 @@
+"""``python -m ocp ...`` is ``cycleopt ...``."""
+
+from ocp.app.cli import main
+
+raise SystemExit(main())
