@@ -352,7 +352,7 @@ class TranscribedProblem:
         # midpoint state is the cubic Hermite midpoint of the ends, so it follows the law to
         # O(h^4). Imposing the position at HS midpoints as well ties each interval's joint
         # accelerations to sigma's second differences through an undamped recurrence: they
-        # zig-zag, and the torque peaks make T several per cent too long (tests/ocp/test_ocp.py).
+        # zig-zag, and the torque peaks make T several per cent too long (tests/problem/test_ocp.py).
         # Radau (degree d): the law's position at the interval end and its velocity
         # (J qd = law velocity) at the collocation points 2..d (the end included), d rows per
         # interval. With qd = q' at the collocation points, the Radau quadrature (exact to

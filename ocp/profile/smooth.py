@@ -28,7 +28,7 @@ The reference (``prefilter``):
   to round-off (``tracking_error``). The filter integral is exact for the TOPP-RA output
   (5-point Gauss-Legendre per interval of a degree-6 polynomial in t).
 - ``"none"``: Ruckig chases the input itself. It lags at every jump of acceleration and must
-  catch up. Measured on the synthetic test paths of tests/ocp (paper arm, PUMA 560, 4 ms):
+  catch up. Measured on the synthetic test paths of tests/profile (paper arm, PUMA 560, 4 ms):
   overhead 0.35-0.45 s against 0.12-0.21 s with "fir", gripper path deviation 20-48 mm against
   1.3-11 mm, and efforts up to 28 % over the limit where the reference was torque-limited
   (with "fir" within 1 % before any margin).

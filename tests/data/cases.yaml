@@ -1,6 +1,6 @@
 # Hard and edge cases of the minimum-time OCP with closed-form answers (toppra-style suite).
 #
-# Loaded by tests/ocp/test_ocp.py::test_case. Every case has a `remark` (what it proves or which
+# Loaded by tests/problem/test_ocp.py::test_case. Every case has a `remark` (what it proves or which
 # bug it came from) and an `expected` mapping; the test asserts every expected field and rejects
 # fields it does not know:
 #   cycle_time + rel_tol        T [s] and its relative tolerance

@@ -14,7 +14,7 @@ References, none of them produced by the code under test:
   an IK path of the segment the minimum T follows from a bisection per T1 / T and a 1-D search,
   with every limit checked on a dense grid (numpy / scipy only).
 
-Run ``python tests/ocp/test_ocp.py`` to measure the mesh-convergence tables and write
+Run ``python tests/problem/test_ocp.py`` to measure the mesh-convergence tables and write
 results/bench/convergence.md (the tests themselves write nothing outside tmp_path).
 """
 
@@ -795,8 +795,8 @@ def _write_convergence_report(out: Path) -> None:
                             f"IPOPT status: {status}. Wall time of the four solves: {wall:.1f} s "
                             f"(meshes above 20 intervals start from a 20-interval solve).\n")
     text = (markdown_header("Mesh convergence of the minimum-time OCP") + "\n"
-            "Command: `python tests/ocp/test_ocp.py` (the same problems as "
-            "`tests/ocp/test_ocp.py::test_mesh_convergence_*`). IPOPT tol 1e-10 (one joint) / "
+            "Command: `python tests/problem/test_ocp.py` (the same problems as "
+            "`tests/problem/test_ocp.py::test_mesh_convergence_*`). IPOPT tol 1e-10 (one joint) / "
             "1e-8 (paper arm); Radau degree 3. The observed order is log2(|T_2N - T_N| / "
             "|T_4N - T_2N|). Both problems have bang-bang / saturated controls whose switch times "
             "lie off the mesh, so the error depends on where the switches fall between nodes and "
