@@ -80,7 +80,7 @@ def strategy_job_dict(job, law: str) -> dict:
 
 
 def _ptp_entry(job) -> dict:
-    from ocp.app.pipeline import build_problem
+    from ocp.app.stages import build_problem
 
     problem, q_hint = build_problem(job)
     q_target = problem.q_target if problem.q_target is not None else q_hint
@@ -105,17 +105,17 @@ def compare_strategies(job, base_summary: dict | None = None, strategies=None,
     base_summary : the job's own summary (``run_job``); None runs the job first (without
         ``compare``).
     strategies : names from STRATEGIES; default ``job.compare``.
-    run : ``run_job``-like callable (job, out, write=, plots=) -> summary; default
-        ``pipeline.run_job``.
+    run : ``run_job``-like callable (job, out, write=, plots=) -> summary (the pipeline
+        passes ``pipeline.run_job``; this module does not import the pipeline that calls it).
 
     Returns ``{"entries": [...], "best": strategy or None, "wall_time_s": ...}``; entries in
     the order job, then the requested strategies.
     """
     from ocp.app.job import job_from_dict
-    from ocp.app.pipeline import run_job
 
+    if run is None:
+        raise TypeError("compare_strategies: run= (the pipeline's run_job) is required")
     t0 = _time.perf_counter()
-    run = run or run_job
     strategies = list(job.compare if strategies is None else strategies)
     for s in strategies:
         if s not in STRATEGIES:
