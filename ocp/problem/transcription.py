@@ -45,6 +45,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -199,33 +200,50 @@ class TranscribedProblem:
     """The NLP of one structure; ``solve(problem, guess)`` plugs in a problem's numbers."""
 
     def __init__(self, problem: MinTimeProblem, method: Collocation, solver: dict):
+        """Build the NLP of ``problem``'s structure: the constraint groups in the order of the
+        module docstring (defects, efforts and torque-speed, jerk, the law, the initial
+        velocity, the kept orientation); boundary conditions and limits are bounds
+        (``bounds``), set per job."""
         t0 = time.perf_counter()
+        self._structure(problem, method, solver)
+        cols = self._symbols(problem.robot)
+        self._rows: list = []
+        self._defects(cols)
+        self._efforts(problem, cols)
+        self._jerk(problem, cols)
+        law = self._law_functions(problem.robot)
+        self._law_rows(cols, law)
+        self._initial_velocity(cols, law)
+        self._orientation(cols, law)
+        self._make_solver(cols, solver)
+        self.setup_time = time.perf_counter() - t0
+        log.info("built NLP: %d variables, %d constraints in %.2f s", self.layout.size,
+                 self.ng, self.setup_time)
+
+    # ----- the structure: mesh, law states, decision vector -------------------------------
+    def _structure(self, problem: MinTimeProblem, method: Collocation, solver: dict) -> None:
         self.method = method
         self.structure = problem.structure_key()
         self.solver_opts = dict(solver)
-        robot = problem.robot
-        n = self.n = robot.n_dof
+        n = self.n = problem.robot.n_dof
         self.n_phases = problem.n_phases
         nint = method.intervals
-        if self.n_phases == 2:
-            intervals = [nint // 2, nint - nint // 2]
-        else:
-            intervals = [nint]
+        self.intervals = [nint // 2, nint - nint // 2] if self.n_phases == 2 else [nint]
         if method.scheme == "radau":
             tau, self.dmat = radau_matrices(method.degree)
         else:
             tau, self.dmat = np.array([0.0, 0.5, 1.0]), None
-        self.mesh = mesh = Mesh(self.n_phases, intervals, tau, method.scheme)
+        self.tau = tau
+        self.mesh = mesh = Mesh(self.n_phases, self.intervals, tau, method.scheme)
         self.law = problem.law
         self.target_joints = problem.q_target is not None
         self.keep_orientation = problem.keep_orientation
         self.v0_nonzero = bool(np.any(problem.v0 != 0))
         self.ts_mask = problem.torque_speed_slope > 0
-
         # law states z (appended to q): sigma in [0, 1] along the segment (path, accel_decel),
         # the law's own gripper point (constant_acceleration), none (free)
-        self.nz = nz = {"free": 0, "path": 1, "accel_decel": 1, "constant_acceleration": 3}[self.law]
-        m = self.m = n + nz
+        self.nz = {"free": 0, "path": 1, "accel_decel": 1, "constant_acceleration": 3}[self.law]
+        m = self.m = n + self.nz
         lay = self.layout = Layout()
         lay.add("T", self.n_phases)
         lay.add("X", mesh.n_nodes, 2 * m)
@@ -236,69 +254,79 @@ class TranscribedProblem:
             lay.add("A", self.n_phases)
         elif self.law == "constant_acceleration":
             lay.add("w", 3)
+        self.par = parameter_layout(n, m)
+
+    def _symbols(self, robot) -> SimpleNamespace:
+        """The decision vector w and parameters p, and the node columns every group works on:
+        Y (m, K) = [q; z] at the nodes, Yd its velocities, Ydd (m, C) the accelerations at the
+        control points. The constraints are a few mapped SX functions of one interval / control
+        point / node, so the MX graph is small, derivatives are generated per point (fast
+        set-up) and the NLP serializes small."""
+        n, m, mesh, lay = self.n, self.m, self.mesh, self.layout
         w = ca.MX.sym("w", lay.size)
-        v = lay.unpack(w)
-
-        # ----- parameters (numbers that change between jobs of one structure) -------------
-        self.par = par = parameter_layout(n, m)
-        p = ca.MX.sym("p", par.size)
-        pv = par.unpack(p)
-        theta = ca.vec(pv["theta"])
+        p = ca.MX.sym("p", self.par.size)
+        pv = self.par.unpack(p)
         col = ca.vec  # (rows, 1) -> column
-        p0, pT, v0 = col(pv["p0"]), col(pv["pT"]), col(pv["v0"])
-        t_ref, l_ref = pv["T_ref"][0], pv["L_ref"][0]
-
-        # Everything below works on node columns: Y (m, K) = [q; z] at the nodes, Yd its
-        # velocities, Ydd (m, C) the accelerations at the control points. The constraints are
-        # a few mapped SX functions of one interval / control point / node, so the MX graph is
-        # small, derivatives are generated per point (fast set-up) and the NLP serializes small.
         K, C = mesh.n_nodes, mesh.n_controls
-        v_refc, a_refc, tau_refc = col(pv["v_ref"]), col(pv["a_ref"]), col(pv["tau_ref"])
+        c = SimpleNamespace(w=w, p=p, pv=pv, v=lay.unpack(w), theta=ca.vec(pv["theta"]),
+                            p0=col(pv["p0"]), pT=col(pv["pT"]), v0=col(pv["v0"]),
+                            t_ref=pv["T_ref"][0], l_ref=pv["L_ref"][0], K=K, C=C,
+                            v_refc=col(pv["v_ref"]), a_refc=col(pv["a_ref"]),
+                            tau_refc=col(pv["tau_ref"]), fns=robot.parametric_functions)
         XT = ca.reshape(w[lay.slices["X"]], 2 * m, K)
         UT = ca.reshape(w[lay.slices["U"]], n, C)
-        t_hat = w[lay.slices["T"]]
-        Y = XT[0:m, :]
-        Yd = XT[m:2 * m, :] * v_refc
-        Qdd = UT * a_refc[0:n]
-        ctrl_phase = np.array([k for k, _ in mesh.controls])
+        c.t_hat = w[lay.slices["T"]]
+        c.Y = XT[0:m, :]
+        c.Yd = XT[m:2 * m, :] * c.v_refc
+        c.Qdd = UT * c.a_refc[0:n]
+        zdd = self._law_accelerations(w, c)
+        c.Ydd = c.Qdd if zdd is None else ca.vertcat(c.Qdd, zdd)
+        self._interval_indices(c)
+        return c
+
+    def _law_accelerations(self, w, c):
+        """(nz, C) accelerations of the law states at the control points (None: free)."""
+        lay, n, C = self.layout, self.n, c.C
         if self.law == "path":
-            zdd = ca.reshape(w[lay.slices["UZ"]], 1, C) * a_refc[n]
-        elif self.law == "accel_decel":
+            return ca.reshape(w[lay.slices["UZ"]], 1, C) * c.a_refc[n]
+        if self.law == "accel_decel":
+            ctrl_phase = np.array([k for k, _ in self.mesh.controls])
             sel = np.zeros((self.n_phases, C))
             sel[ctrl_phase, np.arange(C)] = 1.0
-            zdd = ca.mtimes(w[lay.slices["A"]].T, ca.DM(sel)) * a_refc[n]
-        elif self.law == "constant_acceleration":
-            zdd = ca.repmat(w[lay.slices["w"]], 1, C)
-        else:
-            zdd = None
-        Ydd = Qdd if zdd is None else ca.vertcat(Qdd, zdd)
+            return ca.mtimes(w[lay.slices["A"]].T, ca.DM(sel)) * c.a_refc[n]
+        if self.law == "constant_acceleration":
+            return ca.repmat(w[lay.slices["w"]], 1, C)
+        return None
 
-        fns = robot.parametric_functions
-        g_list, lbg_kind = [], []
-
-        def add(expr, kind):
-            g_list.append(ca.vec(expr))
-            lbg_kind.append((kind, expr.numel()))
-
-        # ----- collocation defects (q and z alike), one mapped function per interval -------
-        npts = tau.size
+    def _interval_indices(self, c) -> None:
+        """Per interval: its node and control columns, and its step h (1, N) = T_k / N_k."""
+        mesh, npts = self.mesh, self.tau.size
         node_idx, ctrl_idx, h_sel = [], [], []
-        for k, nk in enumerate(intervals):
+        for k, nk in enumerate(self.intervals):
             for i in range(nk):
                 ids = [mesh.index[(k, i, j)] for j in range(npts)]
                 node_idx.extend(ids)
-                cids = ids if method.scheme != "radau" else ids[1:]
-                ctrl_idx.extend(mesh.control_pos[(k, c)] for c in cids)
+                cids = ids if self.method.scheme != "radau" else ids[1:]
+                ctrl_idx.extend(mesh.control_pos[(k, cc)] for cc in cids)
                 row = np.zeros(self.n_phases)
                 row[k] = 1.0 / nk
                 h_sel.append(row)
-        n_int = len(h_sel)
-        h_row = ca.mtimes((t_hat * t_ref).T, ca.DM(np.array(h_sel).T))  # (1, N) step sizes
+        c.node_idx, c.ctrl_idx, c.n_int = node_idx, ctrl_idx, len(h_sel)
+        c.h_row = ca.mtimes((c.t_hat * c.t_ref).T, ca.DM(np.array(h_sel).T))
+
+    def _add(self, expr, kind: str) -> None:
+        """A group of constraint rows of one kind (``_ROW_BOUNDS``)."""
+        self._rows.append((ca.vec(expr), (kind, expr.numel())))
+
+    # ----- the constraint groups -----------------------------------------------------------
+    def _defects(self, c) -> None:
+        """Collocation defects (q and z alike), one mapped function per interval."""
+        m, npts, radau = self.m, self.tau.size, self.method.scheme == "radau"
         yb, ydb = ca.SX.sym("y", m, npts), ca.SX.sym("yd", m, npts)
-        nu = npts if method.scheme != "radau" else npts - 1
+        nu = npts - 1 if radau else npts
         ub, hs_, vr_, ar_ = ca.SX.sym("u", m, nu), ca.SX.sym("h"), ca.SX.sym("vr", m), \
             ca.SX.sym("ar", m)
-        if method.scheme == "radau":
+        if radau:
             dm = ca.DM(self.dmat.T)  # (d+1, d)
             dq = ca.mtimes(yb, dm) / hs_
             dqd = ca.mtimes(ydb, dm) / hs_
@@ -314,87 +342,103 @@ class TranscribedProblem:
                 (vm_ - 0.5 * (v0_ + v1_) - hs_ / 8 * (a0_ - a1_)) / (hs_ * ar_),
                 (v1_ - v0_ - hs_ / 6 * (a0_ + 4 * am_ + a1_)) / (hs_ * ar_))
         defect_fn = ca.Function("defects", [yb, ydb, ub, hs_, vr_, ar_], [dfx])
-        add(defect_fn.map(n_int)(Y[:, node_idx], Yd[:, node_idx], Ydd[:, ctrl_idx], h_row,
-                                 v_refc, a_refc), "eq")
+        self._add(defect_fn.map(c.n_int)(c.Y[:, c.node_idx], c.Yd[:, c.node_idx],
+                                         c.Ydd[:, c.ctrl_idx], c.h_row, c.v_refc, c.a_refc),
+                  "eq")
 
-        # ----- efforts at the control points ----------------------------------------------
-        cn = mesh.control_nodes
-        qc, qdc = Y[0:n, cn], Yd[0:n, cn]
-        tau_c = fns["inverse_dynamics"].map(C)(qc, qdc, Qdd, theta)  # (n, C)
-        add(tau_c / tau_refc, "effort")
+    def _efforts(self, problem: MinTimeProblem, c) -> None:
+        """Efforts at the control points (bounded +-1 after scaling by the effort limit), and
+        the four torque-speed rows of the joints with ``effort_at_max_velocity``."""
+        n, cn = self.n, self.mesh.control_nodes
+        qc, qdc = c.Y[0:n, cn], c.Yd[0:n, cn]
+        tau_c = c.fns["inverse_dynamics"].map(c.C)(qc, qdc, c.Qdd, c.theta)  # (n, C)
+        self._add(tau_c / c.tau_refc, "effort")
         if np.any(self.ts_mask):
-            k_ts = col(pv["ts_k"])
+            k_ts = ca.vec(c.pv["ts_k"])
             idx = np.flatnonzero(self.ts_mask).tolist()
             for s1 in (1, -1):
                 for s2 in (1, -1):
-                    add((s1 * tau_c[idx, :] + s2 * qdc[idx, :] * k_ts[idx]) / tau_refc[idx], "ts")
+                    self._add((s1 * tau_c[idx, :] + s2 * qdc[idx, :] * k_ts[idx])
+                              / c.tau_refc[idx], "ts")
 
-        # ----- jerk limits (HS: the acceleration is quadratic per interval, its derivative
-        # linear, so bounding it at both ends bounds it everywhere) ------------------------
-        self.jerk_mask = problem.jerk_mask if method.scheme != "radau" else np.zeros(n, bool)
-        if np.any(self.jerk_mask):
-            jidx = np.flatnonzero(self.jerk_mask).tolist()
-            nj = len(jidx)
-            aj, hj = ca.SX.sym("a", nj, 3), ca.SX.sym("h")
-            jl, arj = ca.SX.sym("J", nj), ca.SX.sym("ar", nj)
-            c0 = -3 * aj[:, 0] + 4 * aj[:, 1] - aj[:, 2]  # h * jerk at the interval start
-            c1 = aj[:, 0] - 4 * aj[:, 1] + 3 * aj[:, 2]  # h * jerk at its end
-            jerk_fn = ca.Function("jerk", [aj, hj, jl, arj],
-                                  [ca.vertcat((c0 - jl * hj) / arj, (c1 - jl * hj) / arj),
-                                   ca.vertcat((c0 + jl * hj) / arj, (c1 + jl * hj) / arj)])
-            jl_p = col(pv["j_lim"])[jidx]
-            up, lo_ = jerk_fn.map(n_int)(Qdd[jidx, ctrl_idx], h_row, jl_p, a_refc[jidx])
-            add(up, "le0")
-            add(lo_, "ge0")
+    def _jerk(self, problem: MinTimeProblem, c) -> None:
+        """Jerk limits (HS: the acceleration is quadratic per interval, its derivative linear,
+        so bounding it at both ends bounds it everywhere)."""
+        self.jerk_mask = problem.jerk_mask if self.method.scheme != "radau" else \
+            np.zeros(self.n, bool)
+        if not np.any(self.jerk_mask):
+            return
+        jidx = np.flatnonzero(self.jerk_mask).tolist()
+        nj = len(jidx)
+        aj, hj = ca.SX.sym("a", nj, 3), ca.SX.sym("h")
+        jl, arj = ca.SX.sym("J", nj), ca.SX.sym("ar", nj)
+        c0 = -3 * aj[:, 0] + 4 * aj[:, 1] - aj[:, 2]  # h * jerk at the interval start
+        c1 = aj[:, 0] - 4 * aj[:, 1] + 3 * aj[:, 2]  # h * jerk at its end
+        jerk_fn = ca.Function("jerk", [aj, hj, jl, arj],
+                              [ca.vertcat((c0 - jl * hj) / arj, (c1 - jl * hj) / arj),
+                               ca.vertcat((c0 + jl * hj) / arj, (c1 + jl * hj) / arj)])
+        jl_p = ca.vec(c.pv["j_lim"])[jidx]
+        up, lo_ = jerk_fn.map(c.n_int)(c.Qdd[jidx, c.ctrl_idx], c.h_row, jl_p, c.a_refc[jidx])
+        self._add(up, "le0")
+        self._add(lo_, "ge0")
 
-        # ----- the law on the tool point --------------------------------------------------
-        # Hermite-Simpson: the law's position and velocity at the interval ends only; the
-        # midpoint state is the cubic Hermite midpoint of the ends, so it follows the law to
-        # O(h^4). Imposing the position at HS midpoints as well ties each interval's joint
-        # accelerations to sigma's second differences through an undamped recurrence: they
-        # zig-zag, and the torque peaks make T several per cent too long (tests/problem/test_ocp.py).
-        # Radau (degree d): the law's position at the interval end and its velocity
-        # (J qd = law velocity) at the collocation points 2..d (the end included), d rows per
-        # interval. With qd = q' at the collocation points, the Radau quadrature (exact to
-        # degree 2d - 2) makes the one velocity not imposed follow to O(h^(2d-1)), so qd
-        # interpolates the law's velocity at all d + 1 points and the accelerations at the
-        # control points (where the efforts are bounded) are O(h^d). The former index-3 form
-        # (position at every node) left the accelerations at O(h^(d-1)), zig-zagging from
-        # interval to interval: paper path law T 1.7 % / 0.9 % too long at 20 / 40 intervals,
-        # accel_decel did not converge, and a non-redundant arm got one row per task direction
-        # too many (the last node's velocity, already zero by bounds). Measured alternatives
-        # (results/bench/radau.md): velocity at every collocation point without positions
-        # (positions drift; Error_In_Step_Computation on the paper constant_acceleration job at
-        # 40 intervals), position at the end + velocity at the d - 1 interior points (needs a
-        # special last interval; Solved_To_Acceptable_Level on paper accel_decel), position +
-        # velocity at the end + acceleration rows inside (larger residual); all gave this T.
+    # ----- the law on the tool point --------------------------------------------------------
+    # Hermite-Simpson: the law's position and velocity at the interval ends only; the
+    # midpoint state is the cubic Hermite midpoint of the ends, so it follows the law to
+    # O(h^4). Imposing the position at HS midpoints as well ties each interval's joint
+    # accelerations to sigma's second differences through an undamped recurrence: they
+    # zig-zag, and the torque peaks make T several per cent too long (tests/problem/test_ocp.py).
+    # Radau (degree d): the law's position at the interval end and its velocity
+    # (J qd = law velocity) at the collocation points 2..d (the end included), d rows per
+    # interval. With qd = q' at the collocation points, the Radau quadrature (exact to
+    # degree 2d - 2) makes the one velocity not imposed follow to O(h^(2d-1)), so qd
+    # interpolates the law's velocity at all d + 1 points and the accelerations at the
+    # control points (where the efforts are bounded) are O(h^d). The former index-3 form
+    # (position at every node) left the accelerations at O(h^(d-1)), zig-zagging from
+    # interval to interval: paper path law T 1.7 % / 0.9 % too long at 20 / 40 intervals,
+    # accel_decel did not converge, and a non-redundant arm got one row per task direction
+    # too many (the last node's velocity, already zero by bounds). Measured alternatives
+    # (results/bench/radau.md): velocity at every collocation point without positions
+    # (positions drift; Error_In_Step_Computation on the paper constant_acceleration job at
+    # 40 intervals), position at the end + velocity at the d - 1 interior points (needs a
+    # special last interval; Solved_To_Acceptable_Level on paper accel_decel), position +
+    # velocity at the end + acceleration rows inside (larger residual); all gave this T.
+    def _law_functions(self, robot) -> SimpleNamespace:
+        """The tool point's symbolic pose, velocity and body angular velocity, the directions
+        it can move in (``motion_basis``), and the nodes that carry law rows."""
+        n = self.n
         q_sym, qd_sym = ca.SX.sym("q", n), ca.SX.sym("qd", n)
         pose = tool_pose(robot.geometry, q_sym)
         basis = motion_basis(robot)  # (3, r): the directions the tool can move in at all
         self.law_rank = basis.shape[1]
-        bt = ca.DM(basis.T)
-        p_sym = pose[0:3, 3]
-        r_sym = pose[0:3, 0:3]
-        pose_fn = ca.Function("pose", [q_sym], [p_sym, ca.vec(r_sym)])
-        v_sym = ca.jtimes(p_sym, q_sym, qd_sym)
+        p_sym, r_sym = pose[0:3, 3], pose[0:3, 0:3]
+        self.pose_fn = ca.Function("pose", [q_sym], [p_sym, ca.vec(r_sym)])
         rdot = ca.reshape(ca.jtimes(ca.vec(r_sym), q_sym, qd_sym), 3, 3)
-        wmat = ca.mtimes(r_sym.T, rdot)  # skew: the body angular velocity
-        hs = method.scheme != "radau"
-        last = K - 1
+        law = SimpleNamespace(q=q_sym, qd=qd_sym, p=p_sym, r=r_sym, bt=ca.DM(basis.T),
+                              v=ca.jtimes(p_sym, q_sym, qd_sym),
+                              wmat=ca.mtimes(r_sym.T, rdot))  # skew: the body angular velocity
+        self.law_nodes, self.vel_nodes = self._law_node_lists()
+        return law
+
+    def _law_node_lists(self) -> tuple[list[int], list[int]]:
+        mesh, last = self.mesh, self.mesh.n_nodes - 1
         rest_end = self.law != "constant_acceleration"  # qd(T) = 0 by bounds
-        if hs:
-            law_nodes = [i for i in range(1, K) if mesh.nodes[i][2] == 1.0]
-            if self.target_joints:
-                law_nodes = [i for i in law_nodes if i != last]  # fixed by bounds
+        if self.method.scheme != "radau":
+            ends = [i for i in range(1, mesh.n_nodes) if mesh.nodes[i][2] == 1.0]
+            law_nodes = [i for i in ends if not (self.target_joints and i == last)]
             # velocity rows at the HS interval ends; the last one only where the end is not
             # at rest by bounds (constant_acceleration ends moving)
-            vel_nodes = [i for i in range(1, K) if mesh.nodes[i][2] == 1.0
-                         and (i != last or not rest_end)]
+            vel_nodes = [i for i in ends if i != last or not rest_end]
         else:
             law_nodes, vel_nodes = radau_law_nodes(mesh, rest_end, self.target_joints)
         if self.law == "free":
             law_nodes = [last] if not self.target_joints else []
-        self.law_nodes, self.vel_nodes = law_nodes, vel_nodes
+        return law_nodes, vel_nodes
+
+    def _law_rows(self, c, law) -> None:
+        """The law's position rows (law_nodes) and velocity rows (vel_nodes), projected on the
+        directions the tool can move in."""
+        n, nz = self.n, self.nz
         zs, zds = ca.SX.sym("z", nz), ca.SX.sym("zd", nz)
         a_s, b_s, lr, vs = ca.SX.sym("a", 3), ca.SX.sym("b", 3), ca.SX.sym("lr"), ca.SX.sym("vs")
         # the law's point: a + b z (segment laws), z (constant_acceleration), b (free: target)
@@ -404,86 +448,99 @@ class TranscribedProblem:
             where, speed = zs, zds
         else:
             where, speed = b_s, ca.DM.zeros(3)
-        law_fn = ca.Function("law", [q_sym, qd_sym, zs, zds, a_s, b_s, lr, vs],
-                             [ca.mtimes(bt, p_sym - where) / lr,
-                              ca.mtimes(bt, v_sym - speed) / vs])
-        v_scale = l_ref / t_ref
-        ab = (p0, pT - p0) if self.law in ("path", "accel_decel") else (p0, pT)
-        law_terms = []
-        if law_nodes:
-            ln = law_nodes
-            law_terms.append(law_fn.map(len(ln))(Y[0:n, ln], Yd[0:n, ln], Y[n:, ln], Yd[n:, ln],
-                                                 ab[0], ab[1], l_ref, v_scale)[0])
-        if vel_nodes and self.law != "free":
-            vn = vel_nodes
-            law_terms.append(law_fn.map(len(vn))(Y[0:n, vn], Yd[0:n, vn], Y[n:, vn], Yd[n:, vn],
-                                                 ab[0], ab[1], l_ref, v_scale)[1])
-        if law_terms:
-            add(ca.vertcat(*[ca.vec(t) for t in law_terms]), "eq")
-        if self.law == "constant_acceleration" and self.v0_nonzero:
-            v0_fn = ca.Function("v0", [q_sym, qd_sym], [ca.mtimes(bt, v_sym)])
-            add((v0_fn(Y[0:n, 0], Yd[0:n, 0]) - ca.mtimes(bt, v0))
-                / ca.fmax(ca.norm_2(v0), 1e-3), "eq")
-        if self.keep_orientation:
-            r0s = ca.SX.sym("R0", 3, 3)
-            mm = ca.mtimes(r0s.T, r_sym)
-            ori_fn = ca.Function("ori", [q_sym, qd_sym, r0s],
-                                 [ca.vertcat(mm[2, 1] - mm[1, 2], mm[0, 2] - mm[2, 0],
-                                             mm[1, 0] - mm[0, 1]),
-                                  ca.vertcat(wmat[2, 1], wmat[0, 2], wmat[1, 0])])
-            r0 = ca.reshape(col(pv["R0"]), 3, 3)
-            on = [i for i in law_nodes if i != 0] if self.law != "free" else \
-                [i for i in range(1, K) if not hs or mesh.nodes[i][2] == 1.0]
-            if self.law == "free" and self.target_joints:
-                on = [i for i in on if i != last]
-            terms = []
-            if on:
-                terms.append(ca.vec(ori_fn.map(len(on))(Y[0:n, on], Yd[0:n, on], r0)[0]))
-            von = vel_nodes if self.law != "free" else \
-                [i for i in range(1, K) if hs and mesh.nodes[i][2] == 1.0 and i != last]
-            if von:
-                terms.append(ca.vec(ori_fn.map(len(von))(Y[0:n, von], Yd[0:n, von], r0)[1]))
-            if terms:
-                add(ca.vertcat(*terms), "eq")
+        law_fn = ca.Function("law", [law.q, law.qd, zs, zds, a_s, b_s, lr, vs],
+                             [ca.mtimes(law.bt, law.p - where) / lr,
+                              ca.mtimes(law.bt, law.v - speed) / vs])
+        v_scale = c.l_ref / c.t_ref
+        ab = (c.p0, c.pT - c.p0) if self.law in ("path", "accel_decel") else (c.p0, c.pT)
+        Y, Yd = c.Y, c.Yd
+        terms = []
+        if self.law_nodes:
+            ln = self.law_nodes
+            terms.append(law_fn.map(len(ln))(Y[0:n, ln], Yd[0:n, ln], Y[n:, ln], Yd[n:, ln],
+                                             ab[0], ab[1], c.l_ref, v_scale)[0])
+        if self.vel_nodes and self.law != "free":
+            vn = self.vel_nodes
+            terms.append(law_fn.map(len(vn))(Y[0:n, vn], Yd[0:n, vn], Y[n:, vn], Yd[n:, vn],
+                                             ab[0], ab[1], c.l_ref, v_scale)[1])
+        if terms:
+            self._add(ca.vertcat(*[ca.vec(t) for t in terms]), "eq")
 
-        g = ca.vertcat(*g_list)
-        self.g_kinds = lbg_kind
+    def _initial_velocity(self, c, law) -> None:
+        """constant_acceleration from a moving start: the tool's velocity at t = 0 is v0."""
+        if not (self.law == "constant_acceleration" and self.v0_nonzero):
+            return
+        n = self.n
+        v0_fn = ca.Function("v0", [law.q, law.qd], [ca.mtimes(law.bt, law.v)])
+        self._add((v0_fn(c.Y[0:n, 0], c.Yd[0:n, 0]) - ca.mtimes(law.bt, c.v0))
+                  / ca.fmax(ca.norm_2(c.v0), 1e-3), "eq")
+
+    def _orientation(self, c, law) -> None:
+        """orientation: keep: the tool rotation stays R0 (at the law's nodes; the free law at
+        every HS interval end) and its angular velocity zero (at the velocity nodes)."""
+        if not self.keep_orientation:
+            return
+        n, mesh, K = self.n, self.mesh, c.K
+        last, hs = K - 1, self.method.scheme != "radau"
+        r0s = ca.SX.sym("R0", 3, 3)
+        mm = ca.mtimes(r0s.T, law.r)
+        wm = law.wmat
+        ori_fn = ca.Function("ori", [law.q, law.qd, r0s],
+                             [ca.vertcat(mm[2, 1] - mm[1, 2], mm[0, 2] - mm[2, 0],
+                                         mm[1, 0] - mm[0, 1]),
+                              ca.vertcat(wm[2, 1], wm[0, 2], wm[1, 0])])
+        r0 = ca.reshape(ca.vec(c.pv["R0"]), 3, 3)
+        on = [i for i in self.law_nodes if i != 0] if self.law != "free" else \
+            [i for i in range(1, K) if not hs or mesh.nodes[i][2] == 1.0]
+        if self.law == "free" and self.target_joints:
+            on = [i for i in on if i != last]
+        terms = []
+        Y, Yd = c.Y, c.Yd
+        if on:
+            terms.append(ca.vec(ori_fn.map(len(on))(Y[0:n, on], Yd[0:n, on], r0)[0]))
+        von = self.vel_nodes if self.law != "free" else \
+            [i for i in range(1, K) if hs and mesh.nodes[i][2] == 1.0 and i != last]
+        if von:
+            terms.append(ca.vec(ori_fn.map(len(von))(Y[0:n, von], Yd[0:n, von], r0)[1]))
+        if terms:
+            self._add(ca.vertcat(*terms), "eq")
+
+    # ----- the NLP and its solver -----------------------------------------------------------
+    def _make_solver(self, c, solver: dict) -> None:
+        """Minimum time; a tiny acceleration regulariser makes the joints the law leaves free
+        (and the timing of inactive stretches) unique without moving T measurably."""
+        g = ca.vertcat(*[expr for expr, _ in self._rows])
+        self.g_kinds = [kind for _, kind in self._rows]
         self.ng = g.numel()
-        # minimum time; a tiny acceleration regulariser makes the joints the law leaves free
-        # (and the timing of inactive stretches) unique without moving T measurably
-        objective = ca.sum1(v["T"]) + REGULARISATION * ca.sumsqr(v["U"]) / v["U"].numel()
-        nlp = {"x": w, "p": p, "f": objective, "g": g}
-        name = solver.get("name", "ipopt")
+        U = c.v["U"]
+        objective = ca.sum1(c.v["T"]) + REGULARISATION * ca.sumsqr(U) / U.numel()
+        nlp = {"x": c.w, "p": c.p, "f": objective, "g": g}
         opts = {"print_time": False}
         self.compiled = False
-        if name == "ipopt":
-            opts.update({
-                "ipopt.print_level": int(solver.get("print_level", 0)),
-                "ipopt.tol": float(solver.get("tol", 1e-8)),
-                "ipopt.max_iter": int(solver.get("max_iter", 3000)),
-                "ipopt.max_cpu_time": float(solver.get("max_cpu_time", 300.0)),
-                "ipopt.mu_strategy": "adaptive",
-                "ipopt.sb": "yes",
-                "ipopt.linear_solver": "mumps",
-                "expand": bool(solver.get("expand", EXPAND)),
-            })
-            self.codegen = codegen_mode(solver)
-            lib = self._library(nlp) if self.codegen != "off" else None
-            if lib is not None:
-                opts.pop("expand")
-                self.solver = ca.nlpsol("mintime", "ipopt", str(lib), opts)
-            else:
-                self.solver = ca.nlpsol("mintime", "ipopt", nlp, opts)
-            self.compiled = lib is not None
-        else:
+        if solver.get("name", "ipopt") != "ipopt":
             opts.update({"fatrop.print_level": int(solver.get("print_level", 0)),
                          "structure_detection": "auto",
                          "expand": bool(solver.get("expand", EXPAND))})
             self.solver = ca.nlpsol("mintime", "fatrop", nlp, opts)
-        self.pose_fn = pose_fn
-        self.setup_time = time.perf_counter() - t0
-        log.info("built NLP: %d variables, %d constraints in %.2f s", lay.size, self.ng,
-                 self.setup_time)
+            return
+        opts.update({
+            "ipopt.print_level": int(solver.get("print_level", 0)),
+            "ipopt.tol": float(solver.get("tol", 1e-8)),
+            "ipopt.max_iter": int(solver.get("max_iter", 3000)),
+            "ipopt.max_cpu_time": float(solver.get("max_cpu_time", 300.0)),
+            "ipopt.mu_strategy": "adaptive",
+            "ipopt.sb": "yes",
+            "ipopt.linear_solver": "mumps",
+            "expand": bool(solver.get("expand", EXPAND)),
+        })
+        self.codegen = codegen_mode(solver)
+        lib = self._library(nlp) if self.codegen != "off" else None
+        if lib is not None:
+            opts.pop("expand")
+            self.solver = ca.nlpsol("mintime", "ipopt", str(lib), opts)
+        else:
+            self.solver = ca.nlpsol("mintime", "ipopt", nlp, opts)
+        self.compiled = lib is not None
 
     def _library(self, nlp):
         """The compiled NLP library for this structure, or None (build it in process).

@@ -23,7 +23,7 @@ from ocp.profile.smooth import executable_profile
 from ocp.profile.tables import verify_table
 from ocp.profile.trajectory import Trajectory
 
-from .test_retime import ROBOTS, rest_to_rest
+from tests.profile.test_retime import ROBOTS, rest_to_rest
 
 CYCLE = 0.004
 SEED = 2
