@@ -48,6 +48,7 @@ log = logging.getLogger(__name__)
 
 SETPOINT_FIELDS = ("position", "velocity", "acceleration", "effort")
 TOOL_COLUMNS = ("tool_x", "tool_y", "tool_z")
+MOVE_COLUMN = "move"  # a work cycle's tables: the move each row belongs to
 RETIMED_FILE = "retimed.npz"
 SUMMARY_FILE = "summary.json"
 FORMATS = ("csv", "json", "npz")
@@ -144,8 +145,9 @@ def csv_header(joint_names) -> list[str]:
     return cols + list(TOOL_COLUMNS)
 
 
-def setpoints_csv(robot: Robot, traj: Trajectory) -> str:
-    """The setpoints.csv text (every value by repr: exact round trip)."""
+def setpoints_csv(robot: Robot, traj: Trajectory, move_index=None) -> str:
+    """The setpoints.csv text (every value by repr: exact round trip); a work cycle's table
+    adds the column ``move`` (0-based index of the move each row belongs to)."""
     t, q, qd, qdd, eff, tool = _table_arrays(robot, traj)
     n = robot.n_dof
     block = np.empty((t.size, 1 + 4 * n + 3))
@@ -153,9 +155,12 @@ def setpoints_csv(robot: Robot, traj: Trajectory) -> str:
     for j in range(n):
         block[:, 1 + 4 * j:5 + 4 * j] = np.column_stack([q[:, j], qd[:, j], qdd[:, j], eff[:, j]])
     block[:, 1 + 4 * n:] = tool
-    lines = [",".join(csv_header(robot.joint_names))]
-    lines += [",".join(map(repr, row)) for row in block.tolist()]
-    return "\n".join(lines) + "\n"
+    header = csv_header(robot.joint_names)
+    rows = [",".join(map(repr, row)) for row in block.tolist()]
+    if move_index is not None:
+        header.append(MOVE_COLUMN)
+        rows = [f"{r},{int(m)}" for r, m in zip(rows, move_index)]
+    return "\n".join([",".join(header)] + rows) + "\n"
 
 
 def setpoints_json(robot: Robot, traj: Trajectory, cycle: float | None = None) -> str:
@@ -195,6 +200,9 @@ def read_setpoints_csv(path) -> tuple[list[str], Trajectory]:
     if not rows:
         raise ConfigError(f"{path}: empty file, expected a setpoints.csv header")
     header = rows[0]
+    if header[-1:] == [MOVE_COLUMN]:  # a work cycle's table: the move index is not motion
+        header = header[:-1]
+        rows = [header] + [r[:-1] for r in rows[1:]]
     if header[:1] != ["time"] or len(header) < 5 + 3 or (len(header) - 4) % 4 != 0 \
             or tuple(header[-3:]) != TOOL_COLUMNS:
         raise ConfigError(f"{path}: header {header[:6]}... is not 'time, J_position, "
@@ -356,8 +364,8 @@ def _remove_plots(out_dir: Path) -> list[Path]:
 
 
 def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, retimed=None,
-                  settings: dict | None = None,
-                  ocp_pieces: QuarticPieces | None = None) -> dict[str, Path]:
+                  settings: dict | None = None, ocp_pieces: QuarticPieces | None = None,
+                  move_index=None) -> dict[str, Path]:
     """Write a solved job: setpoints.csv, setpoints.json, retimed.npz (if ``retimed``) and
     summary.json, each atomically, summary last (see the module docstring).
 
@@ -379,7 +387,7 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
         cycle = float(settings["cycle"])
     elif traj.time.size > 1:
         cycle = float(traj.time[1] - traj.time[0])
-    contents = {"setpoints.csv": setpoints_csv(robot, traj).encode(),
+    contents = {"setpoints.csv": setpoints_csv(robot, traj, move_index).encode(),
                 "setpoints.json": setpoints_json(robot, traj, cycle).encode()}
     motion = _motion_of(retimed)
     if motion is not None or ocp_pieces is not None:

@@ -27,7 +27,7 @@ SCHEMES = ("radau", "hermite_simpson")
 SOLVERS = ("ipopt", "fatrop")
 COMPARE = ("ptp", "path", "law", "free")
 TOP_KEYS = ("name", "robot", "start", "target", "law", "limits", "transcription", "solver",
-            "postprocess", "compare", "plots", "description")
+            "postprocess", "compare", "plots", "description", "moves")
 LAW_KEYS = ("type", "initial_velocity", "orientation")
 LIMIT_KEYS = ("torque_scale", "velocity_scale", "acceleration_scale", "jerk_scale")
 TRANSCRIPTION_KEYS = ("intervals", "scheme", "degree", "jerk")
@@ -71,6 +71,12 @@ class Job:
     timing: str = "law"  # postprocess.timing: keep accel_decel's timing (law) or the fastest table
     path_tolerance: float = 0.005  # m: how far the OCP and the table may leave the law's path
     orientation_tolerance: float = 0.01  # rad: the same for orientation: keep
+    moves: list = field(default_factory=list)  # a work cycle (ocp.app.moves.Move); [] = target + law
+
+    @property
+    def is_cycle(self) -> bool:
+        """A job with ``moves`` (ocp.app.cycle); else one move from start to target."""
+        return bool(self.moves)
 
     @property
     def digest(self) -> str:
@@ -178,8 +184,14 @@ def job_from_dict(data: dict, source: str) -> Job:
     raw = copy.deepcopy(data)
     robot_src = raw.pop("_robot_source", None)
     chk = Checker(source)
-    if chk.mapping(raw, "", TOP_KEYS, required=("name", "robot", "start", "target", "law")) is None:
+    cycle = isinstance(raw, dict) and "moves" in raw
+    required = ("name", "robot", "start") + (() if cycle else ("target", "law"))
+    if chk.mapping(raw, "", TOP_KEYS, required=required) is None:
         chk.raise_if()
+    for key in ("target", "law") if cycle else ():
+        if key in raw:
+            chk.fail(key, raw[key], "a job with moves has no top-level target or law (each "
+                     "move has its own)")
     name = chk.string(raw.get("name"), "name")
     if name is not None and (("/" in name) or name.startswith(".")):
         chk.fail("name", name, "must not contain '/' or start with '.' (used as a folder name)")
@@ -198,6 +210,11 @@ def job_from_dict(data: dict, source: str) -> Job:
     if n is not None:
         start = _endpoint(chk, raw.get("start"), "start", n, robot) if "start" in raw else None
         target = _endpoint(chk, raw.get("target"), "target", n, robot) if "target" in raw else None
+    moves = []
+    if cycle:
+        from ocp.app.moves import parse_moves, payload_mapping
+
+        moves = parse_moves(chk, raw.get("moves"), _endpoint, payload_mapping, n, robot)
 
     law_d = raw.get("law")
     law, v0, keep = None, np.zeros(3), False
@@ -236,6 +253,10 @@ def job_from_dict(data: dict, source: str) -> Job:
         chk.fail("transcription.degree", degree, "expected an integer in 1..9")
     if intervals is not None and law == "accel_decel" and intervals < 2:
         chk.fail("transcription.intervals", intervals, "accel_decel needs at least 2 intervals")
+    for i, mv in enumerate(moves):
+        if mv.law == "accel_decel" and (mv.intervals or intervals or 2) < 2:
+            chk.fail(f"moves[{i}].intervals", mv.intervals or intervals,
+                     "accel_decel needs at least 2 intervals")
     sv = section("solver", SOLVER_KEYS)
     solver = {
         "name": chk.string(sv.get("name"), "solver.name", SOLVERS, default="ipopt"),
@@ -290,5 +311,5 @@ def job_from_dict(data: dict, source: str) -> Job:
         ocp_jerk=bool(ocp_jerk), timing=timing or "law",
         path_tolerance=path_tol or 0.005, orientation_tolerance=ori_tol or 0.01,
         compare=list(compare), plots=bool(plots),
-        raw=raw,
+        raw=raw, moves=moves,
     )

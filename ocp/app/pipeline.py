@@ -40,6 +40,10 @@ _versions = versions  # the name older callers import
 def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = None) -> dict:
     """Run one job; returns the summary. Bad input raises ConfigError before anything is
     written; a failed solve or verification writes summary.json with status "failed" only."""
+    if job.is_cycle:  # several moves: the same stages, per move and section (ocp.app.cycle)
+        from ocp.app.cycle import run_cycle
+
+        return run_cycle(job, out, write=write, plots=plots)
     t_start = time.perf_counter()
     problem, q_target_hint = build_problem(job)
     summary = job_summary(job, problem)

@@ -41,6 +41,13 @@ class MinTimeProblem:
     source: str = "<job>"
     limit_jerk: bool = False  # jerk limits of the robot file in the OCP (free, path; jobs: on)
     q_target_hint: np.ndarray | None = None  # target joints found by check_orientation
+    # a move of a work cycle (ocp.problem.cycle): its start joints are the previous move's end
+    # (q_start is then only the guess), it starts or ends moving at a via, and a via may be
+    # passed within end_tolerance [m] of p_target
+    start_linked: bool = False
+    start_moving: bool = False
+    end_moving: bool = False
+    end_tolerance: float = 0.0
 
     @property
     def n_dof(self) -> int:
@@ -93,7 +100,8 @@ class MinTimeProblem:
         """Everything the transcribed NLP's expressions depend on (numbers excluded)."""
         return (self.robot.geometry, self.law, self.q_target is not None, self.keep_orientation,
                 bool(np.any(self.v0 != 0)), tuple(self.torque_speed_slope > 0),
-                tuple(self.jerk_mask))
+                tuple(self.jerk_mask), self.start_moving, self.end_moving,
+                self.end_tolerance > 0)
 
     def check_feasible(self, source: str | None = None) -> None:
         """Reject, before solving, a job whose start or target pose the drives cannot hold."""

@@ -199,11 +199,13 @@ class OcpResult:
 class TranscribedProblem:
     """The NLP of one structure; ``solve(problem, guess)`` plugs in a problem's numbers."""
 
-    def __init__(self, problem: MinTimeProblem, method: Collocation, solver: dict):
+    def __init__(self, problem: MinTimeProblem, method: Collocation, solver: dict, *,
+                 build_solver: bool = True):
         """Build the NLP of ``problem``'s structure: the constraint groups in the order of the
         module docstring (defects, efforts and torque-speed, jerk, the law, the initial
         velocity, the kept orientation); boundary conditions and limits are bounds
-        (``bounds``), set per job."""
+        (``bounds``), set per job. ``build_solver=False``: the symbols and rows only (a phase
+        of a cycle, ``ocp.problem.cycle``)."""
         t0 = time.perf_counter()
         self._structure(problem, method, solver)
         cols = self._symbols(problem.robot)
@@ -215,7 +217,11 @@ class TranscribedProblem:
         self._law_rows(cols, law)
         self._initial_velocity(cols, law)
         self._orientation(cols, law)
-        self._make_solver(cols, solver)
+        self._assemble(cols)
+        self.cols = cols
+        self.compiled = False
+        if build_solver:
+            self._make_solver(cols, solver)
         self.setup_time = time.perf_counter() - t0
         log.info("built NLP: %d variables, %d constraints in %.2f s", self.layout.size,
                  self.ng, self.setup_time)
@@ -239,6 +245,8 @@ class TranscribedProblem:
         self.target_joints = problem.q_target is not None
         self.keep_orientation = problem.keep_orientation
         self.v0_nonzero = bool(np.any(problem.v0 != 0))
+        self.start_moving, self.end_moving = problem.start_moving, problem.end_moving
+        self.end_tolerance = problem.end_tolerance > 0  # a via passed within a distance
         self.ts_mask = problem.torque_speed_slope > 0
         # law states z (appended to q): sigma in [0, 1] along the segment (path, accel_decel),
         # the law's own gripper point (constant_acceleration), none (free)
@@ -422,7 +430,8 @@ class TranscribedProblem:
 
     def _law_node_lists(self) -> tuple[list[int], list[int]]:
         mesh, last = self.mesh, self.mesh.n_nodes - 1
-        rest_end = self.law != "constant_acceleration"  # qd(T) = 0 by bounds
+        # qd(T) = 0 by bounds (constant_acceleration and a via end moving)
+        rest_end = self.law != "constant_acceleration" and not self.end_moving
         if self.method.scheme != "radau":
             ends = [i for i in range(1, mesh.n_nodes) if mesh.nodes[i][2] == 1.0]
             law_nodes = [i for i in ends if not (self.target_joints and i == last)]
@@ -431,8 +440,12 @@ class TranscribedProblem:
             vel_nodes = [i for i in ends if i != last or not rest_end]
         else:
             law_nodes, vel_nodes = radau_law_nodes(mesh, rest_end, self.target_joints)
+        if self.start_moving and self.law != "free":
+            vel_nodes = [0] + vel_nodes  # after a via: the start velocity follows the law too
         if self.law == "free":
             law_nodes = [last] if not self.target_joints else []
+        if self.end_tolerance:
+            law_nodes = [i for i in law_nodes if i != last]  # an inequality (_law_rows)
         return law_nodes, vel_nodes
 
     def _law_rows(self, c, law) -> None:
@@ -465,6 +478,10 @@ class TranscribedProblem:
                                              ab[0], ab[1], c.l_ref, v_scale)[1])
         if terms:
             self._add(ca.vertcat(*[ca.vec(t) for t in terms]), "eq")
+        if self.end_tolerance:  # |p(T) - target|^2 <= tol^2, scaled
+            gap = law.p - b_s
+            tol_fn = ca.Function("tol", [law.q, b_s, lr], [ca.sumsqr(gap) / lr**2 - 1.0])
+            self._add(tol_fn(Y[0:n, -1], c.pT, c.pv["tol"][0]), "le0")
 
     def _initial_velocity(self, c, law) -> None:
         """constant_acceleration from a moving start: the tool's velocity at t = 0 is v0."""
@@ -506,17 +523,24 @@ class TranscribedProblem:
             self._add(ca.vertcat(*terms), "eq")
 
     # ----- the NLP and its solver -----------------------------------------------------------
-    def _make_solver(self, c, solver: dict) -> None:
-        """Minimum time; a tiny acceleration regulariser makes the joints the law leaves free
-        (and the timing of inactive stretches) unique without moving T measurably."""
-        g = ca.vertcat(*[expr for expr, _ in self._rows])
+    def _assemble(self, c) -> None:
+        """The rows, and the objective's parts: minimum time; a tiny acceleration regulariser
+        makes the joints the law leaves free (and the timing of inactive stretches) unique
+        without moving T measurably."""
+        self.g = ca.vertcat(*[expr for expr, _ in self._rows])
         self.g_kinds = [kind for _, kind in self._rows]
-        self.ng = g.numel()
+        self.ng = self.g.numel()
         U = c.v["U"]
-        objective = ca.sum1(c.v["T"]) + REGULARISATION * ca.sumsqr(U) / U.numel()
-        nlp = {"x": c.w, "p": c.p, "f": objective, "g": g}
+        self.regulariser = REGULARISATION * ca.sumsqr(U) / U.numel()
+
+    @property
+    def jerk_limited(self) -> bool:
+        return bool(np.any(self.jerk_mask))
+
+    def _make_solver(self, c, solver: dict) -> None:
+        objective = ca.sum1(c.v["T"]) + self.regulariser
+        nlp = {"x": c.w, "p": c.p, "f": objective, "g": self.g}
         opts = {"print_time": False}
-        self.compiled = False
         if solver.get("name", "ipopt") != "ipopt":
             opts.update({"fatrop.print_level": int(solver.get("print_level", 0)),
                          "structure_detection": "auto",
@@ -587,6 +611,7 @@ class TranscribedProblem:
             "L_ref": max(length, 0.05), "ts_k": problem.torque_speed_slope,
             "j_lim": OCP_JERK_MARGIN * np.where(np.isfinite(robot.limits.jerk),
                                                 robot.limits.jerk, 1.0),
+            "tol": max(problem.end_tolerance, 1e-9),
         }
         return self.par.pack(vals)
 
@@ -616,18 +641,21 @@ class TranscribedProblem:
         zl, zu = np.full(nz, -big), np.full(nz, big)
         xl = np.tile(np.concatenate([lim.position_lower, zl, -np.ones(n), zl]), (mesh.n_nodes, 1))
         xu = np.tile(np.concatenate([lim.position_upper, zu, np.ones(n), zu]), (mesh.n_nodes, 1))
-        xl[0, :n] = xu[0, :n] = problem.q_start
-        if not self.v0_nonzero:
+        if not problem.start_linked:  # a cycle's later move starts where the last ended
+            xl[0, :n] = xu[0, :n] = problem.q_start
+        if not (self.v0_nonzero or self.start_moving):
             xl[0, m:m + n] = xu[0, m:m + n] = 0.0
-        if self.law != "constant_acceleration":
+        if self.law != "constant_acceleration" and not self.end_moving:
             xl[-1, m:m + n] = xu[-1, m:m + n] = 0.0
         if self.target_joints:
             xl[-1, :n] = xu[-1, :n] = problem.q_target
         if self.law in ("path", "accel_decel"):
             xl[0, n] = xu[0, n] = 0.0
             xl[-1, n] = xu[-1, n] = 1.0
-            xl[0, m + n] = xu[0, m + n] = 0.0
-            xl[-1, m + n] = xu[-1, m + n] = 0.0
+            if not self.start_moving:
+                xl[0, m + n] = xu[0, m + n] = 0.0
+            if not self.end_moving:
+                xl[-1, m + n] = xu[-1, m + n] = 0.0
         elif self.law == "constant_acceleration":
             vz = self._law_scales(problem, t_ref)[0]
             xl[0, n:m] = xu[0, n:m] = problem.p_start
@@ -640,8 +668,10 @@ class TranscribedProblem:
         lb["U"] = np.tile(-ulim, (mesh.n_controls, 1))
         ub["U"] = np.tile(ulim, (mesh.n_controls, 1))
         jm = getattr(self, "jerk_mask", np.zeros(n, bool))
-        if np.any(jm):  # a jerk-limited motion starts and ends with zero acceleration
-            for c in (0, mesh.n_controls - 1):
+        if np.any(jm):  # a jerk-limited motion starts and ends (at rest) with zero acceleration
+            ends = [c for c, moving in ((0, self.start_moving),
+                                        (mesh.n_controls - 1, self.end_moving)) if not moving]
+            for c in ends:
                 lb["U"][c, jm] = ub["U"][c, jm] = 0.0
         if self.law == "path":
             lb["UZ"], ub["UZ"] = np.full(mesh.n_controls, -big), np.full(mesh.n_controls, big)
@@ -660,6 +690,17 @@ class TranscribedProblem:
         """Solve for ``problem``'s numbers from ``guess`` (keys T (P,), q (K,n), qd, qdd (C,n))."""
         if problem.structure_key() != self.structure:
             raise ValueError("problem structure differs from the transcribed one")
+        start = self.start_point(problem, guess)
+        t0 = time.perf_counter()
+        sol = self.solver(x0=start["w0"], p=start["par"], lbx=start["lbx"], ubx=start["ubx"],
+                          lbg=start["lbg"], ubg=start["ubg"])
+        solve_time = time.perf_counter() - t0
+        return self.result(problem, np.array(sol["x"]).ravel(), start["t_ref"],
+                           self.solver.stats(), solve_time)
+
+    def start_point(self, problem: MinTimeProblem, guess: dict) -> dict:
+        """The numbers of one solve: t_ref, parameters, bounds (lbx, ubx, lbg, ubg) and the
+        scaled start point w0 (clipped into the bounds)."""
         n = self.n
         t_ref = float(np.sum(guess["T"]))
         par = self.parameters(problem, t_ref)
@@ -677,14 +718,16 @@ class TranscribedProblem:
         elif self.law == "constant_acceleration":
             x0["w"] = guess["w"]
         w0 = np.clip(self.layout.pack(x0), lbx, ubx)
-        t0 = time.perf_counter()
-        sol = self.solver(x0=w0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        solve_time = time.perf_counter() - t0
-        stats = self.solver.stats()
-        wopt = np.array(sol["x"]).ravel()
+        return {"t_ref": t_ref, "par": par, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg,
+                "w0": w0}
+
+    def result(self, problem: MinTimeProblem, wopt: np.ndarray, t_ref: float, stats: dict,
+               solve_time: float) -> OcpResult:
+        """The OcpResult of this NLP's part ``wopt`` of a solution."""
+        n, m = self.n, self.m
+        vref, aref = self.v_ref(problem, t_ref), self.a_ref(problem, t_ref)
         v = self.layout.unpack(wopt)
         durations = v["T"].ravel() * t_ref
-        m = self.m
         q = v["X"][:, :n]
         qd = v["X"][:, m:m + n] * vref[:n]
         qdd = v["U"] * aref[:n]
@@ -791,7 +834,7 @@ def parameter_layout(n: int, m: int) -> Layout:
     par = Layout()
     for name, size in (("theta", theta_size(n)), ("p0", 3), ("pT", 3), ("v0", 3), ("R0", 9),
                        ("T_ref", 1), ("v_ref", m), ("a_ref", m), ("tau_ref", n), ("L_ref", 1),
-                       ("ts_k", n), ("j_lim", n)):
+                       ("ts_k", n), ("j_lim", n), ("tol", 1)):
         par.add(name, size)
     return par
 

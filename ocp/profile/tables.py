@@ -149,7 +149,8 @@ def jerk_limits(robot: Robot, default_jerk=None) -> tuple[np.ndarray, list[str]]
 
 
 def verify_table(robot: Robot, traj: Trajectory, cycle: float, *, start_q, target_q,
-                 effort_scale: float = 1.0, tol: float = 1e-6, jerk_limit=None) -> dict:
+                 effort_scale: float = 1.0, tol: float = 1e-6, jerk_limit=None,
+                 effort_robots=None) -> dict:
     """Check every row of a setpoint table; see the module docstring for the checks.
 
     Parameters
@@ -161,6 +162,8 @@ def verify_table(robot: Robot, traj: Trajectory, cycle: float, *, start_q, targe
     jerk_limit : (n,) jerk limits to check against; default ``jerk_limits(robot)``: the robot's,
         and for joints without one the default that ``smooth`` uses (so max_jerk_ratio of such
         a joint is relative to that default).
+    effort_robots : [(rows, robot), ...]: recompute the efforts of those rows with that robot
+        (a work cycle: each move's payload); other rows use ``robot``.
     """
     lim = robot.limits
     n = robot.n_dof
@@ -236,6 +239,10 @@ def verify_table(robot: Robot, traj: Trajectory, cycle: float, *, start_q, targe
 
     # -- efforts ----------------------------------------------------------------------------
     tau = np.reshape(robot.inverse_dynamics(q, qd, qdd), (rows, n))
+    for idx, other in effort_robots or ():
+        if len(idx):
+            tau[idx] = np.reshape(other.inverse_dynamics(q[idx], qd[idx], qdd[idx]),
+                                  (len(idx), n))
     tlim = effort_limits(robot, qd, effort_scale)
     r_tau = _safe_ratio(tau, tlim)
     out["max_torque_ratio_recomputed"] = float(r_tau.max())

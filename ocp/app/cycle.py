@@ -1,0 +1,356 @@
+"""A work cycle (job key ``moves``) end to end, with the same stages as one move:
+
+    build the moves' problems -> solve them as one OCP -> check every move's OCP
+      -> a table per stop-to-stop section -> stitch them with the dwells -> verify every row
+      with its move's payload -> write
+
+A section of one move gets the single-move table candidates (``ocp.app.candidates``); a
+section that flies by vias is the OCP's own motion over the section: sampled at the cycle when
+every move kept the jerk limits, else made jerk-limited by Ruckig with the OCP's timing.
+TOPP-RA and Ruckig never see more than one section (Ruckig's intermediate waypoints stay off).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import SolveError
+
+from ocp.app.candidates import Candidate, TableContext, choose, fallback, make_candidates
+from ocp.app.job import Job
+from ocp.app.stages import Solved, _fewer_directions_at, check_ocp, job_summary
+from ocp.problem.min_time import MinTimeProblem, resolve_endpoint
+from ocp.problem.transcription import Collocation
+from ocp.profile.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+CYCLE_SAMPLED = "OCP over the section (sampled)"
+CYCLE_SMOOTHED = "OCP timing over the section (Ruckig)"
+
+
+@dataclass
+class CycleSetup:
+    """The moves' problems (robot with the move's payload; start joints = the previous
+    target's IK joints, the OCP's guess), meshes and IK target joints."""
+
+    job: Job
+    problems: list[MinTimeProblem]
+    methods: list[Collocation]
+    hints: list[np.ndarray]
+    q_start: np.ndarray
+
+
+def move_job(job: Job, k: int) -> Job:
+    """The job as seen by move k's stages (its law)."""
+    return dataclasses.replace(job, law=job.moves[k].law, moves=[])
+
+
+def build_cycle(job: Job) -> CycleSetup:
+    from ocp.profile.tables import robot_with_scaled_limits
+
+    base = robot_with_scaled_limits(job.robot, velocity=job.velocity_scale,
+                                    acceleration=job.acceleration_scale, jerk=job.jerk_scale)
+    q0, _ = resolve_endpoint(base, job.start, "start", job.source)
+    problems, methods, hints = [], [], []
+    q_prev = q0
+    for k, mv in enumerate(job.moves):
+        robot = _robot_of(base, mv.payload)
+        end = job.start if mv.to_start else mv.target
+        q_t, p_t = resolve_endpoint(robot, end, f"moves[{k}].target", job.source, seed=q_prev)
+        fix = end.joints is not None or _fewer_directions_at(robot, q_t)
+        before = job.moves[k - 1] if k else None
+        prob = MinTimeProblem(
+            robot=robot, law=mv.law, q_start=q_prev, p_target=p_t,
+            q_target=q_t if fix else None, effort_scale=job.torque_scale,
+            source=f"{job.source}: moves[{k}]", limit_jerk=job.ocp_jerk, start_linked=k > 0,
+            start_moving=bool(before and before.via), end_moving=mv.via,
+            end_tolerance=mv.tolerance)
+        prob.check_feasible()
+        problems.append(prob)
+        methods.append(Collocation(mv.intervals or job.intervals, job.scheme, job.degree))
+        hints.append(q_t)
+        q_prev = q_t
+    return CycleSetup(job, problems, methods, hints, q0)
+
+
+def _robot_of(robot, payload: dict | None):
+    if payload is None:
+        return robot
+    return robot.with_payload(payload["mass"], payload["com"], payload["inertia"])
+
+
+# ------------------------------------------------------------------------------------------------
+# the pipeline
+# ------------------------------------------------------------------------------------------------
+def run_cycle(job: Job, out: Path, *, write: bool = True, plots: bool | None = None) -> dict:
+    """Run a work cycle; returns the summary (as ``pipeline.run_job``)."""
+    from ocp.problem.cycle import solve_cycle
+
+    t_start = time.perf_counter()
+    setup = build_cycle(job)
+    summary = job_summary(job, setup.problems[0])
+    summary.update({"law": "cycle", "target_position": setup.problems[-1].p_target.tolist()})
+
+    def fail(reason: str, **extra) -> dict:
+        summary.update({"status": "failed", "reason": reason, "cycle_time_s": None, **extra})
+        summary["wall_time_s"] = time.perf_counter() - t_start
+        if write:
+            from ocp.app.export import write_failure
+
+            write_failure(out, summary)
+        return summary
+
+    res = solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    summary.update({"ocp_cycle_time_s": res.cycle_time, "ocp_durations_s":
+                    res.durations.tolist(), "solve_time_s": res.solve_time,
+                    "setup_time_s": res.setup_time, "iterations": res.iterations,
+                    "solver_status": res.status, "compiled_nlp": False})
+    if not res.success:
+        return fail(f"solver status {res.status}", hint="the cycle's OCP did not converge: "
+                    "raise solver.max_iter or change transcription.intervals")
+    checks, ctxs = [], []
+    for k, (prob, part) in enumerate(zip(setup.problems, res.parts)):
+        prob_k = dataclasses.replace(prob, q_start=part.q[0])  # where the move really starts
+        chk = check_ocp(move_job(job, k), prob_k, part)
+        checks.append(chk.figures)
+        if chk.path_error:
+            return fail(f"moves[{k}] ({job.moves[k].name}): {chk.path_error}",
+                        hint="raise transcription.intervals")
+        ctxs.append(TableContext(move_job(job, k), prob_k,
+                                 Solved(part, setup.methods[k]), chk))
+    summary["ocp_verification"] = checks
+    table, move_of_row, notes, reason = cycle_table(job, ctxs)
+    summary.update(notes)
+    if table is None:
+        return fail(reason)
+    ver = verify_cycle(job, setup, ctxs, table, move_of_row)
+    summary.update(_cycle_figures(job, table, move_of_row, ver))
+    if not ver["ok"]:
+        return fail("the setpoint table failed row-by-row verification: "
+                    + "; ".join(ver.get("violations", [])[:3]))
+    summary["status"] = "solved"
+    summary["wall_time_s"] = time.perf_counter() - t_start
+    if write:
+        from ocp.app.export import write_outputs
+
+        write_outputs(out, setup.problems[0].robot, table, summary,
+                      settings={"cycle": float(job.cycle), "timing": "cycle"},
+                      move_index=move_of_row)
+        if job.plots if plots is None else plots:
+            _write_plots(out, job, setup, ctxs, table, move_of_row)
+    return summary
+
+
+# ------------------------------------------------------------------------------------------------
+# the table: sections between stops, stitched with the dwells
+# ------------------------------------------------------------------------------------------------
+def sections(job: Job) -> list[list[int]]:
+    """The moves of each stop-to-stop section (a section ends at a stop)."""
+    out, cur = [], []
+    for k, mv in enumerate(job.moves):
+        cur.append(k)
+        if not mv.via:
+            out.append(cur)
+            cur = []
+    return out
+
+
+def cycle_table(job: Job, ctxs: list[TableContext]):
+    """(table, move index per row, summary notes, reason if none): the sections' tables in
+    order, each stop's dwell as rows at rest (a whole number of cycles) after it."""
+    cycle = float(job.cycle)
+    pieces, moves_of, notes = [], [], {"sections": []}
+    for sec in sections(job):
+        cand, move_rows = (_single_section(ctxs[sec[0]], sec[0]) if len(sec) == 1
+                           else _via_section(job, [ctxs[k] for k in sec], sec[0]))
+        if move_rows is None:
+            return None, None, notes, f"moves {sec}: {cand.reason}"
+        notes["sections"].append({"moves": sec, "profile_timing": cand.name,
+                                  "cycle_time_s": cand.duration})
+        rows = len(cand.table.time)
+        last = sec[-1]
+        dwell_rows = int(np.ceil(job.moves[last].dwell / cycle - 1e-9))
+        pieces.append((cand.table, dwell_rows))
+        moves_of.append(np.concatenate([np.asarray(move_rows)[:rows],
+                                        np.full(dwell_rows, last)]))
+    table = _stitch(pieces, cycle)
+    move_of_row = np.concatenate([m if i == 0 else m[1:] for i, m in enumerate(moves_of)])
+    return table, move_of_row.astype(int), notes, None
+
+
+def _stitch(pieces, cycle: float) -> Trajectory:
+    """Tables that each start at rest where the last ended: the first row of each but the
+    first is the previous last row (dropped); a dwell repeats the last row."""
+    q, qd, qdd, eff = [], [], [], []
+    for i, (tab, dwell) in enumerate(pieces):
+        sl = slice(0 if i == 0 else 1, None)
+        q.append(tab.position[sl])
+        qd.append(tab.velocity[sl])
+        qdd.append(tab.acceleration[sl])
+        eff.append(tab.effort[sl])
+        for arr, src in ((q, tab.position), (qd, None), (qdd, None), (eff, tab.effort)):
+            if src is None:
+                arr.append(np.zeros((dwell, tab.n_dof)))
+            else:
+                arr.append(np.repeat(src[-1:], dwell, axis=0))
+    q = np.vstack(q)
+    return Trajectory(np.arange(len(q)) * cycle, q, np.vstack(qd), np.vstack(qdd),
+                      np.vstack(eff), label="cycle")
+
+
+def _single_section(ctx: TableContext, k: int):
+    """A stop-to-stop move: the single-move candidates and rule."""
+    cands = make_candidates(ctx)
+    chosen = choose(ctx.job, cands)
+    if chosen is None:
+        return fallback(cands), None
+    return chosen, np.full(len(chosen.table.time), k)
+
+
+def _via_section(job: Job, ctxs: list[TableContext], first: int):
+    """Moves that fly by vias between two stops: the OCP's motion over the section."""
+    from ocp.profile.smooth import sampled_profile, smooth
+
+    robot = ctxs[0].problem.robot
+    traj, starts = _joined(ctxs)
+    all_jerk = all(c.problem.jerk_limited for c in ctxs)
+    try:
+        if all_jerk:
+            sm = sampled_profile(robot, traj, job.cycle, effort_scale=job.torque_scale)
+            name, slow = CYCLE_SAMPLED, sm.duration / traj.duration
+        else:
+            sm = smooth(robot, traj, job.cycle, effort_scale=job.torque_scale)
+            name, slow = CYCLE_SMOOTHED, 1.0
+    except (SolveError, ValueError) as exc:
+        return Candidate(CYCLE_SAMPLED if all_jerk else CYCLE_SMOOTHED,
+                         reason=f"the section's table failed: {exc}"), None
+    cand = Candidate(name, smoothed=sm, table=sm.trajectory)
+    t_ocp = np.minimum(sm.trajectory.time / slow, traj.duration)
+    local = np.clip(np.searchsorted(starts, t_ocp, side="right") - 1, 0, len(ctxs) - 1)
+    return cand, local + first
+
+
+def _joined(ctxs: list[TableContext]):
+    """The moves' OCP motions one after the other: (Trajectory, start time of each move)."""
+    durs = [c.res.cycle_time for c in ctxs]
+    starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
+    trajs = [c.res.trajectory for c in ctxs]
+
+    def interp(t):
+        t = np.atleast_1d(np.asarray(t, float))
+        which = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(trajs) - 1)
+        n = trajs[0].n_dof
+        q, qd, qdd = np.zeros((t.size, n)), np.zeros((t.size, n)), np.zeros((t.size, n))
+        for k in np.unique(which):
+            sel = which == k
+            q[sel], qd[sel], qdd[sel] = trajs[k].sample(t[sel] - starts[k])
+        return q, qd, qdd
+
+    times = np.concatenate([tr.time[(0 if k == 0 else 1):] + starts[k]
+                            for k, tr in enumerate(trajs)])
+    q, qd, qdd = interp(times)
+    return Trajectory(times, q, qd, qdd, None, label="cycle ocp", interpolant=interp), starts
+
+
+# ------------------------------------------------------------------------------------------------
+# verification of the whole table
+# ------------------------------------------------------------------------------------------------
+def verify_cycle(job: Job, setup: CycleSetup, ctxs, table: Trajectory, move_of_row) -> dict:
+    """Every row: the limits, time = k cycle, rest at both ends, the cycle's start and end
+    joints (``verify_table``), each row's effort recomputed with its move's payload; each
+    move's law path; each via passed within its tolerance (+ path_tolerance, the table
+    being sampled at the controller cycle)."""
+    from ocp.app.stages import path_error, path_figures
+    from ocp.profile.tables import jerk_limits, verify_table
+
+    base = setup.problems[0].robot
+    efforts = [(np.flatnonzero(move_of_row == k), p.robot) for k, p in enumerate(setup.problems)]
+    ver = verify_table(base, table, job.cycle, start_q=setup.q_start,
+                       target_q=ctxs[-1].res.q[-1], effort_scale=job.torque_scale,
+                       jerk_limit=jerk_limits(base)[0], effort_robots=efforts)
+    worst, moves = 0.0, []
+    for k, ctx in enumerate(ctxs):
+        rows = np.flatnonzero(move_of_row == k)
+        sub = Trajectory(table.time[rows], table.position[rows], table.velocity[rows],
+                         table.acceleration[rows])
+        fig = path_figures(ctx.problem, ctx.res, sub) if rows.size else {"law_residual_m": 0.0}
+        error = path_error(ctx.job, ctx.problem, fig, f"moves[{k}] of the setpoint table")
+        if error:
+            ver["ok"] = False
+            ver.setdefault("violations", []).insert(0, error)
+        worst = max(worst, fig["law_residual_m"] if ctx.problem.law != "free" else 0.0)
+        moves.append(fig)
+    ver["law_residual_m"] = worst
+    ver["vias"] = _via_misses(job, setup, table, ver)
+    return ver
+
+
+def _via_misses(job: Job, setup: CycleSetup, table: Trajectory, ver: dict) -> list[dict]:
+    """Per via: the distance of the table's tool path (rows joined by straight lines) from the
+    via point, against tolerance + postprocess.path_tolerance."""
+    tool = setup.problems[0].robot.tool_position(table.position)
+    out = []
+    for k, mv in enumerate(job.moves):
+        if not mv.via:
+            continue
+        point = setup.problems[k].p_target
+        a, b = tool[:-1], tool[1:]
+        d = b - a
+        s = np.clip(np.einsum("ij,ij->i", point - a, d) / np.maximum(
+            np.einsum("ij,ij->i", d, d), 1e-300), 0.0, 1.0)
+        miss = float(np.min(np.linalg.norm(a + s[:, None] * d - point, axis=1)))
+        allowed = mv.tolerance + job.path_tolerance
+        out.append({"move": k, "name": mv.name, "distance_m": miss, "allowed_m": allowed})
+        if miss > allowed:
+            ver["ok"] = False
+            ver.setdefault("violations", []).insert(0, (
+                f"moves[{k}] ({mv.name}): the table passes its via {miss * 1e3:.2f} mm away "
+                f"(tolerance {mv.tolerance * 1e3:g} mm + path_tolerance "
+                f"{job.path_tolerance * 1e3:g} mm)"))
+    return out
+
+
+def _cycle_figures(job: Job, table: Trajectory, move_of_row, ver: dict) -> dict:
+    """summary.json keys of a cycle's table: cycle time (dwells included), the moves' times."""
+    cycle = float(job.cycle)
+    moves = []
+    for k, mv in enumerate(job.moves):
+        rows = np.flatnonzero(move_of_row == k)
+        dwell_rows = int(np.ceil(mv.dwell / cycle - 1e-9)) if not mv.via else 0
+        start = float(table.time[rows[0]]) if rows.size else None
+        end = float(table.time[rows[-1 - dwell_rows]]) if rows.size > dwell_rows else start
+        if k > 0 and rows.size:
+            start = float(table.time[max(rows[0] - 1, 0)])  # the move starts at the last row
+        moves.append({"name": mv.name, "start_s": start, "end_s": end,
+                      "dwell_s": dwell_rows * cycle, "via": mv.via, "law": mv.law,
+                      "payload_kg": (mv.payload or {}).get("mass", _job_payload_kg(job)),
+                      "duration_s": None if start is None or end is None else end - start,
+                      "tolerance_m": mv.tolerance})
+    return {"cycle_time_s": float(table.duration), "moves": moves,
+            "verification": {k: v for k, v in ver.items() if k != "violations"},
+            "violations": ver.get("violations", []), "profile_timing": "cycle"}
+
+
+def _job_payload_kg(job: Job) -> float:
+    payload = getattr(job, "payload", None)
+    return float(payload["mass"]) if payload else 0.0
+
+
+def _write_plots(out: Path, job: Job, setup: CycleSetup, ctxs, table, move_of_row) -> None:
+    try:
+        from ocp.app.plots import write_job_plots
+
+        traj, _ = _joined(ctxs)
+        points = np.vstack([c.problem.robot.tool_position(c.res.q) for c in ctxs])
+        write_job_plots(out, setup.problems[0].robot, traj, table,
+                        effort_scale=job.torque_scale, law_points=points,
+                        title=f"{job.name} (cycle of {len(job.moves)} moves)")
+    except ImportError:
+        log.warning("plots skipped")
