@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -213,7 +214,8 @@ def solve_ocp(p0, p_end) -> dict:
     dense = np.linspace(0.0, t_opt, 401)
     q, qd, qdd = res.trajectory.sample(dense)
     return {"T": t_opt, "w": w, "status": res.status, "iterations": int(res.iterations),
-            "nodes": nodes, "q_nodes": res.q, "dense_t": dense, "dense_q": q,
+            "nodes": nodes, "q_nodes": res.q, "dense_t": dense, "dense_q": q, "dense_qd": qd,
+            "dense_qdd": qdd,
             "dense_p": robot.tool_position(q),
             "max_fk_miss_m": float(np.max(np.linalg.norm(
                 robot.tool_position(res.q) - law_nodes, axis=1))),
@@ -361,7 +363,7 @@ needs i5, which the paper does not give: with i6^2 m6 = 2 J6 (from its q6) and *
 6, so q4 and q6 do not move it: the law fixes q1, q2, q3 given q5, and the comparison is on those.
 Reference: the project's IK (`models.kinematics.inverse_kinematics`, seeded by the previous time,
 q4, q5, q6 pinned to the paper's forms) at {N_CHECK} times in [0, {T_LAW:g}] s; it meets the law to
-{cmp['ik_miss_m']:.1e} m. Printed forms are evaluated in the paper's cm. Table: `table.md`.
+{_dev(cmp['ik_miss_m'])} m. Printed forms are evaluated in the paper's cm. Table: `table.md`.
 
 **As printed, the forms do not describe this motion, for six separate reasons** (each one
 removed in turn; largest |form - IK| over the {N_CHECK} times in `table.md`):
@@ -412,7 +414,7 @@ K = (d^2 + a3^2 - a6^2) / (2 a3):
 It equals the IK to {_dev(max(fix['max_abs_dev']))} rad (q1 {_dev(fix['max_abs_dev'][0])}, q2
 {_dev(fix['max_abs_dev'][1])}, q3 {_dev(fix['max_abs_dev'][2])}) at all {N_CHECK} times, and the
 forward kinematics of its joints reproduces the law's points to
-{cmp['fk_of_closed_form_miss_m']:.1e} m.
+{_dev(cmp['fk_of_closed_form_miss_m'])} m.
 
 **What the paper's law gives, and what the time-optimal OCP gives.** The paper's closed forms
 are kinematics only: for any chosen v0, w, t_k they return joint curves, and nothing in them
@@ -514,19 +516,25 @@ def figures(out: Path, c: dict, ocp: dict) -> list[str]:
     return names
 
 
+@lru_cache(maxsize=1)
+def compute() -> tuple:
+    """(p0, IK comparison, limit usage of the law, OCP) of this module's law. Its inputs are
+    module constants, so it runs once per process (the OCP takes most of ``cycleopt paper``)."""
+    from models import load_robot
+
+    robot = load_robot(_repo_file(ROBOT_FILE))
+    p0 = robot.tool_position(Q0)
+    p_end = law_points(np.array([T_LAW]), p0)[0]
+    return p0, compare_with_ik(robot, p0), law_usage(robot, p0), solve_ocp(p0, p_end)
+
+
 def run(out: Path) -> dict:
     """Compare, solve the OCP, write Figs. 6 and 7 into ``out``; returns the summary section
     and the markdown fragments for table.md and reproduction.md."""
-    from models import load_robot
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    robot = load_robot(_repo_file(ROBOT_FILE))
-    p0 = robot.tool_position(Q0)
-    cmp = compare_with_ik(robot, p0)
-    usage = law_usage(robot, p0)
+    p0, cmp, usage, ocp = compute()
     p_end = law_points(np.array([T_LAW]), p0)[0]
-    ocp = solve_ocp(p0, p_end)
     names = figures(out, figure_curves(p0, ocp), ocp)
     summary = {
         "law": {"p0_m": p0.tolist(), "v0_m_s": V0.tolist(), "w_m_s2": W.tolist(), "T_s": T_LAW,

@@ -34,7 +34,8 @@ J6 = 0.01 / (2 * 0.239)
 ARMATURE = np.array([0.0, 0.0, 0.0, J4, 0.0, J6])
 
 EXPECTED_FILES = ("table.md", "reproduction.md", "data.csv", "summary.json",
-                  "fig3_rotation_angles.png", "fig4_arm_extension.png", "fig5_speeds.png")
+                  "fig3_rotation_angles.png", "fig4_arm_extension.png", "fig5_speeds.png",
+                  "fig6_gripper_coordinates.png", "fig7_spatial_trajectory.png")
 
 
 def origins(q) -> np.ndarray:
