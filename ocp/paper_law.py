@@ -337,6 +337,15 @@ def _between(u: dict) -> str:
             + " and ".join(f"the {k} of q{u[k]['joint']}" for k in over) + " slightly exceeds it")
 
 
+def _verdict(u: dict, t_opt: float) -> str:
+    over = [k for k in ("velocity", "acceleration", "torque") if u[k]["ratio"] > 1.0]
+    text = ("it is **not executable** on this arm (" + " and ".join(
+        f"the {k} limit of q{u[k]['joint']}" for k in over) + " exceeded)") if over else \
+        "it is executable on this arm"
+    pace = "faster" if t_opt < T_LAW else "no faster"
+    return f"{text}, and the OCP below reaches the same end point {pace}"
+
+
 def reproduction_md(cmp: dict, ocp: dict, usage: dict, p0) -> str:
     """The reproduction.md section; every number comes from this run (cmp, ocp, usage)."""
     rows = cmp["rows"]
@@ -371,9 +380,9 @@ removed in turn; largest |form - IK| over the {N_CHECK} times in `table.md`):
 1. *The start position x0 is missing* (and y0, z0): the substituted law is x06 = v_x0 t + w_x t^2,
    a motion starting at the base origin. At t = 0 that point is {reach['distance_O2_to_origin']:.0f}
    cm from the shoulder O2 and out of reach (a3 + a6 = {reach['a3_plus_a6']:.0f} cm), and q1 is 0/0.
-2. *The 1/2 of the law is missing* (w t^2, see "Gripper law" above). As printed (1 and 2 and
-   all below), q1 is off by up to {pr['max_abs_dev'][0]:#.3g} rad and q2, q3 have no real value at
-   {pr['not_real'][1]} of {N_CHECK} times.
+2. *The 1/2 of the law is missing* (w t^2, see "Gripper law" above). Fully as printed (this and
+   every cause below present), q1 is off by up to {pr['max_abs_dev'][0]:#.3g} rad and q2, q3 have
+   no real value at {pr['not_real'][1]} of {N_CHECK} times.
 3. *P_xy is squared twice*: P_xy is defined as x^2 + y^2 and then enters squared (P_xy^2 + P_za^2
    is meant to be the squared distance d^2 from O2). With x0 and 1/2 restored, the radicand is
    negative at {x0h['not_real'][1]} of {N_CHECK} times: no real q2, q3 anywhere. With
@@ -386,8 +395,8 @@ removed in turn; largest |form - IK| over the {N_CHECK} times in `table.md`):
    argument is off 2 cos q2 by {cmp['arg2_a3sq_minus_2cos_q2']:#.3g} (cm).
 5. *The q2 ArcTan's argument is 2 cos q2, not tan q2*: with fixes 1-4, half the printed
    argument equals cos q2 of the IK to {_dev(cmp['arg2_minus_2cos_q2'])}, the "- sqrt" choosing
-   the start pose's elbow; ArcTan of it is off by {cub['max_abs_dev'][1]:#.3g} rad. (This is what a
-   two-argument ArcTan[x, y] of Mathematica looks like with its second argument, the sine, lost;
+   the start pose's elbow; ArcTan of it is off by {cub['max_abs_dev'][1]:#.3g} rad. (Consistent with
+   a two-argument ArcTan[x, y] of Mathematica, x ~ cos q2, printed without its y ~ sin q2;
    q2 here runs through pi, from {cmp['q_range']['min'][1]:.4f} to {cmp['q_range']['max'][1]:.4f}
    rad, so ArcCos of the half argument alone cannot give it either: the sign of S2 is needed.)
 6. *The q3 ArcTan's argument is 2 cos(2 q2 + q3)* (2 C9 in the paper's notation) to
@@ -419,8 +428,8 @@ forward kinematics of its joints reproduces the law's points to
 **What the paper's law gives, and what the time-optimal OCP gives.** The paper's closed forms
 are kinematics only: for any chosen v0, w, t_k they return joint curves, and nothing in them
 checks a drive. Our law at T = {T_LAW:g} s with the paper's q5(t) needs, of the robot file's
-limits (`{ROBOT_FILE}`): {_usage(usage)}; it is **not executable** on this arm (a speed limit is
-exceeded), and it is not a minimum-time motion. The project's `constant_acceleration` OCP
+limits (`{ROBOT_FILE}`): {_usage(usage)}; {_verdict(usage, ocp['T'])}. The project's
+`constant_acceleration` OCP
 (Hermite-Simpson, {OCP_INTERVALS} intervals; same start pose, v0 and end point; w, T and q5(t)
 free) finds **T = {ocp['T']:.4f} s with w = {_vec(ocp['w'])} m/s^2**, using {_usage(ocp['usage'])}
 ({_between(ocp['usage'])}). Its law differs from ours in w (so in the path, bent by v0) and it
