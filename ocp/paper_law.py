@@ -403,7 +403,7 @@ removed in turn; largest |form - IK| over the {N_CHECK} times in `table.md`):
    {_dev(cmp['arg3_minus_2cos_2q2_q3'])}, independent of fixes 4-5: -ArcTan of it is off q3 by
    {cub['max_abs_dev'][2]:#.3g} rad; even the right inverse of it would give 2 q2 + q3, not q3.
 
-*q1 agrees where x > 0*: 1/2 ArcCos at the law's points (fixes 1-2) equals the IK's q1 to
+*q1 agrees where x >= 0*: 1/2 ArcCos at the law's points (fixes 1-2) equals the IK's q1 to
 {_dev(cmp['q1_where_x_pos'])} rad at the {N_CHECK - cmp['n_x_neg']} times with x >= 0; *at the
 {cmp['n_x_neg']} times with x < 0 (t < {cmp['t_x_zero']:.4f} s) it gives -q1* (to
 {_dev(cmp['q1_where_x_neg_vs_minus'])} rad; q1 reaches {-cmp['q1_where_x_neg_max_abs']:.4f} rad
