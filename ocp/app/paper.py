@@ -39,9 +39,6 @@ from models import robot_from_dict
 from models.robot import Robot
 
 from ocp.app.paper_data import (  # noqa: F401  (the paper's data, also paper.X)
-
-log = logging.getLogger(__name__)
-
     G_CM,
     LENGTHS_CM,
     MASSES,
@@ -57,6 +54,8 @@ log = logging.getLogger(__name__)
     J4,
     J6,
 )
+
+log = logging.getLogger(__name__)
 
 TABLE_TIMES = (0.0, 0.25, 0.5, 0.75, 1.0)
 INTEGRATOR_TOL = 1e-12
