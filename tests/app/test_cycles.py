@@ -1,0 +1,166 @@
+"""Work cycles (job key ``moves``): closed forms, fly-by against stops, the table, bad input.
+
+The one-joint references: a horizontal prismatic joint whose acceleration limit a is the only
+binding limit moves rest to rest over d in 2 sqrt(d / a) (bang-bang). A cycle 0 -> via 1 -> 0.5
+must turn at the via (there the velocity is zero and the acceleration stays -a): 2 sqrt(1 / a)
++ 2 sqrt(0.5 / a). A via on the way (0 -> 0.25 -> 1) is passed by the optimum anyway: the time
+of the move without it, 2 sqrt(1 / a).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from models.errors import ConfigError
+from ocp.app.job import job_from_dict
+from ocp.app.pipeline import run_job
+
+A_MAX = 5.0
+CLOSED_FORM_REL = 2e-3  # OCP T vs the bang-bang closed form at 16 intervals per move
+
+
+def slider(mass: float = 2.0, velocity: float = 100.0) -> dict:
+    """A horizontal prismatic joint (no gravity) whose acceleration limit binds."""
+    return {"name": "slider", "gravity": [0.0, 0.0, 0.0], "joints": [{
+        "name": "x", "type": "prismatic_x",
+        "limits": {"position": [-5.0, 5.0], "velocity": velocity, "acceleration": A_MAX,
+                   "jerk": 2000.0, "effort": 1000.0},
+        "link": {"mass": mass}}]}
+
+
+def gantry() -> dict:
+    """Two independent horizontal axes (z then x), acceleration-limited: a via off the line."""
+    def axis(name, jtype):
+        return {"name": name, "type": jtype,
+                "limits": {"position": [-5.0, 5.0], "velocity": 100.0, "acceleration": A_MAX,
+                           "jerk": 2000.0, "effort": 1000.0}, "link": {"mass": 1.0}}
+    return {"name": "gantry", "gravity": [0.0, 0.0, 0.0],
+            "joints": [axis("z", "prismatic_z"), axis("x", "prismatic_x")]}
+
+
+def cycle_job(robot: dict, start, moves, intervals: int = 16, **extra) -> dict:
+    """The OCP without jerk limits (``transcription.jerk: false``): its optimum is the
+    bang-bang closed form; the tables are made jerk-limited afterwards."""
+    return {"name": "cycle", "robot": robot, "start": {"joints": list(start)}, "moves": moves,
+            "transcription": {"intervals": intervals, "jerk": False},
+            "postprocess": {"cycle": 0.002}, "plots": False, **extra}
+
+
+def solve(data, tmp_path):
+    return run_job(job_from_dict(data, "cycle.yaml"), tmp_path)
+
+
+def rel(a, b):
+    return (a - b) / b
+
+
+def test_cycle_turning_at_a_via_matches_bang_bang(tmp_path):
+    moves = [{"target": {"joints": [1.0]}, "via": True}, {"target": {"joints": [0.5]}}]
+    s = solve(cycle_job(slider(), [0.0], moves), tmp_path)
+    assert s["status"] == "solved", s.get("reason")
+    exact = 2 * math.sqrt(1.0 / A_MAX) + 2 * math.sqrt(0.5 / A_MAX)
+    assert abs(rel(s["ocp_cycle_time_s"], exact)) <= CLOSED_FORM_REL, (s["ocp_cycle_time_s"],
+                                                                        exact)
+    d = s["ocp_durations_s"]
+    assert abs(rel(d[0], 2 * math.sqrt(1.0 / A_MAX))) <= CLOSED_FORM_REL
+
+
+def test_via_on_the_way_costs_nothing(tmp_path):
+    moves = [{"target": {"joints": [0.25]}, "via": True}, {"target": {"joints": [1.0]}}]
+    s = solve(cycle_job(slider(), [0.0], moves), tmp_path)
+    assert s["status"] == "solved", s.get("reason")
+    exact = 2 * math.sqrt(1.0 / A_MAX)
+    assert abs(rel(s["ocp_cycle_time_s"], exact)) <= CLOSED_FORM_REL
+    # the move passes 0.25 at sqrt(2 * 0.25 / a), still accelerating
+    assert abs(rel(s["ocp_durations_s"][0], math.sqrt(0.5 / A_MAX))) <= CLOSED_FORM_REL
+
+
+def test_fly_by_beats_stopping_when_the_via_is_off_the_line(tmp_path):
+    """The default OCP (jerk limits kept: the via section's table is the OCP itself, sampled).
+    Bounds from the bang-bang closed forms, which the jerk ramps can only lengthen."""
+    # z: 0 -> 0.25 -> 1 on the way; x: 0 -> 0.5 -> 0 turns at the via
+    moves = [{"target": {"joints": [0.25, 0.5]}, "via": True}, {"target": {"joints": [1.0, 0.0]}}]
+    jerk = {"transcription": {"intervals": 16}}
+    fly = solve(cycle_job(gantry(), [0.0, 0.0], moves, **jerk), tmp_path / "fly")
+    stops = [dict(m, via=False) for m in moves]
+    stop = solve(cycle_job(gantry(), [0.0, 0.0], stops, **jerk), tmp_path / "stop")
+    assert fly["status"] == stop["status"] == "solved", (fly.get("reason"), stop.get("reason"))
+    # stopping: each leg as long as its slower axis: x over 0.5, then z over 0.75
+    legs = 2 * math.sqrt(0.5 / A_MAX) + 2 * math.sqrt(0.75 / A_MAX)
+    assert stop["ocp_cycle_time_s"] >= legs * (1 - CLOSED_FORM_REL)
+    # flying by cannot beat x's own turn at the via: 2 x 2 sqrt(0.5 / a)
+    assert fly["ocp_cycle_time_s"] >= 4 * math.sqrt(0.5 / A_MAX) * (1 - CLOSED_FORM_REL)
+    assert fly["verification"]["vias"][0]["distance_m"] < 1e-5  # chord between rows
+    assert fly["ocp_cycle_time_s"] < stop["ocp_cycle_time_s"] * 0.97
+    assert fly["cycle_time_s"] < stop["cycle_time_s"]
+
+
+def read_table(path):
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    return rows
+
+
+def test_cycle_table_rows_moves_and_dwell(tmp_path):
+    moves = [{"name": "out", "target": {"joints": [1.0]}, "dwell": 0.1},
+             {"name": "back", "target": "start"}]
+    s = solve(cycle_job(slider(), [0.0], moves), tmp_path)
+    assert s["status"] == "solved", s.get("reason")
+    rows = read_table(tmp_path / "setpoints.csv")
+    t = np.array([float(r["time"]) for r in rows])
+    x = np.array([float(r["x_position"]) for r in rows])
+    v = np.array([float(r["x_velocity"]) for r in rows])
+    move = np.array([int(r["move"]) for r in rows])
+    assert np.all(np.diff(move) >= 0) and set(move) == {0, 1}
+    assert t[-1] == pytest.approx(s["cycle_time_s"])
+    assert x[0] == 0.0 and abs(x[-1]) < 1e-7 and abs(x[move == 0][-1] - 1.0) < 1e-7
+    # the dwell: at least 0.1 s at rest at the target, within move 0
+    at_rest = (move == 0) & (np.abs(x - 1.0) < 1e-9) & (np.abs(v) < 1e-12)
+    assert at_rest.sum() * 0.002 >= 0.1 - 1e-9
+    m0, m1 = s["moves"]
+    assert m0["dwell_s"] == pytest.approx(0.1) and m1["start_s"] >= m0["end_s"] + 0.1 - 1e-9
+    # each move a rest-to-rest bang-bang over 1 m (plus the table's jerk ramps)
+    assert m0["duration_s"] >= 2 * math.sqrt(1.0 / A_MAX) - 1e-9
+
+
+@pytest.mark.parametrize("moves, extra, key", [
+    ([], {}, r"moves = \[\], expected a non-empty list"),
+    ([{"target": {"joints": [1.0]}, "via": True, "dwell": 0.2}, {"target": "start"}], {},
+     r"moves\[0\]\.dwell"),
+    ([{"target": {"joints": [1.0]}, "via": True, "tolerance": 0.01}, {"target": "start"}], {},
+     r"moves\[0\]\.tolerance.*position target"),
+    ([{"target": {"joints": [1.0]}}, {"target": {"joints": [0.5]}, "via": True}], {},
+     r"moves\[1\]\.via.*last move must stop"),
+    ([{"target": {"joints": [1.0]}, "via": True, "law": {"type": "accel_decel"}},
+      {"target": "start"}], {}, r"moves\[0\]\.law\.type.*accel_decel ends at rest"),
+    ([{"target": {"joints": [1.0]}, "law": {"type": "constant_acceleration"}},
+      {"target": "start"}], {}, r"moves\[0\]\.law\.type.*constant_acceleration"),
+    ([{"target": {"joints": [1.0]}}], {"target": {"joints": [1.0]}},
+     r"cycle\.yaml: target = .*no top-level target"),
+    ([{"target": "home"}], {}, r"moves\[0\]\.target = 'home'"),
+    ([{"target": {"joints": [1.0]}, "pause": 1}], {}, r"moves\[0\]\.pause.*unknown key"),
+])
+def test_bad_cycles_are_one_line_config_errors(moves, extra, key):
+    with pytest.raises(ConfigError, match=key):
+        job_from_dict(cycle_job(slider(), [0.0], moves, **extra), "cycle.yaml")
+
+
+def test_cycle_job_file_through_the_cli(tmp_path, root):
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "ocp", "solve", str(root / "configs" / "paper_6dof_cycle.yaml"),
+           "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=root, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    import json
+
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "solved" and len(s["moves"]) == 5
+    header = (out / "setpoints.csv").read_text().splitlines()[0].split(",")
+    assert header[-1] == "move"
