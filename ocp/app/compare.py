@@ -45,7 +45,7 @@ from ocp.profile.ptp import PtpResult, ptp_move  # noqa: F401  (re-exported: the
 
 log = logging.getLogger(__name__)
 
-STRATEGIES = ("ptp", "path", "law", "free")
+STRATEGIES = ("ptp", "path", "law", "free", "stops")
 STRATEGY_LAW = {"path": "path", "law": "constant_acceleration", "free": "free"}
 
 
@@ -95,6 +95,50 @@ def _ptp_entry(job) -> dict:
             "target_joints": np.asarray(q_target).tolist(), "wall_time_s": res.wall_time_s}
 
 
+def cycle_job_dict(job, strategy: str) -> dict:
+    """The resolved job dict of a cycle for a comparison: ``stops`` turns every via into a stop
+    (no tolerance), ``free`` gives every move the free law."""
+    raw = copy.deepcopy(job.raw)
+    raw.pop("compare", None)
+    raw["plots"] = False
+    for mv in raw["moves"]:
+        if strategy == "stops":
+            mv["via"] = False
+            mv.pop("tolerance", None)
+        elif strategy == "free":
+            mv["law"] = {"type": "free"}
+    return raw
+
+
+def _cycle_entry(job, name: str, run) -> dict:
+    """A cycle's comparison: the same moves with every via a stop, every move free, or the
+    point-to-point moves chained (each stop to stop, rest to rest, dwells included)."""
+    from ocp.app.job import job_from_dict
+
+    if name == "ptp":
+        return _chained_ptp_entry(job)
+    sub = job_from_dict(cycle_job_dict(job, name), f"{job.source} (compare: {name})")
+    law = "every via a stop" if name == "stops" else "every move free"
+    return _entry(name, law, run(sub, Path("."), write=False, plots=False))
+
+
+def _chained_ptp_entry(job) -> dict:
+    from ocp.app.cycle import build_cycle
+
+    setup = build_cycle(job)
+    total, q_from, parts = 0.0, setup.q_start, []
+    for k, (prob, q_to) in enumerate(zip(setup.problems, setup.hints)):
+        res = ptp_move(prob.robot, q_from, q_to, job.cycle, effort_scale=job.torque_scale)
+        if not res.ok:
+            return _entry("ptp", "point-to-point moves chained",
+                          reason=f"moves[{k}]: {res.reason}")
+        parts.append(res.duration)
+        total += res.duration + np.ceil(job.moves[k].dwell / job.cycle - 1e-9) * job.cycle
+        q_from = q_to
+    return {**_entry("ptp", "point-to-point moves chained"), "status": "solved",
+            "cycle_time_s": float(total), "move_durations_s": parts}
+
+
 def compare_strategies(job, base_summary: dict | None = None, strategies=None,
                        run=None) -> dict:
     """Cycle times of the requested strategies for the job's move (module docstring).
@@ -121,17 +165,19 @@ def compare_strategies(job, base_summary: dict | None = None, strategies=None,
         if s not in STRATEGIES:
             raise ConfigError(f"{job.source}: compare: {s!r} is not one of "
                               f"{', '.join(STRATEGIES)}")
-    if base_summary is None:
+    if base_summary is None and not job.is_cycle:
         base_job = job_from_dict(strategy_job_dict(job, job.law), job.source)
         try:
             base_summary = run(base_job, Path("."), write=False, plots=False)
         except CycleoptError as exc:
             base_summary = {"status": "failed", "reason": str(exc)}
-    entries = [_entry("job", job.law, base_summary)]
+    entries = [_entry("job", "cycle" if job.is_cycle else job.law, base_summary)]
     for name in strategies:
         t_s = _time.perf_counter()
         try:
-            if name == "ptp":
+            if job.is_cycle:
+                entry = _cycle_entry(job, name, run)
+            elif name == "ptp":
                 entry = _ptp_entry(job)
             elif STRATEGY_LAW[name] == job.law:
                 entry = _entry(name, job.law, base_summary, reason=(

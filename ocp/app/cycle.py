@@ -89,8 +89,10 @@ def _robot_of(robot, payload: dict | None):
 # ------------------------------------------------------------------------------------------------
 # the pipeline
 # ------------------------------------------------------------------------------------------------
-def run_cycle(job: Job, out: Path, *, write: bool = True, plots: bool | None = None) -> dict:
-    """Run a work cycle; returns the summary (as ``pipeline.run_job``)."""
+def run_cycle(job: Job, out: Path, *, write: bool = True, plots: bool | None = None,
+              compare=None) -> dict:
+    """Run a work cycle; returns the summary (as ``pipeline.run_job``). ``compare(job,
+    summary)`` adds the job's ``compare:`` strategies (the pipeline passes its own)."""
     from ocp.problem.cycle import solve_cycle
 
     t_start = time.perf_counter()
@@ -136,6 +138,8 @@ def run_cycle(job: Job, out: Path, *, write: bool = True, plots: bool | None = N
         return fail("the setpoint table failed row-by-row verification: "
                     + "; ".join(ver.get("violations", [])[:3]))
     summary["status"] = "solved"
+    if job.compare and compare is not None:
+        compare(job, summary)
     summary["wall_time_s"] = time.perf_counter() - t_start
     if write:
         from ocp.app.export import write_outputs

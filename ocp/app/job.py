@@ -25,7 +25,8 @@ from models.validate import Checker, read_yaml
 LAWS = ("constant_acceleration", "accel_decel", "free", "path")
 SCHEMES = ("radau", "hermite_simpson")
 SOLVERS = ("ipopt", "fatrop")
-COMPARE = ("ptp", "path", "law", "free")
+COMPARE = ("ptp", "path", "law", "free", "stops")
+CYCLE_COMPARE = ("ptp", "free", "stops")  # the strategies that make sense for a cycle
 TOP_KEYS = ("name", "robot", "start", "target", "law", "limits", "transcription", "solver",
             "postprocess", "compare", "plots", "description", "moves")
 LAW_KEYS = ("type", "initial_velocity", "orientation")
@@ -298,6 +299,11 @@ def job_from_dict(data: dict, source: str) -> Job:
         if len(set(map(str, compare))) != len(compare):
             chk.fail("compare", compare, "lists a strategy twice")
         compare = [c for c in compare if c in COMPARE]
+        for i, c in enumerate(compare):
+            allowed = CYCLE_COMPARE if cycle else tuple(s for s in COMPARE if s != "stops")
+            if c not in allowed:
+                chk.fail(f"compare[{i}]", c, f"expected one of {', '.join(allowed)} for "
+                         f"{'a cycle (moves)' if cycle else 'a job of one move'}")
     plots = raw.get("plots", True)
     if not isinstance(plots, bool):
         chk.fail("plots", plots, "expected true or false")

@@ -43,7 +43,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     if job.is_cycle:  # several moves: the same stages, per move and section (ocp.app.cycle)
         from ocp.app.cycle import run_cycle
 
-        return run_cycle(job, out, write=write, plots=plots)
+        return run_cycle(job, out, write=write, plots=plots, compare=_compare)
     t_start = time.perf_counter()
     problem, q_target_hint = build_problem(job)
     summary = job_summary(job, problem)

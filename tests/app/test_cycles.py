@@ -99,6 +99,28 @@ def test_fly_by_beats_stopping_when_the_via_is_off_the_line(tmp_path):
     assert fly["cycle_time_s"] < stop["cycle_time_s"]
 
 
+def test_compare_stops_and_chained_ptp_on_a_cycle(tmp_path):
+    moves = [{"target": {"joints": [0.25, 0.5]}, "via": True}, {"target": {"joints": [1.0, 0.0]}}]
+    s = solve(cycle_job(gantry(), [0.0, 0.0], moves, transcription={"intervals": 12},
+                        compare=["stops", "ptp"]), tmp_path)
+    assert s["status"] == "solved", s.get("reason")
+    by = {e["strategy"]: e for e in s["compare"]}
+    assert set(by) == {"job", "stops", "ptp"} and by["stops"]["status"] == "solved"
+    assert by["job"]["cycle_time_s"] < by["stops"]["cycle_time_s"]
+    # chained point-to-point: two rest-to-rest moves, each at least its slower axis' bang-bang
+    legs = 2 * math.sqrt(0.5 / A_MAX) + 2 * math.sqrt(0.75 / A_MAX)
+    assert by["ptp"]["status"] == "solved" and by["ptp"]["cycle_time_s"] >= legs
+    assert s["compare_best"] == "job"
+
+
+def test_stops_compare_is_for_cycles_only():
+    data = {"name": "one", "robot": slider(), "start": {"joints": [0.0]},
+            "target": {"joints": [1.0]}, "law": {"type": "free"}, "compare": ["stops"],
+            "postprocess": {"cycle": 0.002}}
+    with pytest.raises(ConfigError, match=r"compare\[0\] = 'stops'.*job of one move"):
+        job_from_dict(data, "one.yaml")
+
+
 def read_table(path):
     with open(path) as fh:
         rows = list(csv.DictReader(fh))
