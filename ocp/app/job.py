@@ -185,11 +185,11 @@ def job_from_dict(data: dict, source: str) -> Job:
     raw = copy.deepcopy(data)
     robot_src = raw.pop("_robot_source", None)
     chk = Checker(source)
-    cycle = isinstance(raw, dict) and "moves" in raw
-    required = ("name", "robot", "start") + (() if cycle else ("target", "law"))
+    is_cycle = isinstance(raw, dict) and "moves" in raw
+    required = ("name", "robot", "start") + (() if is_cycle else ("target", "law"))
     if chk.mapping(raw, "", TOP_KEYS, required=required) is None:
         chk.raise_if()
-    for key in ("target", "law") if cycle else ():
+    for key in ("target", "law") if is_cycle else ():
         if key in raw:
             chk.fail(key, raw[key], "a job with moves has no top-level target or law (each "
                      "move has its own)")
@@ -212,7 +212,7 @@ def job_from_dict(data: dict, source: str) -> Job:
         start = _endpoint(chk, raw.get("start"), "start", n, robot) if "start" in raw else None
         target = _endpoint(chk, raw.get("target"), "target", n, robot) if "target" in raw else None
     moves = []
-    if cycle:
+    if is_cycle:
         from ocp.app.moves import parse_moves, payload_mapping
 
         moves = parse_moves(chk, raw.get("moves"), _endpoint, payload_mapping, n, robot)
@@ -300,10 +300,10 @@ def job_from_dict(data: dict, source: str) -> Job:
             chk.fail("compare", compare, "lists a strategy twice")
         compare = [c for c in compare if c in COMPARE]
         for i, c in enumerate(compare):
-            allowed = CYCLE_COMPARE if cycle else tuple(s for s in COMPARE if s != "stops")
+            allowed = CYCLE_COMPARE if is_cycle else tuple(s for s in COMPARE if s != "stops")
             if c not in allowed:
                 chk.fail(f"compare[{i}]", c, f"expected one of {', '.join(allowed)} for "
-                         f"{'a cycle (moves)' if cycle else 'a job of one move'}")
+                         f"{'a cycle (moves)' if is_cycle else 'a job of one move'}")
     plots = raw.get("plots", True)
     if not isinstance(plots, bool):
         chk.fail("plots", plots, "expected true or false")
