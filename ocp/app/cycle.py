@@ -24,7 +24,7 @@ from models.errors import SolveError
 
 from ocp.app.candidates import Candidate, TableContext, choose, fallback, make_candidates
 from ocp.app.job import Job
-from ocp.app.stages import Solved, _fewer_directions_at, check_ocp, job_summary
+from ocp.app.stages import Solved, _fewer_directions_at, check_ocp, failed, job_summary
 from ocp.problem.min_time import MinTimeProblem, resolve_endpoint
 from ocp.problem.transcription import Collocation
 from ocp.profile.trajectory import Trajectory
@@ -101,13 +101,7 @@ def run_cycle(job: Job, out: Path, *, write: bool = True, plots: bool | None = N
     summary.update({"law": "cycle", "target_position": setup.problems[-1].p_target.tolist()})
 
     def fail(reason: str, **extra) -> dict:
-        summary.update({"status": "failed", "reason": reason, "cycle_time_s": None, **extra})
-        summary["wall_time_s"] = time.perf_counter() - t_start
-        if write:
-            from ocp.app.export import write_failure
-
-            write_failure(out, summary)
-        return summary
+        return failed(summary, reason, t_start, out, write, **extra)
 
     res = solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
     summary.update({"ocp_cycle_time_s": res.cycle_time, "ocp_durations_s":

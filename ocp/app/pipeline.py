@@ -27,6 +27,7 @@ from ocp.app.job import Job
 from ocp.app.stages import (  # noqa: F401  (build_problem, versions: part of this module's API)
     build_problem,
     check_ocp,
+    failed,
     job_summary,
     path_hint,
     solve_ocp,
@@ -49,13 +50,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     summary = job_summary(job, problem)
 
     def fail(reason: str, **extra) -> dict:
-        summary.update({"status": "failed", "reason": reason, "cycle_time_s": None, **extra})
-        summary["wall_time_s"] = time.perf_counter() - t_start
-        if write:
-            from ocp.app.export import write_failure
-
-            write_failure(out, summary)
-        return summary
+        return failed(summary, reason, t_start, out, write, **extra)
 
     solved = solve_ocp(job, problem, q_target_hint)
     summary.update(solved.summary(job, problem))

@@ -99,6 +99,20 @@ def job_summary(job: Job, problem: MinTimeProblem) -> dict:
             "target_position": problem.p_target.tolist(), "versions": versions()}
 
 
+def failed(summary: dict, reason: str, t_start: float, out, write: bool, **extra) -> dict:
+    """Mark ``summary`` failed (``reason``, no cycle time) and, if ``write``, replace the
+    output folder's results by it (``export.write_failure``: no table is left behind)."""
+    import time
+
+    summary.update({"status": "failed", "reason": reason, "cycle_time_s": None, **extra})
+    summary["wall_time_s"] = time.perf_counter() - t_start
+    if write:
+        from ocp.app.export import write_failure
+
+        write_failure(out, summary)
+    return summary
+
+
 # ------------------------------------------------------------------------------------------------
 # solve
 # ------------------------------------------------------------------------------------------------
