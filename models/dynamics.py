@@ -19,6 +19,11 @@ with ``h = m c`` the first mass moment and ``I`` the inertia tensor about the *f
 (tensor convention: ``I_xy = -sum m x y``). The equations of motion are linear in ``theta``'s
 first ``11 n`` entries, so payload and inertia sweeps change numbers, not expressions.
 
+A joint's fixed ``origin`` (``Geometry.origin``) sits between the parent link and the frame its A
+starts from: link i-1 -> link i is ``Origin_i A_i(q)``. Both evaluations take it through the
+local matrices; the joint's twist in the child frame does not change (the origin is fixed in the
+parent), so the recursion's motion subspaces are those of A alone.
+
 The joint's unit twist is constant in the child frame for all four joint types (revolute_z:
 axis = parent z through the parent origin, ``omega = Rx(beta0)^T e_z``,
 ``v = omega x Rx(beta0)^T [b0, 0, a0]``; revolute_x: child x through the child origin;
@@ -39,7 +44,14 @@ N_LINK_PARAMS = 10
 
 @dataclass(frozen=True)
 class Geometry:
-    """What the symbolic model depends on: joint types, fixed A parameters, tool offset."""
+    """What the symbolic model depends on: joint types, fixed A parameters, tool offset.
+
+    ``origin`` is empty (no joint has an origin: the paper's arms, the expressions are exactly
+    those without the key) or one ``(x, y, z, roll, pitch, yaw)`` per joint, the fixed URDF-style
+    transform before the joint's A (link i-1 -> link i is ``Origin_i A_i(q)``). ``tool_rpy`` is
+    the tool frame's orientation in the last frame. Both are part of the hash and the repr, so
+    cached Functions and NLPs (``ocp`` keys its structures by this dataclass) tell them apart.
+    """
 
     joint_types: tuple[str, ...]
     alpha: tuple[float, ...]
@@ -47,6 +59,8 @@ class Geometry:
     a: tuple[float, ...]
     b: tuple[float, ...]
     tool_offset: tuple[float, float, float]
+    origin: tuple[tuple[float, ...], ...] = ()
+    tool_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def n_dof(self) -> int:
@@ -91,11 +105,41 @@ def pseudo_inertia(pi):
     return ca.vertcat(ca.horzcat(sigma, h), ca.horzcat(h.T, pi[0]))
 
 
+def rpy_matrix(rpy) -> np.ndarray:
+    """URDF's fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll), (3, 3)."""
+    r, p, y = (float(v) for v in rpy)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def pose_matrix(xyz, rpy) -> np.ndarray:
+    """The homogeneous 4x4 transform Trans(xyz) . Rot(rpy) (URDF ``<origin>``)."""
+    out = np.eye(4)
+    out[0:3, 0:3] = rpy_matrix(rpy)
+    out[0:3, 3] = np.asarray(xyz, dtype=float)
+    return out
+
+
+def origin_matrix(geom: Geometry, i: int) -> np.ndarray | None:
+    """Joint i's fixed origin transform (4, 4), or None where it has none (identity)."""
+    if not geom.origin or not any(geom.origin[i]):
+        return None
+    o = geom.origin[i]
+    return pose_matrix(o[0:3], o[3:6])
+
+
 def local_matrices(geom: Geometry, q):
-    return [
-        joint_matrix(t, geom.alpha[i], geom.beta[i], geom.a[i], geom.b[i], q[i])
-        for i, t in enumerate(geom.joint_types)
-    ]
+    """[Origin_i A_i(q_i)]: link i-1 -> link i (no product where a joint has no origin)."""
+    out = []
+    for i, t in enumerate(geom.joint_types):
+        a_i = joint_matrix(t, geom.alpha[i], geom.beta[i], geom.a[i], geom.b[i], q[i])
+        o_i = origin_matrix(geom, i)
+        out.append(a_i if o_i is None else ca.mtimes(ca.DM(o_i), a_i))
+    return out
 
 
 def chain_frames(geom: Geometry, q):
@@ -108,8 +152,8 @@ def chain_frames(geom: Geometry, q):
 
 
 def tool_pose(geom: Geometry, q):
-    tool = ca.DM.eye(4)
-    tool[0:3, 3] = ca.DM(geom.tool_offset)
+    """A_0n . Trans(tool_offset) . Rot(tool_rpy): the tool frame in the base (world) frame."""
+    tool = ca.DM(pose_matrix(geom.tool_offset, geom.tool_rpy))
     return ca.mtimes(chain_frames(geom, q)[-1], tool)
 
 

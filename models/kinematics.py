@@ -51,7 +51,8 @@ def inverse_kinematics(robot, position, seed=None, rotation=None, restarts: int 
     target = np.asarray(position, dtype=float)
     rot = np.zeros(9) if rotation is None else np.asarray(rotation, float).T.ravel()
     seeds = [np.clip(np.asarray(seed, float), lo, hi)] if seed is not None else []
-    seeds.append(0.5 * (lo + hi))
+    slo, shi = robot.sampling_bounds()  # finite even for a continuous joint
+    seeds.append(0.5 * (slo + shi))
     rng = np.random.default_rng(rng_seed)
     seeds.extend(robot.random_configurations(restarts, rng))
     best = (None, np.inf, np.inf)

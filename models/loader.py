@@ -2,24 +2,41 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from .robot import JointLimits, Link, Robot
 from .transition import JOINT_TYPES
-from .validate import Checker, read_yaml
+from .validate import Checker, inertia_problem, read_yaml
 
 TOP_KEYS = ("name", "gravity", "joints", "tool", "description", "source")
-JOINT_KEYS = ("name", "type", "alpha", "beta", "a", "b", "limits", "link", "armature")
+JOINT_KEYS = ("name", "type", "origin", "alpha", "beta", "a", "b", "limits", "link", "armature")
 LIMIT_KEYS = ("position", "velocity", "acceleration", "jerk", "effort", "effort_at_max_velocity")
 LINK_KEYS = ("mass", "com", "inertia")
-TOOL_KEYS = ("offset",)
+TOOL_KEYS = ("offset", "rpy")
+ORIGIN_KEYS = ("xyz", "rpy")
 INERTIA_TOL = 1e-9
 
 
+def read_robot_file(path) -> dict:
+    """The mapping of a robot file, ready for ``robot_from_dict`` wherever it is used.
+
+    A ``.urdf`` path becomes ``{urdf: PATH}``; a robot file that names a URDF (and a
+    ``joint_limits`` file) gets those paths made absolute, so that the mapping means the same
+    once it is copied into a job or a study case (which live in other folders).
+    """
+    from .urdf import resolve_paths  # the URDF reader stays out of the paper-form path
+
+    p = Path(path)
+    if p.suffix.lower() in (".urdf", ".xacro"):
+        return resolve_paths({"urdf": p.name}, p.parent)
+    return resolve_paths(read_yaml(p, "robot file"), p.parent)
+
+
 def load_robot(path_or_data, source: str | None = None) -> Robot:
-    """Load and validate a robot file (path) or an already-read mapping.
+    """Load and validate a robot file (path, a ``.yaml`` or a ``.urdf``) or a read mapping.
 
     Raises ``ConfigError`` listing every problem (file, key path, value, what was expected).
     """
@@ -27,26 +44,50 @@ def load_robot(path_or_data, source: str | None = None) -> Robot:
         data, src = path_or_data, source or "<robot>"
     else:
         src = source or str(path_or_data)
-        data = read_yaml(Path(path_or_data), "robot file")
+        data = read_robot_file(path_or_data)
     return robot_from_dict(data, src)
 
 
 def _check_inertia(chk: Checker, inertia, path: str, label: str) -> None:
-    ixx, iyy, izz, ixy, ixz, iyz = inertia
-    tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    eig = np.linalg.eigvalsh(tensor)
-    scale = max(1.0, float(np.max(np.abs(eig))))
-    if eig.min() < -INERTIA_TOL * scale:
-        chk.fail(path, inertia, f"{label}inertia tensor is not positive semi-definite "
-                 f"(principal moments {np.round(eig, 9).tolist()})")
-        return
-    a, b, c = eig
-    if a + b < c - INERTIA_TOL * scale:
-        chk.fail(path, inertia, f"{label}principal moments {np.round(eig, 9).tolist()} break the "
-                 "triangle inequality (each must be <= the sum of the other two)")
+    why = inertia_problem(inertia, INERTIA_TOL)
+    if why:
+        chk.fail(path, inertia, f"{label}{why}")
 
 
-def robot_from_dict(data: dict, src: str) -> Robot:
+def _limit_number(chk: Checker, value, path: str, sign: int):
+    """A position bound (sign -1: lower, +1: upper, +-inf allowed on its own side: a continuous
+    joint) or, with sign 0, an effort that may be +inf (no limit, e.g. URDF effort 0)."""
+    if isinstance(value, float) and math.isinf(value):
+        if (sign < 0 and value < 0) or (sign >= 0 and value > 0):
+            return value
+        chk.fail(path, value, "an infinite bound must be -.inf (lower) or .inf (upper)")
+        return None
+    return chk.number(value, path, positive=sign == 0)
+
+
+def _origin(chk: Checker, value, path: str):
+    """[x, y, z, roll, pitch, yaw] of an ``origin: {xyz, rpy}`` mapping (zeros if absent)."""
+    if value is None:
+        return [0.0] * 6
+    if chk.mapping(value, path, ORIGIN_KEYS) is None:
+        return None
+    xyz = chk.vector(value.get("xyz"), f"{path}.xyz", 3, default=[0.0, 0.0, 0.0])
+    rpy = chk.vector(value.get("rpy"), f"{path}.rpy", 3, default=[0.0, 0.0, 0.0])
+    return None if xyz is None or rpy is None else [*xyz, *rpy]
+
+
+def robot_from_dict(data: dict, src: str, base_dir=None) -> Robot:
+    """Validate a robot-file mapping and build its Robot.
+
+    A mapping with ``urdf`` is first turned into the paper's form (``models.urdf``; a relative
+    URDF path is relative to ``base_dir``, default the working directory); its gaps (massless
+    links, unlimited efforts, missing acceleration limits) are in ``Robot.notes``.
+    """
+    notes: list[str] = []
+    if isinstance(data, dict) and "urdf" in data:
+        from .urdf import urdf_robot_dict
+
+        data, notes = urdf_robot_dict(data, src, base_dir)
     chk = Checker(src)
     if chk.mapping(data, "", TOP_KEYS, required=("name", "joints")) is None:
         chk.raise_if()
@@ -55,9 +96,10 @@ def robot_from_dict(data: dict, src: str) -> Robot:
     tool = data.get("tool")
     if tool is None:  # absent or null; any other non-mapping (0, [], "") is an error below
         tool = {}
-    offset = [0.0, 0.0, 0.0]
+    offset, tool_rpy = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
     if chk.mapping(tool, "tool", TOOL_KEYS) is not None:
         offset = chk.vector(tool.get("offset"), "tool.offset", 3, default=[0.0, 0.0, 0.0])
+        tool_rpy = chk.vector(tool.get("rpy"), "tool.rpy", 3, default=[0.0, 0.0, 0.0])
     joints = data.get("joints")
     if not isinstance(joints, list) or not joints:
         if "joints" in data:
@@ -78,20 +120,29 @@ def robot_from_dict(data: dict, src: str) -> Robot:
             seen[jname] = i
         jtype = chk.string(jd.get("type"), f"{p}.type", JOINT_TYPES) if "type" in jd else None
         geo = {k: chk.number(jd.get(k), f"{p}.{k}", default=0.0) for k in ("alpha", "beta", "a", "b")}
+        geo["origin"] = _origin(chk, jd.get("origin"), f"{p}.origin")
         armature = chk.number(jd.get("armature"), f"{p}.armature", nonneg=True, default=0.0)
 
         lim = jd.get("limits")
         lims = {}
         if "limits" in jd and chk.mapping(lim, f"{p}.limits", LIMIT_KEYS,
                                           required=("position", "velocity", "effort")) is not None:
-            pos = chk.vector(lim.get("position"), f"{p}.limits.position", 2)
+            pos = lim.get("position")
+            if not isinstance(pos, (list, tuple)) or len(pos) != 2:
+                pos = chk.vector(pos, f"{p}.limits.position", 2)  # reports the problem
+            else:
+                pos = [_limit_number(chk, v, f"{p}.limits.position[{k}]", 2 * k - 1)
+                       for k, v in enumerate(pos)]
+                pos = None if None in pos else pos
             if pos is not None and not pos[0] < pos[1]:
                 chk.fail(f"{p}.limits.position", lim.get("position"),
                          f"{label}expected [lower, upper] with lower < upper")
                 pos = None
             lims["position"] = pos
-            for key in ("velocity", "effort"):
-                lims[key] = chk.number(lim.get(key), f"{p}.limits.{key}", positive=True)
+            lims["velocity"] = chk.number(lim.get("velocity"), f"{p}.limits.velocity",
+                                          positive=True)
+            # .inf: no effort limit (a URDF's effort 0); 'cycleopt model' warns
+            lims["effort"] = _limit_number(chk, lim.get("effort"), f"{p}.limits.effort", 0)
             for key in ("acceleration", "jerk", "effort_at_max_velocity"):
                 lims[key] = chk.number(lim.get(key), f"{p}.limits.{key}", positive=True,
                                        default=None)
@@ -103,7 +154,8 @@ def robot_from_dict(data: dict, src: str) -> Robot:
         link = jd.get("link")
         lk = None
         if "link" in jd and chk.mapping(link, f"{p}.link", LINK_KEYS, required=("mass",)) is not None:
-            mass = chk.number(link.get("mass"), f"{p}.link.mass", positive=True) \
+            # 0 is a massless link (a URDF link without <inertial>); 'cycleopt model' warns
+            mass = chk.number(link.get("mass"), f"{p}.link.mass", nonneg=True) \
                 if "mass" in link else None
             com = chk.vector(link.get("com"), f"{p}.link.com", 3, default=[0.0, 0.0, 0.0])
             inertia = chk.vector(link.get("inertia"), f"{p}.link.inertia", 6,
@@ -143,6 +195,33 @@ def robot_from_dict(data: dict, src: str) -> Robot:
         gravity=np.array(gravity, dtype=float),
         tool_offset=np.array(offset, dtype=float),
         source=src,
+        origin=np.array([r[2]["origin"] for r in rows], dtype=float),
+        tool_rpy=np.array(tool_rpy, dtype=float),
     )
     assert robot.n_dof == n
+    robot.notes = notes + model_gaps(robot, skip=notes)
     return robot
+
+
+def model_gaps(robot: Robot, skip=()) -> list[str]:
+    """One line per gap that makes cycle times less than torque- or kinematics-limited:
+    massless links, joints without an effort limit, joints without an acceleration limit.
+    ``skip``: lines already known (a URDF's own, more precise notes) are not repeated."""
+    out = []
+    text = " ".join(skip)
+    massless = [robot.joint_names[i] for i, lk in enumerate(robot.links) if lk.mass <= 0]
+    if massless and "massless" not in text:
+        out.append(f"massless links (after joints {', '.join(massless)}): cycle times are not "
+                   "torque-limited where inertias are missing or placeholders")
+    free = [robot.joint_names[i] for i in np.flatnonzero(~np.isfinite(robot.limits.effort))]
+    if free and "effort" not in text:
+        out.append(f"no effort limit on {', '.join(free)}: cycle times are not torque-limited "
+                   "on these joints")
+    no_acc = [robot.joint_names[i]
+              for i in np.flatnonzero(~np.isfinite(robot.limits.acceleration))]
+    if no_acc:
+        out.append(f"no acceleration limit on {', '.join(no_acc)} (a URDF has none: set them with "
+                   "joint_limits or joints overrides): TOPP-RA then retimes torque-limited only, "
+                   "and straight-line laws may fail on postprocess.path_tolerance (README, known "
+                   "issues)")
+    return out

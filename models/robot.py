@@ -3,14 +3,19 @@
 from __future__ import annotations
 
 import logging
+import dataclasses
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
-from .dynamics import Geometry, build_functions, link_params, theta_size
+from .dynamics import Geometry, build_functions, link_params, pose_matrix, theta_size
 from .transition import REVOLUTE
+
+#: Where a position limit is infinite (a continuous joint), sampling (IK restarts, reach) and
+#: seeding use this range instead: one turn either way (rad), or 1 m for a prismatic joint.
+UNBOUNDED_SAMPLE_RANGE = {True: np.pi, False: 1.0}
 
 log = logging.getLogger(__name__)
 
@@ -33,6 +38,38 @@ class Link:
     mass: float
     com: np.ndarray
     inertia: np.ndarray  # [ixx, iyy, izz, ixy, ixz, iyz] about the COM, link-frame axes
+
+
+def _tensor(i6) -> np.ndarray:
+    ixx, iyy, izz, ixy, ixz, iyz = (float(v) for v in i6)
+    return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+def _six(t) -> np.ndarray:
+    return np.array([t[0, 0], t[1, 1], t[2, 2], t[0, 1], t[0, 2], t[1, 2]])
+
+
+def combine_bodies(bodies) -> Link:
+    """One rigid body from several ``(mass, com (3,), inertia (6,) about the com)`` given in the
+    same frame: masses add, the COM is the mass-weighted mean, the inertias are moved to it
+    (parallel axis). Massless parts add nothing; no mass at all is a massless link at 0."""
+    bodies = [(float(m), np.asarray(c, float), np.asarray(i, float)) for m, c, i in bodies]
+    mass = sum(m for m, _, _ in bodies)
+    if mass <= 0.0:
+        return Link(0.0, np.zeros(3), np.zeros(6))
+    com = sum(m * c for m, c, _ in bodies) / mass
+    tensor = np.zeros((3, 3))
+    for m, c, i in bodies:
+        d = c - com
+        tensor += _tensor(i) + m * (d @ d * np.eye(3) - np.outer(d, d))
+    return Link(mass, com, _six(tensor))
+
+
+def transform_body(mass, com, inertia, pose: np.ndarray):
+    """A body given in frame B as seen from frame A, ``pose`` = A_T_B (4, 4)."""
+    rot = pose[0:3, 0:3]
+    return (float(mass), rot @ np.asarray(com, float) + pose[0:3, 3],
+            _six(rot @ _tensor(inertia) @ rot.T))
 
 
 @lru_cache(maxsize=32)
@@ -62,6 +99,13 @@ class Robot:
     gravity: np.ndarray
     tool_offset: np.ndarray
     source: str = "<dict>"
+    #: (n, 6) per joint origin [x, y, z, roll, pitch, yaw] (zeros: none), see Geometry
+    origin: np.ndarray | None = None
+    tool_rpy: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    #: the payload folded into the last link by ``with_payload`` (mass, com, inertia), or None
+    payload: dict | None = None
+    #: gaps of the description (massless links, no effort or acceleration limit), one line each
+    notes: list = field(default_factory=list)
     _wrapped: dict = field(default_factory=dict, repr=False)
 
     # ----- structure -------------------------------------------------------------------------
@@ -75,6 +119,9 @@ class Robot:
 
     @property
     def geometry(self) -> Geometry:
+        origin = ()
+        if self.origin is not None and np.any(self.origin != 0.0):
+            origin = tuple(tuple(float(v) for v in row) for row in self.origin)
         return Geometry(
             tuple(self.joint_types),
             tuple(float(v) for v in self.alpha),
@@ -82,7 +129,24 @@ class Robot:
             tuple(float(v) for v in self.a),
             tuple(float(v) for v in self.b),
             tuple(float(v) for v in self.tool_offset),
+            origin,
+            tuple(float(v) for v in self.tool_rpy),
         )
+
+    def with_payload(self, mass: float, com=(0.0, 0.0, 0.0), inertia=(0.0,) * 6) -> "Robot":
+        """A copy carrying a payload rigidly in the tool frame: ``com`` (3,) [m] in the tool
+        frame, ``inertia`` [ixx, iyy, izz, ixy, ixz, iyz] about that COM in tool-frame axes.
+
+        It is folded into the last link (tool frame -> last frame, parallel axis), so only
+        ``theta`` changes: the geometry, hence every symbolic Function and NLP, is the same.
+        """
+        tool = pose_matrix(self.tool_offset, self.tool_rpy)
+        last = self.links[-1]
+        body = transform_body(mass, com, inertia, tool)
+        links = [*self.links[:-1], combine_bodies([(last.mass, last.com, last.inertia), body])]
+        info = {"mass": float(mass), "com": [float(v) for v in com],
+                "inertia": [float(v) for v in inertia]}
+        return dataclasses.replace(self, links=links, payload=info, _wrapped={})
 
     @property
     def theta(self) -> np.ndarray:
@@ -172,9 +236,20 @@ class Robot:
         return float(t), float(p)
 
     # ----- helpers ---------------------------------------------------------------------------
-    def random_configurations(self, count: int, rng: np.random.Generator) -> np.ndarray:
-        """Uniform samples inside the position limits, shape (count, n_dof)."""
+    def sampling_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The position limits with an infinite one (continuous joint) replaced by
+        ``UNBOUNDED_SAMPLE_RANGE``: where samples, seeds and mid-range poses come from."""
+        span = np.array([UNBOUNDED_SAMPLE_RANGE[bool(r)] for r in self.is_revolute])
         lo, hi = self.limits.position_lower, self.limits.position_upper
+        flo, fhi = np.isfinite(lo), np.isfinite(hi)
+        # a half-open range [lo, inf) samples [lo, lo + 2 span]
+        lo_s = np.where(flo, lo, np.where(fhi, hi - 2 * span, -span))
+        hi_s = np.where(fhi, hi, np.where(flo, lo + 2 * span, span))
+        return lo_s, hi_s
+
+    def random_configurations(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """Uniform samples inside the position limits (``sampling_bounds``), (count, n_dof)."""
+        lo, hi = self.sampling_bounds()
         return lo + (hi - lo) * rng.random((count, self.n_dof))
 
     def reach(self, samples: int = 20000, seed: int = 0) -> float:

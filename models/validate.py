@@ -117,6 +117,26 @@ class Checker:
         return None if any(v is None for v in out) else out
 
 
+def inertia_problem(inertia, tol: float = 1e-9) -> str | None:
+    """Why [ixx, iyy, izz, ixy, ixz, iyz] (tensor convention) is no rigid body's inertia, or
+    None: it must be positive semi-definite and its principal moments must obey the triangle
+    inequality (each <= the sum of the other two), up to ``tol`` x the largest moment."""
+    import numpy as np
+
+    ixx, iyy, izz, ixy, ixz, iyz = (float(v) for v in inertia)
+    tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    eig = np.linalg.eigvalsh(tensor)
+    scale = max(1.0, float(np.max(np.abs(eig))))
+    if eig.min() < -tol * scale:
+        return ("inertia tensor is not positive semi-definite "
+                f"(principal moments {np.round(eig, 9).tolist()})")
+    a, b, c = eig
+    if a + b < c - tol * scale:
+        return (f"principal moments {np.round(eig, 9).tolist()} break the triangle inequality "
+                "(each must be <= the sum of the other two)")
+    return None
+
+
 class _UniqueKeyLoader(yaml.SafeLoader):
     """SafeLoader that rejects a mapping with the same key twice (YAML says keys are unique;
     PyYAML would silently keep the last one)."""
