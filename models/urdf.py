@@ -457,6 +457,12 @@ def urdf_robot_dict(data: dict, src: str, base_dir=None) -> tuple[dict, list[str
     The notes name the description's gaps (massless links, unlimited efforts); the loader adds
     missing acceleration limits.
     """
+    out, notes, _ = urdf_robot(data, src, base_dir)
+    return out, notes
+
+
+def urdf_robot(data: dict, src: str, base_dir=None) -> tuple[dict, list[str], Chain]:
+    """``urdf_robot_dict`` and the ``Chain`` it came from (source names, for ``convert``)."""
     chk = Checker(src)
     chk.mapping(data, "", ROBOT_KEYS, required=("urdf",))
     chk.raise_if()
@@ -485,7 +491,7 @@ def urdf_robot_dict(data: dict, src: str, base_dir=None) -> tuple[dict, list[str
     out = {"name": data.get("name", urdf.name), "joints": joints,
            "gravity": data.get("gravity", [0.0, 0.0, -9.81]),
            "tool": _tool_dict(chain.tip, tool)}
-    return out, notes
+    return out, notes, chain
 
 
 def _mount(chk: Checker, value) -> np.ndarray | None:
