@@ -223,13 +223,16 @@ def write_robot_yaml(data: dict, header: list[str], comments: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def convert(path) -> tuple[str, bool]:
-    """(robot-file text, True if in DH form) for a ``.urdf`` or a robot file that names one."""
+def convert(path, base_link: str | None = None, tip_link: str | None = None) -> tuple[str, bool]:
+    """(robot-file text, True if in DH form) for a ``.urdf`` or a robot file that names one;
+    ``base_link``/``tip_link`` replace the file's (or the defaults)."""
     path = Path(path)
     data = read_robot_file(path)
     if "urdf" not in data:
         raise ConfigError(f"{path}: names no URDF (convert takes a .urdf or a robot file with "
                           "a urdf key)")
+    data = {**data, **({"base_link": base_link} if base_link else {}),
+            **({"tip_link": tip_link} if tip_link else {})}
     base, notes, chain = urdf_robot(data, str(path), path.parent)
     robot = robot_from_dict(base, str(path))
     dh = dh_dict(robot, base)

@@ -19,24 +19,53 @@ log = logging.getLogger("cycleopt")
 
 
 def _cmd_model(args) -> int:
+    import numpy as np
+
     from models import load_robot
 
-    robot = load_robot(args.robot)
+    robot = load_robot(args.robot)  # a robot file (paper form or naming a URDF) or a .urdf
     lim = robot.limits
     print(f"robot {robot.name}  ({robot.n_dof} joints, file {args.robot})")
-    header = (f"{'#':>2} {'name':<8} {'type':<12} {'alpha':>8} {'beta':>8} {'a [m]':>8} "
+    width = max(8, *(len(nm) for nm in robot.joint_names))
+    header = (f"{'#':>2} {'name':<{width}} {'type':<12} {'alpha':>8} {'beta':>8} {'a [m]':>8} "
               f"{'b [m]':>8} {'mass[kg]':>9} {'position range':>20} {'vel':>7} {'effort':>8}")
     print(header)
     print("-" * len(header))
     for i in range(robot.n_dof):
         unit = robot.unit(i)
-        print(f"{i:>2} {robot.joint_names[i]:<8} {robot.joint_types[i]:<12} {robot.alpha[i]:8.4f} "
-              f"{robot.beta[i]:8.4f} {robot.a[i]:8.4f} {robot.b[i]:8.4f} {robot.links[i].mass:9.3f} "
-              f"{f'[{lim.position_lower[i]:.3f}, {lim.position_upper[i]:.3f}] {unit}':>20} "
-              f"{lim.velocity[i]:7.3f} {lim.effort[i]:8.1f}")
+        lo, hi = lim.position_lower[i], lim.position_upper[i]
+        rng = "continuous" if not (np.isfinite(lo) or np.isfinite(hi)) else \
+            f"[{lo:.3f}, {hi:.3f}] {unit}"
+        print(f"{i:>2} {robot.joint_names[i]:<{width}} {robot.joint_types[i]:<12} "
+              f"{robot.alpha[i]:8.4f} {robot.beta[i]:8.4f} {robot.a[i]:8.4f} {robot.b[i]:8.4f} "
+              f"{robot.links[i].mass:9.3f} {rng:>20} {lim.velocity[i]:7.3f} {lim.effort[i]:8.1f}")
+    if robot.origin is not None and np.any(robot.origin):
+        print("origins (fixed transform before each joint's A; xyz [m], rpy [rad]):")
+        for i in np.flatnonzero(np.any(robot.origin != 0, axis=1)):
+            o = np.round(robot.origin[i], 6) + 0.0
+            print(f"  {robot.joint_names[i]}: xyz {o[0:3].tolist()} rpy {o[3:6].tolist()}")
     print(f"total mass: {robot.total_mass:.3f} kg")
     print(f"reach (max gripper distance from the base origin, sampled): {robot.reach():.4f} m")
-    print(f"tool offset: {robot.tool_offset.tolist()} m; gravity: {robot.gravity.tolist()} m/s^2")
+    print(f"tool offset: {robot.tool_offset.tolist()} m"
+          + (f", rpy {(np.round(robot.tool_rpy, 9) + 0.0).tolist()} rad" if np.any(np.abs(robot.tool_rpy) > 1e-9) else "")
+          + f"; gravity: {robot.gravity.tolist()} m/s^2")
+    for note in robot.notes:  # gaps of the description (URDF: massless links, no limits)
+        print(f"warning: {note}")
+    return 0
+
+
+def _cmd_convert(args) -> int:
+    from models.convert import convert
+
+    text, dh = convert(args.urdf, base_link=args.base_link, tip_link=args.tip_link)
+    if args.output:
+        out = Path(args.output)
+        tmp = out.with_name(f".{out.name}.tmp")
+        tmp.write_text(text)
+        tmp.replace(out)  # atomic: no half-written robot file
+        print(f"wrote {out} ({'DH form' if dh else 'origin form'})", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
     return 0
 
 
@@ -202,9 +231,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="cycleopt", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help="show tracebacks and debug logging")
     sub = p.add_subparsers(dest="command", required=True)
-    s = sub.add_parser("model", help="validate a robot file and print its joint table")
+    s = sub.add_parser("model", help="validate a robot file (or a .urdf) and print its joint "
+                       "table")
     s.add_argument("robot")
     s.set_defaults(func=_cmd_model)
+    s = sub.add_parser("convert", help="write a URDF chain as a robot file in the paper's form")
+    s.add_argument("urdf", help="a .urdf file, or a robot file that names one")
+    s.add_argument("-o", "--output", default=None, help="robot file to write (default: stdout)")
+    s.add_argument("--base-link", default=None, help="default: the robot file's, else the root")
+    s.add_argument("--tip-link", default=None,
+                   help="default: the robot file's, else the end of the only movable chain")
+    s.set_defaults(func=_cmd_convert)
     s = sub.add_parser("solve", help="run one job")
     s.add_argument("job")
     s.add_argument("--out", default=None)

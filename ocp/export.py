@@ -262,14 +262,19 @@ def robot_to_dict(robot: Robot) -> dict:
             if math.isfinite(v):
                 limits[key] = v
         lk = robot.links[j]
-        joints.append({"name": robot.joint_names[j], "type": robot.joint_types[j],
+        origin = {}
+        if robot.origin is not None and np.any(robot.origin[j]):  # URDF chains, mounted bases
+            origin = {"origin": {"xyz": robot.origin[j][0:3].tolist(),
+                                 "rpy": robot.origin[j][3:6].tolist()}}
+        joints.append({"name": robot.joint_names[j], "type": robot.joint_types[j], **origin,
                        "alpha": float(robot.alpha[j]), "beta": float(robot.beta[j]),
                        "a": float(robot.a[j]), "b": float(robot.b[j]),
                        "armature": float(robot.armature[j]), "limits": limits,
                        "link": {"mass": float(lk.mass), "com": np.asarray(lk.com, float).tolist(),
                                 "inertia": np.asarray(lk.inertia, float).tolist()}})
     return {"name": robot.name, "gravity": np.asarray(robot.gravity, float).tolist(),
-            "joints": joints, "tool": {"offset": np.asarray(robot.tool_offset, float).tolist()}}
+            "joints": joints, "tool": {"offset": np.asarray(robot.tool_offset, float).tolist(),
+                                       "rpy": np.asarray(robot.tool_rpy, float).tolist()}}
 
 
 def _motion_of(retimed) -> RetimedMotion | None:

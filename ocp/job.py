@@ -19,20 +19,23 @@ import numpy as np
 
 from models import load_robot
 from models.errors import ConfigError
+from models.loader import read_robot_file
 from models.robot import Robot
-from models.validate import Checker, read_yaml
+from models.urdf import resolve_paths
+from models.validate import Checker, inertia_problem, read_yaml
 
 LAWS = ("constant_acceleration", "accel_decel", "free", "path")
 SCHEMES = ("radau", "hermite_simpson")
 SOLVERS = ("ipopt", "fatrop")
 COMPARE = ("ptp", "path", "law", "free")
 TOP_KEYS = ("name", "robot", "start", "target", "law", "limits", "transcription", "solver",
-            "postprocess", "compare", "plots", "description")
+            "postprocess", "compare", "plots", "description", "payload")
 LAW_KEYS = ("type", "initial_velocity", "orientation")
 LIMIT_KEYS = ("torque_scale", "velocity_scale", "acceleration_scale", "jerk_scale")
 TRANSCRIPTION_KEYS = ("intervals", "scheme", "degree", "jerk")
 SOLVER_KEYS = ("name", "max_iter", "tol", "print_level", "max_cpu_time", "codegen")
 POST_KEYS = ("cycle", "timing", "path_tolerance", "orientation_tolerance")
+PAYLOAD_KEYS = ("mass", "com", "inertia")
 MIN_CYCLE = 1e-5  # s: the finest controller cycle accepted (100 kHz)
 TIMINGS = ("law", "fastest")
 
@@ -71,6 +74,7 @@ class Job:
     timing: str = "law"  # postprocess.timing: keep accel_decel's timing (law) or the fastest table
     path_tolerance: float = 0.005  # m: how far the OCP and the table may leave the law's path
     orientation_tolerance: float = 0.01  # rad: the same for orientation: keep
+    payload: dict | None = None  # {mass, com, inertia} in the tool frame, folded into robot
 
     @property
     def digest(self) -> str:
@@ -141,8 +145,11 @@ def read_job_dict(path) -> dict:
             what = "is a directory" if rpath.is_dir() else "not found"
             raise ConfigError(f"{path}: robot: {robot!r}: robot file {rpath} {what} (the path "
                               f"is relative to the job file's folder)")
-        data["robot"] = read_yaml(rpath, "robot file")
+        # a robot file may name a URDF (or be one): its paths are made absolute here
+        data["robot"] = read_robot_file(rpath)
         data["_robot_source"] = str(Path(path.parent, robot))
+    elif isinstance(robot, dict):  # an inline robot naming a URDF: relative to the job file
+        data["robot"] = resolve_paths(robot, path.parent)
     return data
 
 
@@ -279,7 +286,11 @@ def job_from_dict(data: dict, source: str) -> Job:
     plots = raw.get("plots", True)
     if not isinstance(plots, bool):
         chk.fail("plots", plots, "expected true or false")
+    payload = _payload(chk, raw.get("payload"))
     chk.raise_if()
+    if payload is not None and robot is not None:
+        # payload: numbers of the last link (theta), never the geometry: no NLP is rebuilt
+        robot = robot.with_payload(payload["mass"], payload["com"], payload["inertia"])
     return Job(
         name=name, source=source, robot=robot, start=start, target=target, law=law,
         initial_velocity=v0, keep_orientation=keep,
@@ -289,5 +300,26 @@ def job_from_dict(data: dict, source: str) -> Job:
         ocp_jerk=bool(ocp_jerk), timing=timing or "law",
         path_tolerance=path_tol or 0.005, orientation_tolerance=ori_tol or 0.01,
         compare=list(compare), plots=bool(plots),
-        raw=raw,
+        raw=raw, payload=payload,
     )
+
+
+def _payload(chk: Checker, value) -> dict | None:
+    """The job's ``payload: {mass, com, inertia}`` (tool frame; inertia about the COM), or
+    None when absent (or null)."""
+    if value is None:
+        return None
+    if chk.mapping(value, "payload", PAYLOAD_KEYS, required=("mass",)) is None:
+        return None
+    mass = chk.number(value.get("mass"), "payload.mass", nonneg=True) if "mass" in value \
+        else None
+    com = chk.vector(value.get("com"), "payload.com", 3, default=[0.0, 0.0, 0.0])
+    inertia = chk.vector(value.get("inertia"), "payload.inertia", 6, default=[0.0] * 6)
+    if inertia is not None:
+        why = inertia_problem(inertia)
+        if why:
+            chk.fail("payload.inertia", value.get("inertia"), why)
+            inertia = None
+    if mass is None or com is None or inertia is None:
+        return None
+    return {"mass": mass, "com": [float(v) for v in com], "inertia": [float(v) for v in inertia]}

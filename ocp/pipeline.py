@@ -248,6 +248,11 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
                      "torque_scale": job.torque_scale, "cycle_s": job.cycle,
                      "start_joints": problem.q_start.tolist(),
                      "target_position": problem.p_target.tolist(), "versions": _versions()}
+    # the payload (already folded into the robot's last link) and the robot file's gaps
+    # (massless links, no effort or acceleration limits), as `cycleopt model` prints them
+    summary["payload"] = job.payload
+    if robot.notes:
+        summary["robot_notes"] = list(robot.notes)
 
     def fail(reason: str, **extra) -> dict:
         summary.update({"status": "failed", "reason": reason, "cycle_time_s": None, **extra})

@@ -62,6 +62,7 @@ from pathlib import Path
 import numpy as np
 
 from models.errors import ConfigError, CycleoptError
+from models.loader import read_robot_file
 from models.validate import Checker, read_yaml, short
 
 from .job import job_from_dict, read_job_dict
@@ -76,7 +77,7 @@ BOX_KEYS = ("min", "max")
 PLANE_KEYS = ("origin", "u", "v")
 LINE_KEYS = ("takt_time", "operations")
 OPERATION_KEYS = ("name", "set", "target", "count")
-JOB_SECTIONS = ("law", "limits", "transcription", "solver", "postprocess")
+JOB_SECTIONS = ("law", "limits", "transcription", "solver", "postprocess", "payload")
 ENDPOINTS = ("start", "target")
 MAX_CASES = 100_000
 ROUND = 9  # workspace points are rounded to 1e-9 m, so their labels and digests are stable
@@ -135,7 +136,7 @@ def assign(doc: dict, tokens: tuple, value, base_dir: Path | None = None) -> Non
         return
     if tokens == ("robot",) and isinstance(value, str):
         path = (Path(base_dir or ".") / value).resolve()
-        doc["robot"] = read_yaml(path, "robot file")
+        doc["robot"] = read_robot_file(path)  # a robot file naming a URDF, or a .urdf
         return
     node = doc
     for i, tok in enumerate(tokens):
@@ -535,8 +536,7 @@ def load_study(path) -> Study:
                 for a, k in zip(axes, combo):
                     if a.tokens == ("robot",) and isinstance(a.values[k], str):
                         if a.values[k] not in robot_files:
-                            robot_files[a.values[k]] = read_yaml(path.parent / a.values[k],
-                                                                 "robot file")
+                            robot_files[a.values[k]] = read_robot_file(path.parent / a.values[k])
                         doc["robot"] = copy.deepcopy(robot_files[a.values[k]])
                     else:
                         assign(doc, a.tokens, a.values[k], path.parent)
