@@ -54,15 +54,11 @@ def _check_inertia(chk: Checker, inertia, path: str, label: str) -> None:
         chk.fail(path, inertia, f"{label}{why}")
 
 
-def _limit_number(chk: Checker, value, path: str, sign: int):
-    """A position bound (sign -1: lower, +1: upper, +-inf allowed on its own side: a continuous
-    joint) or, with sign 0, an effort that may be +inf (no limit, e.g. URDF effort 0)."""
-    if isinstance(value, float) and math.isinf(value):
-        if (sign < 0 and value < 0) or (sign >= 0 and value > 0):
-            return value
-        chk.fail(path, value, "an infinite bound must be -.inf (lower) or .inf (upper)")
-        return None
-    return chk.number(value, path, positive=sign == 0)
+def _effort(chk: Checker, value, path: str):
+    """An effort limit > 0, or .inf: no limit (a URDF's effort 0)."""
+    if isinstance(value, float) and math.isinf(value) and value > 0:
+        return value
+    return chk.number(value, path, positive=True)
 
 
 def _origin(chk: Checker, value, path: str):
@@ -128,12 +124,8 @@ def robot_from_dict(data: dict, src: str, base_dir=None) -> Robot:
         if "limits" in jd and chk.mapping(lim, f"{p}.limits", LIMIT_KEYS,
                                           required=("position", "velocity", "effort")) is not None:
             pos = lim.get("position")
-            if not isinstance(pos, (list, tuple)) or len(pos) != 2:
-                pos = chk.vector(pos, f"{p}.limits.position", 2)  # reports the problem
-            else:
-                pos = [_limit_number(chk, v, f"{p}.limits.position[{k}]", 2 * k - 1)
-                       for k, v in enumerate(pos)]
-                pos = None if None in pos else pos
+            if pos != [-math.inf, math.inf]:  # [-.inf, .inf]: a continuous joint
+                pos = chk.vector(pos, f"{p}.limits.position", 2)
             if pos is not None and not pos[0] < pos[1]:
                 chk.fail(f"{p}.limits.position", lim.get("position"),
                          f"{label}expected [lower, upper] with lower < upper")
@@ -142,7 +134,7 @@ def robot_from_dict(data: dict, src: str, base_dir=None) -> Robot:
             lims["velocity"] = chk.number(lim.get("velocity"), f"{p}.limits.velocity",
                                           positive=True)
             # .inf: no effort limit (a URDF's effort 0); 'cycleopt model' warns
-            lims["effort"] = _limit_number(chk, lim.get("effort"), f"{p}.limits.effort", 0)
+            lims["effort"] = _effort(chk, lim.get("effort"), f"{p}.limits.effort")
             for key in ("acceleration", "jerk", "effort_at_max_velocity"):
                 lims[key] = chk.number(lim.get(key), f"{p}.limits.{key}", positive=True,
                                        default=None)

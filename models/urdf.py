@@ -313,16 +313,19 @@ class Chain:
 def default_tip(urdf: Urdf, base: str) -> str:
     """The end of the only movable chain below ``base``: walk down while exactly one child
     subtree holds a movable joint; the child link of the last movable joint passed."""
+    def moves(j):  # floating and planar joints count: on the chain they are an error
+        return j.type != "fixed"
+
     def movable_below(link):
-        return any(j.type in MOVABLE or movable_below(j.child) for j in urdf.children(link))
+        return any(moves(j) or movable_below(j.child) for j in urdf.children(link))
 
     link, tip = base, None
     while True:
-        down = [j for j in urdf.children(link) if j.type in MOVABLE or movable_below(j.child)]
+        down = [j for j in urdf.children(link) if moves(j) or movable_below(j.child)]
         if len(down) != 1:
             break
         link = down[0].child
-        if down[0].type in MOVABLE:
+        if moves(down[0]):
             tip = link
     if tip is None:
         raise ConfigError(f"{urdf.path}: no movable joint below link {base!r}")

@@ -89,7 +89,7 @@ def _bad_velocity(tmp_path):
 
 def _many_problems(tmp_path):
     data = yaml.safe_load(PAPER_FILE.read_text())
-    data["joints"][0]["link"]["mass"] = 0
+    data["joints"][0]["link"]["mass"] = -1  # (0 is a massless link: allowed, warned)
     data["joints"][4]["type"] = "screw"
     data["tool"]["offset"] = [0, 0]
     path = tmp_path / "many.yaml"

@@ -131,10 +131,9 @@ BAD_VALUES = [
     ("nan-tool", lambda d: _set(d, ["tool", "offset"], [float("nan"), 0, 0]), r"tool\.offset\[0\]",
      "finite"),
     # physically impossible values
-    ("mass-zero", lambda d: _set(d, [J, 3, "link", "mass"], 0.0), r"joints\[3\]\.link\.mass",
-     "must be > 0"),
+    # (mass 0 is a massless link, allowed since URDF chains: see test_massless_link_is_noted)
     ("mass-negative", lambda d: _set(d, [J, 3, "link", "mass"], -5), r"joints\[3\]\.link\.mass",
-     "must be > 0"),
+     "must be >= 0"),
     ("inertia-not-psd", lambda d: _set(d, [J, 0, "link", "inertia"], [1, 1, 1, 2, 0, 0]),
      r"joints\[0\]\.link\.inertia", "positive semi-definite"),
     ("inertia-negative-moment", lambda d: _set(d, [J, 0, "link", "inertia"], [-1, 2, 2, 0, 0, 0]),
@@ -243,7 +242,7 @@ def test_every_problem_is_listed_in_one_error(tmp_path):
     err = load_error(path)
     expected = [
         (r"colour", "unknown key"),
-        (r"joints\[0\]\.link\.mass", "must be > 0"),
+        (r"joints\[0\]\.link\.mass", "must be >= 0"),
         (r"joints\[2\]\.limits\.velocity", "must be > 0"),
         (r"joints\[3\]\.type", "expected one of"),
         (r"joints\[4\]\.link\.com", "expected 3 numbers"),
