@@ -12,6 +12,9 @@ A = Tz(a) Rz(alpha) Tx(b) Rx(beta), one parameter driven by q:
 * prismatic_x: A = Tz(a) Rz(alpha) Tx(b0) Tx(q) Rx(beta)
                -> placement Tz(a) Rz(alpha) Tx(b0), JointModelPX, then Rx(beta)
 
+A joint's ``origin: {xyz, rpy}`` is one more fixed placement before all of the above (URDF
+convention, Pinocchio's own ``rpyToMatrix``); the tool frame is Trans(offset) Rot(rpy).
+
 The link inertia (mass, COM, tensor about the COM in the link frame) is attached through the
 fixed transform from the Pinocchio joint frame to the link frame; armature goes into
 ``model.armature``; gravity and the tool offset come from the file.
@@ -124,7 +127,10 @@ def pinocchio_from_dict(data: dict) -> PinRef:
             before, joint, after = _tz(a) * _rz(alpha) * _tx(b), pin.JointModelPX(), _rx(beta)
         else:
             raise AssertionError(f"test does not know joint type {kind!r}")
-        jid = model.addJoint(parent, joint, parent_to_link * before, str(jd["name"]))
+        org = jd.get("origin") or {}
+        origin = pin.SE3(pin.rpy.rpyToMatrix(np.array(org.get("rpy", [0.0] * 3), dtype=float)),
+                         np.array(org.get("xyz", [0.0] * 3), dtype=float))
+        jid = model.addJoint(parent, joint, parent_to_link * origin * before, str(jd["name"]))
         link = jd["link"]
         ixx, iyy, izz, ixy, ixz, iyz = (float(v) for v in link.get("inertia", [0.0] * 6))
         tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
@@ -134,8 +140,9 @@ def pinocchio_from_dict(data: dict) -> PinRef:
         model.armature[model.joints[jid].idx_v] = float(jd.get("armature", 0.0))
         parent, parent_to_link = jid, after
     offset = np.array((data.get("tool") or {}).get("offset", [0.0, 0.0, 0.0]), dtype=float)
+    rpy = np.array((data.get("tool") or {}).get("rpy", [0.0, 0.0, 0.0]), dtype=float)
     tool = model.addFrame(pin.Frame("tool", parent, 0,
-                                    parent_to_link * pin.SE3(np.eye(3), offset),
+                                    parent_to_link * pin.SE3(pin.rpy.rpyToMatrix(rpy), offset),
                                     pin.FrameType.OP_FRAME))
     return PinRef(model, model.createData(), tool)
 
@@ -162,8 +169,9 @@ def random_inertia(rng) -> list[float]:
     return [float(v) for v in (t[0, 0], t[1, 1], t[2, 2], t[0, 1], t[0, 2], t[1, 2])]
 
 
-def random_robot_dict(seed: int) -> dict:
-    """A robot file mapping with every joint type, nonzero offsets, COMs, armature, tool, gravity."""
+def random_robot_dict(seed: int, origins: bool = False) -> dict:
+    """A robot file mapping with every joint type, nonzero offsets, COMs, armature, tool, gravity;
+    with ``origins`` also a random origin (xyz, rpy) per joint and a tool rpy."""
     rng = np.random.default_rng(seed)
     n = int(rng.integers(4, 8))
     types = list(JOINT_TYPES) + [str(t) for t in rng.choice(JOINT_TYPES, n - 4)]
@@ -191,8 +199,14 @@ def random_robot_dict(seed: int) -> dict:
         })
     gravity = rng.normal(size=3)
     gravity *= rng.uniform(1.0, 20.0) / np.linalg.norm(gravity)
-    return {"name": f"random-{seed}", "gravity": gravity.tolist(), "joints": joints,
-            "tool": {"offset": rng.uniform(-0.3, 0.3, 3).tolist()}}
+    out = {"name": f"random-{seed}", "gravity": gravity.tolist(), "joints": joints,
+           "tool": {"offset": rng.uniform(-0.3, 0.3, 3).tolist()}}
+    if origins:
+        for jd in joints:
+            jd["origin"] = {"xyz": rng.uniform(-0.3, 0.3, 3).tolist(),
+                            "rpy": rng.uniform(-np.pi, np.pi, 3).tolist()}
+        out["tool"]["rpy"] = rng.uniform(-np.pi, np.pi, 3).tolist()
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -222,18 +236,20 @@ def make_case(robot, data, seed) -> Case:
     return Case(robot, pinocchio_from_dict(data), q, qd, qdd, tau)
 
 
-CASES = [("file", p) for p in ROBOT_FILES] + [("random", s) for s in RANDOM_SEEDS]
+ORIGIN_SEEDS = [100, 101, 102, 103]  # random robots whose joints carry origins and a tool rpy
+CASES = [("file", p) for p in ROBOT_FILES] + [("random", s) for s in RANDOM_SEEDS] + \
+    [("origin", s) for s in ORIGIN_SEEDS]
 
 
 @pytest.fixture(scope="module", params=CASES,
-                ids=lambda c: c[1].stem if c[0] == "file" else f"random-seed{c[1]}")
+                ids=lambda c: c[1].stem if c[0] == "file" else f"{c[0]}-seed{c[1]}")
 def case(request):
     """One robot (a robot file, or a random robot) with its Pinocchio twin and random states."""
     kind, what = request.param
     if kind == "file":
         data = yaml.safe_load(what.read_text())
         return make_case(load_robot(what), data, 0)
-    data = random_robot_dict(what)
+    data = random_robot_dict(what, origins=kind == "origin")
     return make_case(robot_from_dict(data, "random"), data, what)
 
 
@@ -318,11 +334,12 @@ def test_lagrange_reference_vs_rnea(case):
 # ---------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("perturb", [
     "mass", "com", "inertia_product", "armature", "gravity", "tool", "beta", "b",
+    "origin_xyz", "origin_rpy", "tool_rpy",
 ])
 def test_comparison_detects_a_wrong_parameter(perturb):
     """A Pinocchio model of a slightly different robot must fail the tolerance by far: the
     reference builder is sensitive to every parameter it maps."""
-    data = random_robot_dict(3)
+    data = random_robot_dict(3, origins=True)
     robot = robot_from_dict(data, "random")
     other = yaml.safe_load(yaml.safe_dump(data))
     j = other["joints"][2]
@@ -342,6 +359,12 @@ def test_comparison_detects_a_wrong_parameter(perturb):
         j["beta"] += 0.01
     elif perturb == "b":
         j["b"] += 0.01
+    elif perturb == "origin_xyz":
+        j["origin"]["xyz"][1] += 0.01
+    elif perturb == "origin_rpy":
+        j["origin"]["rpy"][0] += 0.01
+    elif perturb == "tool_rpy":
+        other["tool"]["rpy"][2] += 0.01
     c = make_case(robot, other, 5)
     n = 20
     errs = [worst((c.robot.inverse_dynamics(c.q[k], c.qd[k], c.qdd[k]),
