@@ -578,4 +578,4 @@ def _tool_dict(tip: np.ndarray, tool) -> dict:
     except (TypeError, ValueError):
         return tool  # malformed: the paper-form loader names it
     xyz, rpy_t = xyz_rpy(pose)
-    return {"offset": xyz, "rpy": rpy_t}
+    return {**tool, "offset": xyz, "rpy": rpy_t}  # other keys: the loader names them
