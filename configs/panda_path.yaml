@@ -6,5 +6,5 @@ robot: robots/panda.yaml
 start: {joints: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]}
 target: {position: [0.45, 0.30, 0.30]}
 law: {type: path}
-transcription: {intervals: 30}
+transcription: {intervals: 20}
 postprocess: {cycle: 0.001}

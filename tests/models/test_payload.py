@@ -114,3 +114,20 @@ def test_study_sweeps_payload_mass_from_a_base_without_payload(tmp_path):
     assert len({_group(j) for j in jobs}) == 1  # one NLP serves every payload
     masses = [j.robot.total_mass for j in jobs]
     np.testing.assert_allclose(np.diff(masses), [1.5, 1.5])
+
+
+def test_summary_states_the_payload_and_the_robot_gaps(tmp_path):
+    """summary.json: the job's payload, and the robot description's gaps said once (a URDF
+    arm without acceleration limits, massless frame links)."""
+    from ocp.pipeline import run_job
+
+    data = read_job_dict(ROOT / "configs" / "ur5_ceiling_free.yaml")
+    data["robot"] = {"urdf": str(ROOT / "configs/robots/urdf/ur5.urdf"), "tip_link": "tool0",
+                     "mount": {"rpy": [3.141592653589793, 0.0, 0.0]}}
+    data["transcription"] = {"intervals": 8}
+    data["payload"] = {"mass": 1.0}
+    summary = run_job(job_from_dict(data, "ceiling"), tmp_path, write=False, plots=False)
+    assert summary["payload"] == {"mass": 1.0, "com": [0.0, 0.0, 0.0], "inertia": [0.0] * 6}
+    notes = summary["robot_notes"]
+    assert sum("no acceleration limit" in n for n in notes) == 1
+    assert any("massless: ee_link, tool0" in n for n in notes)
