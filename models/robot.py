@@ -104,6 +104,8 @@ class Robot:
     tool_rpy: np.ndarray = field(default_factory=lambda: np.zeros(3))
     #: the payload folded into the last link by ``with_payload`` (mass, com, inertia), or None
     payload: dict | None = None
+    #: the last link without that payload (so that another payload replaces it), or None
+    unloaded_link: Link | None = field(default=None, repr=False)
     #: gaps of the description (massless links, no effort or acceleration limit), one line each
     notes: list = field(default_factory=list)
     _wrapped: dict = field(default_factory=dict, repr=False)
@@ -139,14 +141,16 @@ class Robot:
 
         It is folded into the last link (tool frame -> last frame, parallel axis), so only
         ``theta`` changes: the geometry, hence every symbolic Function and NLP, is the same.
+        It replaces a payload the robot already holds (a move's payload replaces the job's).
         """
         tool = pose_matrix(self.tool_offset, self.tool_rpy)
-        last = self.links[-1]
+        last = self.unloaded_link if self.unloaded_link is not None else self.links[-1]
         body = transform_body(mass, com, inertia, tool)
         links = [*self.links[:-1], combine_bodies([(last.mass, last.com, last.inertia), body])]
         info = {"mass": float(mass), "com": [float(v) for v in com],
                 "inertia": [float(v) for v in inertia]}
-        return dataclasses.replace(self, links=links, payload=info, _wrapped={})
+        return dataclasses.replace(self, links=links, payload=info, unloaded_link=last,
+                                   _wrapped={})
 
     @property
     def theta(self) -> np.ndarray:

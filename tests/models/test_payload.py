@@ -131,3 +131,14 @@ def test_summary_states_the_payload_and_the_robot_gaps(tmp_path):
     notes = summary["robot_notes"]
     assert sum("no acceleration limit" in n for n in notes) == 1
     assert any("massless: ee_link, tool0" in n for n in notes)
+
+
+def test_a_second_payload_replaces_the_first():
+    """A move's payload replaces the job's (DESIGN: moves[].payload, default the job's)."""
+    robot = load_robot(UR5)
+    one = robot.with_payload(2.0, [0, 0, 0.1])
+    two = one.with_payload(PAYLOAD["mass"], PAYLOAD["com"], PAYLOAD["inertia"])
+    direct = robot.with_payload(PAYLOAD["mass"], PAYLOAD["com"], PAYLOAD["inertia"])
+    np.testing.assert_allclose(two.theta, direct.theta, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(one.with_payload(0.0).theta, robot.theta, rtol=0, atol=1e-15)
+    assert two.payload["mass"] == PAYLOAD["mass"]
