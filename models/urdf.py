@@ -523,7 +523,14 @@ def _overrides(chk: Checker, value, chain: Chain) -> dict:
         if chk.mapping(entry, f"joints.{jname}", OVERRIDE_KEYS) is None:
             continue
         lim = entry.get("limits") or {}
-        chk.mapping(lim, f"joints.{jname}.limits", OVERRIDE_LIMIT_KEYS)
+        if chk.mapping(lim, f"joints.{jname}.limits", OVERRIDE_LIMIT_KEYS) is not None:
+            for key, v in lim.items():  # checked here, so the message names the URDF joint
+                if key == "position":
+                    chk.vector(v, f"joints.{jname}.limits.position", 2)
+                elif key in OVERRIDE_LIMIT_KEYS and not (key == "effort" and v == math.inf):
+                    chk.number(v, f"joints.{jname}.limits.{key}", positive=True)
+        if "armature" in entry:
+            chk.number(entry["armature"], f"joints.{jname}.armature", nonneg=True)
         out[jname] = entry
     return out
 

@@ -528,6 +528,7 @@ def _robot_file(tmp_path, **keys) -> Path:
     ({"joints": {"j9": {"limits": {"acceleration": 3}}}},
      r"two\.yaml: joints\.j9 = .*unknown joint: expected a movable joint of the chain \(j1, j2\)"),
     ({"joints": {"j1": {"limits": {"accel": 3}}}}, r"joints\.j1\.limits\.accel = 3, unknown key"),
+    ({"joints": {"j2": {"limits": {"jerk": -3}}}}, r"joints\.j2\.limits\.jerk = -3, must be > 0"),
     ({"colour": "red"}, r"two\.yaml: colour = 'red', unknown key"),
 ])
 def test_bad_urdf_robot_file(tmp_path, keys, pattern):
