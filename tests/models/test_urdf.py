@@ -560,3 +560,21 @@ def test_bad_urdf_exits_2_with_one_line(tmp_path):
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "zero vector" in lines[0] and "Traceback" not in res.stderr
+
+
+def test_chain_without_a_sane_dh_form_keeps_its_origins(tmp_path):
+    """Two nearly parallel, offset axes in one plane: they meet 2 km away, so the DH
+    form is refused and the converted file keeps the URDF's origins, still exact."""
+    text = GOOD.replace('<origin xyz="0 0 0.3"/><axis xyz="0 1 0"/>',
+                        '<origin xyz="0.2 0 0.3"/><axis xyz="0.0001 0 1"/>')
+    path = tmp_path / "skew.urdf"
+    path.write_text(text)
+    out, dh = convert(path)
+    assert not dh
+    data = yaml.safe_load(out)
+    assert all("origin" in j for j in data["joints"])
+    conv = tmp_path / "skew.yaml"
+    conv.write_text(out)
+    robot = load_robot(conv)
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=9, n=30),
+                  "converted skew chain")
