@@ -20,6 +20,7 @@ no length exceeds ``MAX_DH_LENGTH`` (nearly parallel skew axes); else the origin
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,7 @@ import numpy as np
 from .dynamics import pose_matrix
 from .errors import ConfigError
 from .loader import read_robot_file, robot_from_dict
-from .robot import Link, transform_body
+from .robot import transform_body
 from .urdf import rpy_of, urdf_robot
 
 MAX_DH_LENGTH = 10.0  # m: beyond this the common normals of nearly parallel axes run away
@@ -203,7 +204,7 @@ def _flow(d: dict) -> str:
 
 def write_robot_yaml(data: dict, header: list[str], comments: list[str]) -> str:
     """The robot-file text: one block per joint, the URDF names as comments."""
-    lines = [f"# {h}" if h else "#" for h in header]
+    lines = [f"# {part}" for h in header for part in textwrap.wrap(h, 94)]
     lines += [f"name: {_fmt(data['name'])}", f"gravity: {_fmt(data['gravity'])}", "joints:"]
     for jd, comment in zip(data["joints"], comments):
         lines.append(f"  - name: {_fmt(jd['name'])}  # {comment}")
@@ -241,15 +242,20 @@ def convert(path, base_link: str | None = None, tip_link: str | None = None) -> 
         jt = chain.urdf.joints[cj.name]
         comments.append(f"URDF {jt.type} joint {cj.name}: {jt.parent} -> {jt.child}; "
                         f"link lumps {', '.join(cj.links)}")
-    form = ("standard DH in the paper's A(alpha, beta, a, b) = Tz(a) Rz(alpha) Tx(b) Rx(beta): "
-            "a = d, b = a_DH, beta = alpha_DH, alpha = theta offset; only the first joint's "
-            "origin (world -> DH frame 0) and the tool (tip in the last DH frame) remain"
-            if dh is not None else
-            "each joint is revolute_z/prismatic_z after its URDF origin (the chain admits no "
-            "DH form that reproduces it)")
-    header = [f"Converted by `cycleopt convert {path.name}` from {chain.urdf.path} (robot "
-              f"{chain.urdf.name}), base_link {chain.base_link}, tip_link {chain.tip_link}.",
-              f"Form: {form}.", "Units SI; link inertias about the COM in the link frame.",
-              *[f"NOTE: {n}" for n in notes + robot.notes if n not in notes]]
+    if dh is not None:
+        form = ("standard DH in the paper's A(alpha, beta, a, b) = Tz(a) Rz(alpha) Tx(b) "
+                "Rx(beta): a = d, b = a_DH, beta = alpha_DH, alpha = theta offset; only the "
+                "first joint's origin (world -> DH frame 0) and the tool (tip in the last DH "
+                "frame) remain")
+    else:
+        form = ("each joint is revolute_z/prismatic_z after its URDF origin (the chain admits "
+                "no DH form that reproduces it)")
+    gaps = notes + [n for n in robot.notes if n not in notes]
+    source = (f"Converted by `cycleopt convert {path}` (URDF {Path(chain.urdf.path).name}, "
+              f"robot {chain.urdf.name}), base_link {chain.base_link}, tip_link "
+              f"{chain.tip_link}.")
+    header = [source, f"Form: {form}.",
+              "Units SI; link inertias about the COM in the link frame.",
+              *[f"NOTE: {n}" for n in gaps]]
     return write_robot_yaml(_rounded(dh if dh is not None else base), header, comments), \
         dh is not None

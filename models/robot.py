@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import logging
 import dataclasses
+import logging
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -135,7 +135,7 @@ class Robot:
             tuple(float(v) for v in self.tool_rpy),
         )
 
-    def with_payload(self, mass: float, com=(0.0, 0.0, 0.0), inertia=(0.0,) * 6) -> "Robot":
+    def with_payload(self, mass: float, com=(0.0, 0.0, 0.0), inertia=(0.0,) * 6) -> Robot:
         """A copy carrying a payload rigidly in the tool frame: ``com`` (3,) [m] in the tool
         frame, ``inertia`` [ixx, iyy, izz, ixy, ixz, iyz] about that COM in tool-frame axes.
 

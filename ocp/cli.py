@@ -34,11 +34,11 @@ def _cmd_model(args) -> int:
     for i in range(robot.n_dof):
         unit = robot.unit(i)
         lo, hi = lim.position_lower[i], lim.position_upper[i]
-        rng = "continuous" if not (np.isfinite(lo) or np.isfinite(hi)) else \
+        span = "continuous" if not (np.isfinite(lo) or np.isfinite(hi)) else \
             f"[{lo:.3f}, {hi:.3f}] {unit}"
         print(f"{i:>2} {robot.joint_names[i]:<{width}} {robot.joint_types[i]:<12} "
               f"{robot.alpha[i]:8.4f} {robot.beta[i]:8.4f} {robot.a[i]:8.4f} {robot.b[i]:8.4f} "
-              f"{robot.links[i].mass:9.3f} {rng:>20} {lim.velocity[i]:7.3f} {lim.effort[i]:8.1f}")
+              f"{robot.links[i].mass:9.3f} {span:>20} {lim.velocity[i]:7.3f} {lim.effort[i]:8.1f}")
     if robot.origin is not None and np.any(robot.origin):
         print("origins (fixed transform before each joint's A; xyz [m], rpy [rad]):")
         for i in np.flatnonzero(np.any(robot.origin != 0, axis=1)):
@@ -46,8 +46,9 @@ def _cmd_model(args) -> int:
             print(f"  {robot.joint_names[i]}: xyz {o[0:3].tolist()} rpy {o[3:6].tolist()}")
     print(f"total mass: {robot.total_mass:.3f} kg")
     print(f"reach (max gripper distance from the base origin, sampled): {robot.reach():.4f} m")
+    rpy = np.round(robot.tool_rpy, 9) + 0.0  # (+ 0.0: no "-0.0")
     print(f"tool offset: {robot.tool_offset.tolist()} m"
-          + (f", rpy {(np.round(robot.tool_rpy, 9) + 0.0).tolist()} rad" if np.any(np.abs(robot.tool_rpy) > 1e-9) else "")
+          + (f", rpy {rpy.tolist()} rad" if np.any(rpy) else "")
           + f"; gravity: {robot.gravity.tolist()} m/s^2")
     for note in robot.notes:  # gaps of the description (URDF: massless links, no limits)
         print(f"warning: {note}")

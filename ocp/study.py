@@ -20,8 +20,8 @@ A study file (README, "Studies"; DESIGN.md, "Study file")::
 
 Key paths are dotted names with ``[i]`` list indices. Every segment but the last must exist in the
 base job (the job sections ``law``, ``limits``, ``transcription``, ``solver``, ``postprocess``,
-``payload`` may be absent); the last may be a key the job schema allows but the base leaves out. Setting
-``start``/``target`` ``.position`` or ``.joints`` replaces the whole endpoint; a string value of the
+``payload`` may be absent); the last may be a key the job schema allows but the base leaves out.
+Setting ``start``/``target`` ``.position`` or ``.joints`` replaces the whole endpoint; a string value of the
 key ``robot`` is a robot file relative to the study file. Every case job is validated up front
 (``ocp.job.job_from_dict``): schema errors stop the study before anything runs. Reachability and
 gravity feasibility are per-case outcomes (status ``infeasible``).

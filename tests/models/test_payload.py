@@ -71,7 +71,7 @@ def test_job_payload_is_numbers_only():
     assert loaded.robot.geometry == bare.robot.geometry  # the same NLP structure
     assert loaded.robot.theta.shape == bare.robot.theta.shape
     assert not np.allclose(loaded.robot.theta, bare.robot.theta)
-    robot, ref = _shipped_reference(UR5)
+    _, ref = _shipped_reference(UR5)
     ref = _with_payload_body(ref, PAYLOAD)
     q = np.array([0.3, -1.2, 1.4, -1.0, -1.5, 0.4])
     qd, qdd = np.full(6, 0.5), np.full(6, -1.0)

@@ -82,9 +82,12 @@ class Ref:
         return (self.mount * self.data.oMf[self.tip] * self.tool).homogeneous
 
 
-def pinocchio_reference(urdf: Path, robot, tip_link: str, tool=pin.SE3.Identity(),
-                        mount=pin.SE3.Identity(), gravity=(0.0, 0.0, -9.81)) -> Ref:
-    """Pinocchio's model of ``urdf`` with the joints off ``robot``'s chain locked at zero."""
+def pinocchio_reference(urdf: Path, robot, tip_link: str, tool=None, mount=None,
+                        gravity=(0.0, 0.0, -9.81)) -> Ref:
+    """Pinocchio's model of ``urdf`` with the joints off ``robot``'s chain locked at zero;
+    ``tool``: tip frame -> tool frame, ``mount``: world -> URDF root (SE3, default identity)."""
+    tool = pin.SE3.Identity() if tool is None else tool
+    mount = pin.SE3.Identity() if mount is None else mount
     full = pin.buildModelFromUrdf(str(urdf))
     lock = [full.getJointId(nm) for nm in full.names[1:] if nm not in robot.joint_names]
     model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
@@ -487,12 +490,12 @@ BAD_URDFS = {
                       r"<link name='l2'> <inertial><mass> value = '-1', must be >= 0"),
     "inertia-not-psd": (lambda t: _bad(t, 'ixx="0.01" iyy="0.01" izz="0.01" ixy="0"',
                                        'ixx="0.01" iyy="0.01" izz="0.01" ixy="0.5"'),
-                        r"<link name='l2'> <inertial><inertia>, ixx=0.01 .*ixy=0.5.*not positive "
-                        r"semi-definite"),
+                        (r"<link name='l2'> <inertial><inertia>, ixx=0.01 .*ixy=0.5.*not "
+                         r"positive semi-definite")),
     "inertia-triangle": (lambda t: _bad(t, 'ixx="0.01" iyy="0.01" izz="0.01"',
                                         'ixx="0.01" iyy="0.01" izz="0.5"'),
-                         r"<link name='l2'> <inertial><inertia>, ixx=0.01 iyy=0.01 izz=0.5.*"
-                         r"triangle inequality"),
+                         (r"<link name='l2'> <inertial><inertia>, ixx=0.01 iyy=0.01 "
+                          r"izz=0.5.*triangle inequality")),
     "xacro-file": (lambda t: _bad(t, "<robot", "<robot", name="arm.urdf.xacro"),
                    r"arm\.urdf\.xacro: is a xacro file.*run xacro first"),
     "xacro-content": (lambda t: _bad(t, '<robot name="two">',
