@@ -81,8 +81,9 @@ class Job:
         """Hash of the resolved job (robot included) and of the code that solves it
         (``code_version``): the identity of a study case, so that a finished case is reused
         only by the same job on the same code."""
-        text = json.dumps({"job": self.raw, "code": code_version()}, sort_keys=True,
-                          default=str)
+        text = json.dumps({"job": self.raw, "code": code_version(),
+                           "files": _robot_files_digest(self.raw.get("robot"))},
+                          sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -109,6 +110,18 @@ def cycle_problem(robot, cycle: float, acceleration_scale: float = 1.0,
                 f"jerk limit {jerk[j]:.6g} (limits x scales); a coarser table cannot show "
                 f"a jerk-limited motion")
     return None
+
+
+def _robot_files_digest(robot) -> dict:
+    """Hashes of the files a robot mapping names (``urdf``, ``joint_limits``): the job holds
+    only their paths, and an edited URDF must not let a study reuse a case of the old one."""
+    out = {}
+    if isinstance(robot, dict):
+        for key in ("urdf", "joint_limits"):
+            path = robot.get(key)
+            if isinstance(path, str) and Path(path).is_file():
+                out[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    return out
 
 
 _CODE_VERSION: list[str] = []

@@ -142,3 +142,15 @@ def test_a_second_payload_replaces_the_first():
     np.testing.assert_allclose(two.theta, direct.theta, rtol=0, atol=1e-15)
     np.testing.assert_allclose(one.with_payload(0.0).theta, robot.theta, rtol=0, atol=1e-15)
     assert two.payload["mass"] == PAYLOAD["mass"]
+
+
+def test_job_digest_follows_the_urdf_file(tmp_path):
+    """A study case names its URDF by path: editing the file gives the case a new digest."""
+    urdf = tmp_path / "ur5.urdf"
+    urdf.write_text((ROOT / "configs/robots/urdf/ur5.urdf").read_text())
+    data = read_job_dict(ROOT / "configs" / "ur5_path.yaml")
+    data["robot"] = {"urdf": str(urdf), "tip_link": "tool0",
+                     "joint_limits": str(ROOT / "configs/robots/urdf/ur5_joint_limits.yaml")}
+    before = job_from_dict(data, "a").digest
+    urdf.write_text(urdf.read_text().replace('<mass value="3.7"/>', '<mass value="3.8"/>'))
+    assert job_from_dict(data, "a").digest != before
