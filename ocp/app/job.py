@@ -19,8 +19,10 @@ import numpy as np
 
 from models import load_robot
 from models.errors import ConfigError
+from models.loader import read_robot_file
 from models.robot import Robot
-from models.validate import Checker, read_yaml
+from models.urdf import resolve_paths
+from models.validate import Checker, inertia_problem, read_yaml
 
 LAWS = ("constant_acceleration", "accel_decel", "free", "path")
 SCHEMES = ("radau", "hermite_simpson")
@@ -28,12 +30,13 @@ SOLVERS = ("ipopt", "fatrop")
 COMPARE = ("ptp", "path", "law", "free", "stops")
 CYCLE_COMPARE = ("ptp", "free", "stops")  # the strategies that make sense for a cycle
 TOP_KEYS = ("name", "robot", "start", "target", "law", "limits", "transcription", "solver",
-            "postprocess", "compare", "plots", "description", "moves")
+            "postprocess", "compare", "plots", "description", "payload", "moves")
 LAW_KEYS = ("type", "initial_velocity", "orientation")
 LIMIT_KEYS = ("torque_scale", "velocity_scale", "acceleration_scale", "jerk_scale")
 TRANSCRIPTION_KEYS = ("intervals", "scheme", "degree", "jerk")
 SOLVER_KEYS = ("name", "max_iter", "tol", "print_level", "max_cpu_time", "codegen")
 POST_KEYS = ("cycle", "timing", "path_tolerance", "orientation_tolerance")
+PAYLOAD_KEYS = ("mass", "com", "inertia")
 MIN_CYCLE = 1e-5  # s: the finest controller cycle accepted (100 kHz)
 TIMINGS = ("law", "fastest")
 
@@ -72,6 +75,7 @@ class Job:
     timing: str = "law"  # postprocess.timing: keep accel_decel's timing (law) or the fastest table
     path_tolerance: float = 0.005  # m: how far the OCP and the table may leave the law's path
     orientation_tolerance: float = 0.01  # rad: the same for orientation: keep
+    payload: dict | None = None  # {mass, com, inertia} in the tool frame, folded into robot
     moves: list = field(default_factory=list)  # a work cycle (ocp.app.moves.Move); [] = target + law
 
     @property
@@ -84,8 +88,9 @@ class Job:
         """Hash of the resolved job (robot included) and of the code that solves it
         (``code_version``): the identity of a study case, so that a finished case is reused
         only by the same job on the same code."""
-        text = json.dumps({"job": self.raw, "code": code_version()}, sort_keys=True,
-                          default=str)
+        text = json.dumps({"job": self.raw, "code": code_version(),
+                           "files": _robot_files_digest(self.raw.get("robot"))},
+                          sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -112,6 +117,18 @@ def cycle_problem(robot, cycle: float, acceleration_scale: float = 1.0,
                 f"jerk limit {jerk[j]:.6g} (limits x scales); a coarser table cannot show "
                 f"a jerk-limited motion")
     return None
+
+
+def _robot_files_digest(robot) -> dict:
+    """Hashes of the files a robot mapping names (``urdf``, ``joint_limits``): the job holds
+    only their paths, and an edited URDF must not let a study reuse a case of the old one."""
+    out = {}
+    if isinstance(robot, dict):
+        for key in ("urdf", "joint_limits"):
+            path = robot.get(key)
+            if isinstance(path, str) and Path(path).is_file():
+                out[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    return out
 
 
 _CODE_VERSION: list[str] = []
@@ -149,8 +166,11 @@ def read_job_dict(path) -> dict:
             what = "is a directory" if rpath.is_dir() else "not found"
             raise ConfigError(f"{path}: robot: {robot!r}: robot file {rpath} {what} (the path "
                               f"is relative to the job file's folder)")
-        data["robot"] = read_yaml(rpath, "robot file")
+        # a robot file may name a URDF (or be one): its paths are made absolute here
+        data["robot"] = read_robot_file(rpath)
         data["_robot_source"] = str(Path(path.parent, robot))
+    elif isinstance(robot, dict):  # an inline robot naming a URDF: relative to the job file
+        data["robot"] = resolve_paths(robot, path.parent)
     return data
 
 
@@ -213,9 +233,9 @@ def job_from_dict(data: dict, source: str) -> Job:
         target = _endpoint(chk, raw.get("target"), "target", n, robot) if "target" in raw else None
     moves = []
     if is_cycle:
-        from ocp.app.moves import parse_moves, payload_mapping
+        from ocp.app.moves import parse_moves
 
-        moves = parse_moves(chk, raw.get("moves"), _endpoint, payload_mapping, n, robot)
+        moves = parse_moves(chk, raw.get("moves"), _endpoint, _payload, n, robot)
 
     law_d = raw.get("law")
     law, v0, keep = None, np.zeros(3), False
@@ -307,7 +327,11 @@ def job_from_dict(data: dict, source: str) -> Job:
     plots = raw.get("plots", True)
     if not isinstance(plots, bool):
         chk.fail("plots", plots, "expected true or false")
+    payload = _payload(chk, raw.get("payload"))
     chk.raise_if()
+    if payload is not None and robot is not None:
+        # payload: numbers of the last link (theta), never the geometry: no NLP is rebuilt
+        robot = robot.with_payload(payload["mass"], payload["com"], payload["inertia"])
     return Job(
         name=name, source=source, robot=robot, start=start, target=target, law=law,
         initial_velocity=v0, keep_orientation=keep,
@@ -317,5 +341,26 @@ def job_from_dict(data: dict, source: str) -> Job:
         ocp_jerk=bool(ocp_jerk), timing=timing or "law",
         path_tolerance=path_tol or 0.005, orientation_tolerance=ori_tol or 0.01,
         compare=list(compare), plots=bool(plots),
-        raw=raw, moves=moves,
+        raw=raw, payload=payload, moves=moves,
     )
+
+
+def _payload(chk: Checker, value, path: str = "payload") -> dict | None:
+    """A ``payload: {mass, com, inertia}`` (tool frame; inertia about the COM) at ``path`` (the
+    job's, or a move's), or None when absent (or null)."""
+    if value is None:
+        return None
+    if chk.mapping(value, path, PAYLOAD_KEYS, required=("mass",)) is None:
+        return None
+    mass = chk.number(value.get("mass"), f"{path}.mass", nonneg=True) if "mass" in value \
+        else None
+    com = chk.vector(value.get("com"), f"{path}.com", 3, default=[0.0, 0.0, 0.0])
+    inertia = chk.vector(value.get("inertia"), f"{path}.inertia", 6, default=[0.0] * 6)
+    if inertia is not None:
+        why = inertia_problem(inertia)
+        if why:
+            chk.fail(f"{path}.inertia", value.get("inertia"), why)
+            inertia = None
+    if mass is None or com is None or inertia is None:
+        return None
+    return {"mass": mass, "com": [float(v) for v in com], "inertia": [float(v) for v in inertia]}

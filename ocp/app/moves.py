@@ -19,8 +19,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from models.validate import Checker
 
 MOVE_KEYS = ("name", "target", "via", "tolerance", "law", "dwell", "payload", "intervals")
@@ -128,16 +126,3 @@ def _check_sequence(chk: Checker, moves: list[Move]) -> None:
             chk.fail(f"{p}.law.type", m.law, f"a straight line cannot start at "
                      f"moves[{i - 1}]'s via, passed within a tolerance: set its tolerance 0 "
                      "or use law free")
-
-
-def payload_mapping(chk: Checker, value, path: str) -> dict | None:
-    """``{mass, com, inertia}`` (tool frame; inertia about the COM): mass >= 0 kg."""
-    if chk.mapping(value, path, ("mass", "com", "inertia"), required=("mass",)) is None:
-        return None
-    mass = chk.number(value.get("mass"), f"{path}.mass", nonneg=True)
-    com = chk.vector(value.get("com"), f"{path}.com", 3, default=[0.0, 0.0, 0.0])
-    inertia = chk.vector(value.get("inertia"), f"{path}.inertia", 6, default=[0.0] * 6)
-    if mass is None or com is None or inertia is None:
-        return None
-    return {"mass": float(mass), "com": np.asarray(com, float).tolist(),
-            "inertia": np.asarray(inertia, float).tolist()}

@@ -91,12 +91,19 @@ def versions() -> dict:
 
 def job_summary(job: Job, problem: MinTimeProblem) -> dict:
     """The summary keys every job has, known before solving."""
-    return {"job": job.name, "source": job.source, "robot": problem.robot.name,
-            "law": job.law, "intervals": job.intervals, "scheme": job.scheme,
-            "degree": job.degree if job.scheme == "radau" else None,
-            "torque_scale": job.torque_scale, "cycle_s": job.cycle,
-            "start_joints": problem.q_start.tolist(),
-            "target_position": problem.p_target.tolist(), "versions": versions()}
+    out = {"job": job.name, "source": job.source, "robot": problem.robot.name,
+           "law": job.law, "intervals": job.intervals, "scheme": job.scheme,
+           "degree": job.degree if job.scheme == "radau" else None,
+           "torque_scale": job.torque_scale, "cycle_s": job.cycle,
+           "start_joints": problem.q_start.tolist(),
+           "target_position": problem.p_target.tolist(), "versions": versions(),
+           # the payload (already folded into the robot's last link) and the robot file's gaps
+           # (massless links, no effort or acceleration limits), as `cycleopt model` prints them
+           "payload": job.payload}
+    notes = getattr(job.robot, "notes", None)
+    if notes:
+        out["robot_notes"] = list(notes)
+    return out
 
 
 def failed(summary: dict, reason: str, t_start: float, out, write: bool, **extra) -> dict:

@@ -149,6 +149,23 @@ def test_cycle_table_rows_moves_and_dwell(tmp_path):
     assert m0["duration_s"] >= 2 * math.sqrt(1.0 / A_MAX) - 1e-9
 
 
+def test_every_row_carries_its_moves_payload(tmp_path):
+    """A horizontal slider: effort = (link + payload mass) x acceleration, exactly; checked
+    from the CSV with the csv module, per row, against each move's payload."""
+    moves = [{"target": {"joints": [1.0]}, "dwell": 0.05},
+             {"target": "start", "payload": {"mass": 3.0}}]
+    s = solve(cycle_job(slider(mass=2.0), [0.0], moves), tmp_path)
+    assert s["status"] == "solved", s.get("reason")
+    rows = read_table(tmp_path / "setpoints.csv")
+    move = np.array([int(r["move"]) for r in rows])
+    acc = np.array([float(r["x_acceleration"]) for r in rows])
+    eff = np.array([float(r["x_effort"]) for r in rows])
+    mass = np.where(move == 1, 5.0, 2.0)
+    assert np.max(np.abs(eff - mass * acc)) <= 1e-9 * np.max(np.abs(mass * acc))
+    assert np.max(np.abs(acc[move == 1])) > 0.5 * A_MAX  # the loaded move really moves
+    assert [m["payload_kg"] for m in s["moves"]] == [0.0, 3.0]
+
+
 @pytest.mark.parametrize("moves, extra, key", [
     ([], {}, r"moves = \[\], expected a non-empty list"),
     ([{"target": {"joints": [1.0]}, "via": True, "dwell": 0.2}, {"target": "start"}], {},
