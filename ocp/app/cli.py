@@ -94,8 +94,13 @@ def _cmd_solve(args) -> int:
     def fmt(v):
         return "n/a" if v is None else f"{v:.4f}"
 
+    limited = ""
+    if summary["status"] == "solved" and "limiting_share" in summary:
+        from ocp.profile.limiting import describe
+
+        limited = f"  {describe(summary['limiting_share'])}"
     print(f"{job.name}: {summary['status']}  cycle {fmt(summary.get('cycle_time_s'))} s "
-          f"(OCP {fmt(summary.get('ocp_cycle_time_s'))} s)  -> {out}")
+          f"(OCP {fmt(summary.get('ocp_cycle_time_s'))} s){limited}  -> {out}")
     if summary["status"] != "solved":
         print(f"{job.name}: failed: {summary.get('reason', '')}", file=sys.stderr)
         return 1
@@ -201,6 +206,14 @@ def _cmd_export(args) -> int:
     return 0
 
 
+def _cmd_report(args) -> int:
+    from ocp.app.report import write_report
+
+    path = write_report(Path(args.dir))
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
 def _cmd_cache(args) -> int:
     from models import codegen
 
@@ -266,6 +279,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--cycle", type=float, default=None)
     s.add_argument("--format", choices=("csv", "json", "npz"), default="csv")
     s.set_defaults(func=_cmd_export)
+    s = sub.add_parser("report", help="rewrite report.html of a job's or a study's output "
+                                      "folder (no solving)")
+    s.add_argument("dir")
+    s.set_defaults(func=_cmd_report)
     s = sub.add_parser("cache", help="show (or --clear) the compiled-NLP cache")
     s.add_argument("--clear", action="store_true", help="delete the compiled libraries")
     s.set_defaults(func=_cmd_cache)

@@ -10,6 +10,9 @@
   ``time_from_start_s`` is the exact float time (``sec``/``nanosec`` are rounded to 1 ns).
 - ``summary.json``: the caller's summary; numpy values become JSON numbers, non-finite numbers
   become ``null``.
+- ``ocp.npz``: the OCP solution sampled (``ocp_npz``: dense samples and the mesh nodes), and
+  ``report.html``: written by the report hook (``ocp.app.report``) after the data files; both
+  removed by every write (success or failure) before new data files appear.
 - ``retimed.npz``: the TOPP-RA motion (``RetimedMotion.to_arrays``) and, when the table is the
   OCP's own motion sampled at the cycle, that motion (``QuarticPieces.to_arrays``, ``ocp_*``),
   the robot (as a robot-file mapping, JSON), the start/target joints and the smoothing
@@ -51,6 +54,11 @@ TOOL_COLUMNS = ("tool_x", "tool_y", "tool_z")
 MOVE_COLUMN = "move"  # a work cycle's tables: the move each row belongs to
 RETIMED_FILE = "retimed.npz"
 SUMMARY_FILE = "summary.json"
+OCP_FILE = "ocp.npz"          # the OCP solution's samples (``ocp_npz``), for the report
+REPORT_FILE = "report.html"   # the interactive report (ocp.app.report)
+#: files of a solved run other than the tables, written after summary.json (report hook):
+#: removed by every new run first, so none of them can describe an earlier run
+DERIVED_FILES = (OCP_FILE, REPORT_FILE)
 FORMATS = ("csv", "json", "npz")
 
 
@@ -255,6 +263,32 @@ def read_setpoints_npz(path) -> tuple[list[str], Trajectory]:
             label=str(path))
 
 
+def ocp_npz(robot: Robot, traj: Trajectory, samples: int = 400) -> bytes:
+    """ocp.npz: the OCP solution at ``samples`` evenly spaced times (its interpolant: between
+    the nodes too) with efforts by inverse dynamics (``time``, ``position``, ``velocity``,
+    ``acceleration``, ``effort``), and its mesh nodes (``node_time``, ``node_position``)."""
+    t = np.linspace(float(traj.time[0]), float(traj.time[-1]), max(int(samples), 2))
+    q, qd, qdd = traj.sample(t)
+    eff = np.reshape(robot.inverse_dynamics(q, qd, qdd), q.shape)
+    buf = io.BytesIO()
+    np.savez(buf, time=t, position=q, velocity=qd, acceleration=qdd, effort=eff,
+             node_time=np.asarray(traj.time, float),
+             node_position=np.asarray(traj.position, float),
+             joint_names=np.array(robot.joint_names))
+    return buf.getvalue()
+
+
+def read_ocp_npz(path) -> tuple[Trajectory, np.ndarray, np.ndarray]:
+    """(dense Trajectory with effort, node times (M,), node positions (M, n)) of an ocp.npz."""
+    try:
+        with np.load(Path(path)) as z:
+            traj = Trajectory(z["time"], z["position"], z["velocity"], z["acceleration"],
+                              z["effort"], label="ocp")
+            return traj, np.array(z["node_time"]), np.array(z["node_position"])
+    except (OSError, KeyError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a cycleopt ocp.npz ({exc!r})") from exc
+
+
 # ------------------------------------------------------------------------------------------------
 # robot <-> mapping (for retimed.npz)
 # ------------------------------------------------------------------------------------------------
@@ -415,6 +449,8 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
             p.unlink(missing_ok=True)
     if RETIMED_FILE not in contents:
         (out / RETIMED_FILE).unlink(missing_ok=True)
+    for name in DERIVED_FILES:  # the report hook writes this run's after the data
+        (out / name).unlink(missing_ok=True)
     _remove_plots(out)  # the caller writes this run's plots after the data
     _commit(pairs + [(sum_tmp, out / SUMMARY_FILE)])
     written = {name: out / name for name in contents}
@@ -431,7 +467,7 @@ def write_failure(out_dir, summary: dict) -> Path:
     summary["status"] = "failed"
     tmp = _temp_write(out, SUMMARY_FILE, summary_json(summary).encode())
     (out / SUMMARY_FILE).unlink(missing_ok=True)
-    for p in _stale_tables(out) + [out / RETIMED_FILE]:
+    for p in _stale_tables(out) + [out / RETIMED_FILE] + [out / n for n in DERIVED_FILES]:
         p.unlink(missing_ok=True)
     _remove_plots(out)
     os.replace(tmp, out / SUMMARY_FILE)
@@ -446,7 +482,8 @@ def clear_outputs(out_dir) -> list[Path]:
     if not out.is_dir():
         return []
     gone = []
-    for p in _stale_tables(out) + [out / RETIMED_FILE, out / SUMMARY_FILE]:
+    for p in _stale_tables(out) + [out / RETIMED_FILE, out / SUMMARY_FILE] + \
+            [out / n for n in DERIVED_FILES]:
         if p.exists():
             p.unlink()
             gone.append(p)

@@ -71,6 +71,12 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     if chosen is None:
         return fail(reported.reason, **reported.fail_extra)
 
+    # hook (issue 14, report engineer): what limits the cycle -> summary limiting,
+    # limiting_share (ocp.app.report.job_limiting; never raises)
+    from ocp.app.report import job_limiting
+
+    summary.update(job_limiting(job, problem, solved.res, chosen.table,
+                                chosen.smoothed.jerk_limit if chosen.smoothed else None))
     summary["status"] = "solved"
     if job.compare:
         _compare(job, summary)
@@ -95,6 +101,13 @@ def write_job(out: Path, ctx: TableContext, chosen: Candidate, summary: dict,
                   ocp_pieces=chosen.ocp_pieces)
     if plots:
         _write_plots(out, ctx, chosen, summary)
+    # hook (issue 14, report engineer): ocp.npz + report.html from the folder's files; never
+    # raises, a failure is logged and recorded (summary.json is not rewritten)
+    from ocp.app.report import write_job_report
+
+    report_error = write_job_report(out, ocp=ctx.res.trajectory)
+    if report_error:
+        summary["report_error"] = report_error
 
 
 def _write_plots(out: Path, ctx: TableContext, chosen: Candidate, summary: dict) -> None:

@@ -1,0 +1,108 @@
+"""Shared pieces of the HTML reports: the page shell (plotly.js embedded once), figures as
+``<div>`` blocks, key/value tables, decimation of long series.
+
+plotly.js is embedded inline in every report (``plotly.offline.get_plotlyjs()``, ~4.8 MB): a
+report is then one self-contained file that opens from file:// with no network, and can be
+copied or mailed alone (a shared asset beside the reports would break when one is copied out
+of its folder). Series are stored as float32 (plotly's typed arrays) and decimated to at most
+``MAX_POINTS`` values per trace by keeping each bin's minimum and maximum (peaks survive), so
+a job report stays well under 6 MB.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+
+import numpy as np
+
+MAX_POINTS = 1200       # values per plotted trace (min/max per bin beyond that)
+PLOT_CONFIG = {"displaylogo": False, "responsive": True, "scrollZoom": True}
+
+CSS = """
+body { font-family: system-ui, sans-serif; margin: 1.5em; color: #222; max-width: 1400px; }
+h1 { font-size: 1.5em; } h2 { font-size: 1.2em; margin-top: 1.6em; border-bottom: 1px solid #ccc; }
+table.kv, table.grid { border-collapse: collapse; font-size: 0.9em; }
+table.kv td, table.grid td, table.grid th { border: 1px solid #ddd; padding: 2px 8px; }
+table.grid th { background: #f0f0f0; cursor: pointer; position: sticky; top: 0; }
+table.kv td:first-child { color: #555; }
+tr.selected td { background: #ffe9a8; }
+.note { color: #555; font-size: 0.9em; }
+.bad { color: #b00; } .ok { color: #070; }
+.scroll { max-height: 420px; overflow: auto; display: inline-block; }
+pre { background: #f7f7f7; padding: 0.6em; white-space: pre-wrap; }
+"""
+
+
+def esc(v) -> str:
+    return html.escape(str(v))
+
+
+def fmt(v, digits: int = 6) -> str:
+    """A number for a table cell (None / non-finite as an em dash)."""
+    if v is None:
+        return "\u2014"
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return "\u2014" if not math.isfinite(float(v)) else f"{float(v):.{digits}g}"
+    if isinstance(v, (list, dict)):
+        return json.dumps(v)
+    return str(v)
+
+
+def kv_table(pairs) -> str:
+    rows = "".join(f"<tr><td>{esc(k)}</td><td>{esc(fmt(v))}</td></tr>" for k, v in pairs)
+    return f'<table class="kv">{rows}</table>'
+
+
+def grid_table(columns, rows, table_id: str = "", row_attrs=None) -> str:
+    """A table of ``rows`` (lists of cells, already formatted) under ``columns``."""
+    head = "".join(f"<th>{esc(c)}</th>" for c in columns)
+    body = []
+    for i, r in enumerate(rows):
+        attrs = row_attrs[i] if row_attrs else ""
+        body.append(f"<tr {attrs}>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>")
+    tid = f' id="{esc(table_id)}"' if table_id else ""
+    return f'<table class="grid"{tid}><thead><tr>{head}</tr></thead><tbody>' + \
+        "".join(body) + "</tbody></table>"
+
+
+def figure_div(fig, div_id: str) -> str:
+    """A plotly figure as a <div> and its script (plotly.js itself is in the page head)."""
+    return fig.to_html(full_html=False, include_plotlyjs=False, div_id=div_id,
+                       config=PLOT_CONFIG, auto_play=False)
+
+
+def page(title: str, body: str, script: str = "") -> str:
+    from plotly.offline import get_plotlyjs
+
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>{esc(title)}</title><style>{CSS}</style>"
+            f"<script type=\"text/javascript\">{get_plotlyjs()}</script></head>"
+            f"<body>{body}<script>{script}</script></body></html>\n")
+
+
+def f32(a) -> np.ndarray:
+    """float32 for plotting (typed arrays half the size of float64)."""
+    return np.asarray(a, dtype=np.float32)
+
+
+def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
+    """(t, y) with at most ``max_points`` values: every value if few enough, else the
+    minimum and the maximum of each of max_points / 2 bins, in time order."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    if t.size <= max_points:
+        return t, y
+    bins = max(max_points // 2, 1)
+    size = math.ceil(t.size / bins)
+    pad = bins * size - t.size
+    yp = np.concatenate([y, np.full(pad, y[-1])]).reshape(bins, size)
+    base = np.arange(bins) * size
+    idx = np.concatenate([base + yp.argmin(axis=1), base + yp.argmax(axis=1), [0, t.size - 1]])
+    idx = np.unique(np.clip(idx, 0, t.size - 1))
+    return t[idx], y[idx]

@@ -1,0 +1,426 @@
+"""The job report (``report.html`` of a job folder), built from the folder's files alone:
+``summary.json``, the table (``setpoints.csv``, else ``.json``, else ``.npz``), the robot and
+settings of ``retimed.npz`` (the job's scaled limits), ``ocp.npz`` (the OCP solution) and
+``plots/`` is not read (the PNGs are written beside it, unchanged).
+
+Sections: summary (cycle times, post-processing, verification, what limits the cycle, compare
+chart), the table over the OCP solution (positions, velocities, accelerations, jerks, efforts
+with their limits, the limiting band under the time axis), the gripper path in 3-D with the
+arm as a stick figure and an animation of the whole table, and, for a work cycle (``moves`` in
+the summary), the timeline of moves and dwells. Plot ids (for the browser test):
+``plot-summary-compare``, ``plot-table``, ``plot-3d``, ``plot-moves``.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import ConfigError
+
+from ocp.app.report_html import (decimate, esc, f32, figure_div, fmt, grid_table, kv_table,
+                                 page)
+from ocp.profile.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+MAX_FRAMES = 150         # animation frames of the stick figure (rows evenly picked)
+QUANTITIES = ("position", "velocity", "acceleration", "jerk", "effort")
+COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
+          "#7f7f7f", "#bcbd22", "#17becf")
+BAND_COLORS = {"effort": "#d62728", "velocity": "#1f77b4", "acceleration": "#2ca02c",
+               "jerk": "#9467bd", "position": "#8c564b", "path": "#ff7f0e"}
+
+
+@dataclass
+class JobFolder:
+    path: Path
+    summary: dict
+    names: list[str]
+    table: Trajectory | None
+    robot: object | None          # models.Robot with the job's scaled limits, or None
+    settings: dict
+    ocp: Trajectory | None
+    ocp_nodes: tuple[np.ndarray, np.ndarray] | None
+
+    @property
+    def effort_scale(self) -> float:
+        return float(self.settings.get("effort_scale") or self.summary.get("torque_scale")
+                     or 1.0)
+
+
+def _read_table(d: Path):
+    from ocp.app.export import read_setpoints_csv, read_setpoints_json, read_setpoints_npz
+
+    for name, reader in (("setpoints.csv", read_setpoints_csv),
+                         ("setpoints.json", read_setpoints_json),
+                         ("setpoints.npz", read_setpoints_npz)):
+        if (d / name).is_file():
+            return reader(d / name)
+    return None, None
+
+
+def load_job_folder(directory) -> JobFolder:
+    """The files of a job folder (ConfigError if summary.json cannot be read)."""
+    from ocp.app.export import OCP_FILE, RETIMED_FILE, read_ocp_npz, read_retimed
+    from ocp.app.report import read_json
+
+    d = Path(directory)
+    summary = read_json(d / "summary.json")
+    names, table = (None, None)
+    if summary.get("status") == "solved":
+        names, table = _read_table(d)
+    robot, settings = None, {}
+    if (d / RETIMED_FILE).is_file():
+        robot, _m, settings, _s, _t = read_retimed(d / RETIMED_FILE)
+    ocp = nodes = None
+    if (d / OCP_FILE).is_file():
+        ocp, nt, nq = read_ocp_npz(d / OCP_FILE)
+        nodes = (nt, nq)
+    if robot is not None and names is not None and list(robot.joint_names) != list(names):
+        raise ConfigError(f"{d}: the table's joints {names} are not the stored robot's "
+                          f"{robot.joint_names}")
+    return JobFolder(d, summary, list(names or (robot.joint_names if robot else [])), table,
+                     robot, settings, ocp, nodes)
+
+
+# ------------------------------------------------------------------------------------------------
+# limits and limiting
+# ------------------------------------------------------------------------------------------------
+def _jerk_limit(f: JobFolder) -> np.ndarray | None:
+    from ocp.profile.tables import jerk_limits
+
+    if f.robot is None:
+        return None
+    return jerk_limits(f.robot, f.settings.get("default_jerk"))[0]
+
+
+def limiting_of(f: JobFolder) -> tuple[list, dict, str]:
+    """(intervals, shares, where from): the summary's, else computed from the table and the
+    stored robot (without the path tolerance, which needs the law)."""
+    if "limiting" in f.summary:
+        return f.summary["limiting"], f.summary.get("limiting_share") or {}, "summary.json"
+    if f.table is None or f.robot is None:
+        return [], {}, "not available (no table or no stored robot)"
+    from ocp.profile.limiting import limiting
+
+    res = limiting(f.robot, f.table, effort_scale=f.effort_scale, jerk_limit=_jerk_limit(f))
+    return res["limiting"], res["limiting_share"], "computed from the table (no path tolerance)"
+
+
+def _jerk(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Finite differences of the acceleration column at the interval midpoints."""
+    dt = np.diff(traj.time)
+    keep = dt > 1e-12
+    j = np.diff(traj.acceleration, axis=0)[keep] / dt[keep, None]
+    return 0.5 * (traj.time[:-1] + traj.time[1:])[keep], j
+
+
+def _series(traj: Trajectory, quantity: str):
+    if quantity == "jerk":
+        return _jerk(traj)
+    return traj.time, getattr(traj, quantity)
+
+
+def _limit_lines(f: JobFolder, quantity: str, j: int):
+    """(t, upper) of joint j's limit for ``quantity`` (lower = -upper, or the position range);
+    None where there is none."""
+    r, t = f.robot, f.table
+    if r is None or t is None:
+        return None
+    lim = r.limits
+    ends = np.array([0.0, t.duration])
+    if quantity == "position":
+        return ends, np.full(2, lim.position_upper[j]), np.full(2, lim.position_lower[j])
+    if quantity == "effort":
+        from ocp.profile.tables import effort_limits
+
+        e = effort_limits(r, t.velocity, f.effort_scale)[:, j]
+        if np.allclose(e, e[0]):
+            return ends, np.full(2, e[0]), np.full(2, -e[0])
+        return t.time, e, -e
+    val = {"velocity": lim.velocity, "acceleration": lim.acceleration,
+           "jerk": _jerk_limit(f)}[quantity][j]
+    if not np.isfinite(val):
+        return None
+    return ends, np.full(2, val), np.full(2, -val)
+
+
+def _unit(f: JobFolder, quantity: str) -> str:
+    if f.robot is None:
+        return "SI"
+    base = "rad or m" if not f.robot.is_revolute.all() and f.robot.is_revolute.any() else (
+        "rad" if f.robot.is_revolute.all() else "m")
+    if quantity == "effort":
+        return "N m or N" if "or" in base else ("N m" if base == "rad" else "N")
+    suffix = {"position": "", "velocity": "/s", "acceleration": "/s\u00b2", "jerk": "/s\u00b3"}
+    return f"{base}{suffix[quantity]}"
+
+
+# ------------------------------------------------------------------------------------------------
+# figures
+# ------------------------------------------------------------------------------------------------
+def table_figure(f: JobFolder, intervals: list):
+    """Positions, velocities, accelerations, jerks, efforts (table solid, OCP dashed, limits
+    dotted) and the limiting band, on one shared time axis."""
+    from plotly.subplots import make_subplots
+    import plotly.graph_objects as go
+
+    rows = len(QUANTITIES) + 1
+    titles = [f"{q} [{_unit(f, q)}]" + (" (finite differences of the acceleration)"
+                                        if q == "jerk" else "") for q in QUANTITIES]
+    fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.03,
+                        subplot_titles=titles + ["what limits the cycle (within 1 %)"],
+                        row_heights=[1] * len(QUANTITIES) + [0.8])
+    for r, q in enumerate(QUANTITIES, start=1):
+        for j, name in enumerate(f.names):
+            color = COLORS[j % len(COLORS)]
+            t, y = _series(f.table, q)
+            td, yd = decimate(t, y[:, j])
+            fig.add_trace(go.Scatter(x=f32(td), y=f32(yd), mode="lines", name=name,
+                                     legendgroup=name, showlegend=r == 1,
+                                     line={"color": color, "width": 1.6},
+                                     hovertemplate=f"{name} {q}: %{{y:.5g}}<br>t = %{{x:.4f}} s"
+                                     "<extra>table</extra>"), row=r, col=1)
+            if f.ocp is not None:
+                t, y = _series(f.ocp, q)
+                td, yd = decimate(t, y[:, j])
+                fig.add_trace(go.Scatter(x=f32(td), y=f32(yd), mode="lines",
+                                         name=f"{name} (OCP)", legendgroup=name,
+                                         showlegend=False,
+                                         line={"color": color, "width": 1, "dash": "dash"},
+                                         hovertemplate=f"{name} {q}: %{{y:.5g}}<br>"
+                                         "t = %{x:.4f} s<extra>OCP</extra>"), row=r, col=1)
+            lim = _limit_lines(f, q, j)
+            if lim is not None:
+                tl, hi, lo = lim
+                for bound in (hi, lo):
+                    td, yd = decimate(tl, bound)
+                    fig.add_trace(go.Scatter(x=f32(td), y=f32(yd), mode="lines",
+                                             legendgroup=name, showlegend=False,
+                                             name=f"{name} limit",
+                                             line={"color": color, "width": 1, "dash": "dot"},
+                                             hovertemplate=f"{name} {q} limit: %{{y:.5g}}"
+                                             "<extra></extra>"), row=r, col=1)
+    _band(fig, intervals, rows)
+    fig.update_xaxes(title_text="time [s]", row=rows, col=1)
+    fig.update_layout(height=260 * len(QUANTITIES) + 260, hovermode="closest",
+                      margin={"l": 60, "r": 20, "t": 40, "b": 40},
+                      legend={"title": "joints (click to hide)"})
+    return fig
+
+
+def _band(fig, intervals: list, row: int) -> None:
+    import plotly.graph_objects as go
+
+    labels = sorted({f"{iv['joint']} {iv['quantity']}" for iv in intervals})
+    by_q: dict[str, list] = {}
+    for iv in intervals:
+        by_q.setdefault(iv["quantity"], []).append(iv)
+    for q, ivs in by_q.items():
+        width = np.array([max(iv["to_s"] - iv["from_s"], 1e-6) for iv in ivs])
+        fig.add_trace(go.Bar(
+            base=f32([iv["from_s"] for iv in ivs]), x=f32(width), orientation="h",
+            y=[f"{iv['joint']} {iv['quantity']}" for iv in ivs], name=f"binds: {q}",
+            marker={"color": BAND_COLORS.get(q, "#444")},
+            customdata=np.array([[iv["from_s"], iv["to_s"], iv["ratio"]] for iv in ivs]),
+            hovertemplate="%{y}<br>%{customdata[0]:.4f} s to %{customdata[1]:.4f} s<br>"
+            "ratio %{customdata[2]:.4f}<extra></extra>"), row=row, col=1)
+    if not labels:  # an empty band still shows its axis (and says why in the title)
+        fig.add_trace(go.Scatter(x=[0.0], y=["none"], mode="markers", name="no binding limit",
+                                 marker={"opacity": 0}), row=row, col=1)
+    fig.update_yaxes(categoryorder="array", categoryarray=labels, row=row, col=1)
+    fig.update_layout(barmode="overlay")
+
+
+def _frame_rows(n_rows: int) -> np.ndarray:
+    return np.unique(np.linspace(0, n_rows - 1, min(MAX_FRAMES, n_rows)).round().astype(int))
+
+
+def path_figure(f: JobFolder):
+    """The gripper path in 3-D (table, OCP, law line), the arm as a stick figure from the
+    joint frames, and an animation of the whole table (play, pause, slider)."""
+    import plotly.graph_objects as go
+
+    from models.frames import frame_origins
+
+    r, t = f.robot, f.table
+    tool = np.reshape(r.tool_position(t.position), (-1, 3))
+    fig = go.Figure()
+    td = decimate(np.arange(tool.shape[0]), tool[:, 0])[0].astype(int)
+    fig.add_trace(go.Scatter3d(x=f32(tool[td, 0]), y=f32(tool[td, 1]), z=f32(tool[td, 2]),
+                               mode="lines", name="gripper (table)",
+                               line={"color": "#1f77b4", "width": 5}))
+    if f.ocp is not None:
+        p = np.reshape(r.tool_position(f.ocp.position), (-1, 3))
+        fig.add_trace(go.Scatter3d(x=f32(p[:, 0]), y=f32(p[:, 1]), z=f32(p[:, 2]),
+                                   mode="lines", name="gripper (OCP)",
+                                   line={"color": "#ff7f0e", "width": 3, "dash": "dash"}))
+    tgt = f.summary.get("target_position")
+    if tgt is not None and f.summary.get("law") in ("path", "accel_decel"):
+        fig.add_trace(go.Scatter3d(x=[tool[0, 0], tgt[0]], y=[tool[0, 1], tgt[1]],
+                                   z=[tool[0, 2], tgt[2]], mode="lines", name="law's path",
+                                   line={"color": "#999", "width": 2, "dash": "dot"}))
+    fig.add_trace(go.Scatter3d(x=tool[[0, -1], 0], y=tool[[0, -1], 1], z=tool[[0, -1], 2],
+                               mode="markers+text", text=["start", "target"], name="start/target",
+                               marker={"size": 4, "color": ["#2ca02c", "#d62728"]}))
+    rows = _frame_rows(t.time.size)
+    pts = frame_origins(r, t.position[rows])  # (F, n + 2, 3)
+    stick = len(fig.data)
+    fig.add_trace(go.Scatter3d(x=pts[0, :, 0], y=pts[0, :, 1], z=pts[0, :, 2],
+                               mode="lines+markers", name="arm (joint frames)",
+                               line={"color": "#333", "width": 7},
+                               marker={"size": 4, "color": "#333"}))
+    fig.frames = [go.Frame(name=f"{t.time[k]:.4f}", traces=[stick],
+                           data=[go.Scatter3d(x=f32(p[:, 0]), y=f32(p[:, 1]), z=f32(p[:, 2]))])
+                  for k, p in zip(rows, pts)]
+    steps = [{"method": "animate", "label": f"{t.time[k]:.3f}",
+              "args": [[f"{t.time[k]:.4f}"], {"mode": "immediate", "frame": {
+                  "duration": 0, "redraw": True}, "transition": {"duration": 0}}]}
+             for k in rows]
+    play = {"label": "\u25b6 play", "method": "animate",
+            "args": [None, {"frame": {"duration": 40, "redraw": True}, "fromcurrent": True,
+                            "transition": {"duration": 0}, "mode": "immediate"}]}
+    pause = {"label": "\u275a\u275a pause", "method": "animate",
+             "args": [[None], {"frame": {"duration": 0, "redraw": False}, "mode": "immediate",
+                               "transition": {"duration": 0}}]}
+    allp = np.vstack([pts.reshape(-1, 3), tool])
+    span = float(np.max(allp.max(axis=0) - allp.min(axis=0))) or 1.0
+    fig.update_layout(
+        height=720, margin={"l": 0, "r": 0, "t": 30, "b": 0},
+        scene={"aspectmode": "data", "xaxis_title": "x [m]", "yaxis_title": "y [m]",
+               "zaxis_title": "z [m]",
+               **{f"{a}axis": {"range": [float(allp[:, i].min() - 0.05 * span),
+                                         float(allp[:, i].max() + 0.05 * span)]}
+                  for i, a in enumerate("xyz")}},
+        updatemenus=[{"type": "buttons", "direction": "left", "x": 0.0, "y": 0.0,
+                      "xanchor": "left", "yanchor": "top", "showactive": False,
+                      "buttons": [play, pause]}],
+        sliders=[{"active": 0, "steps": steps, "x": 0.18, "len": 0.8, "y": 0.0,
+                  "currentvalue": {"prefix": "t = ", "suffix": " s"}}])
+    return fig
+
+
+def compare_figure(entries: list):
+    import plotly.graph_objects as go
+
+    labels = [e["strategy"] if e.get("strategy") != "job" else f"job ({e.get('law')})"
+              for e in entries]
+    vals = [e.get("cycle_time_s") if e.get("status") == "solved" else None for e in entries]
+    text = [fmt(v, 5) + " s" if v is not None else f"failed: {e.get('reason', '')[:60]}"
+            for v, e in zip(vals, entries)]
+    fig = go.Figure(go.Bar(x=labels, y=[v if v is not None else 0.0 for v in vals], text=text,
+                           marker={"color": ["#1f77b4" if v is not None else "#ccc"
+                                             for v in vals]},
+                           hovertemplate="%{x}: %{text}<extra></extra>"))
+    fig.update_layout(height=360, yaxis_title="cycle time [s]", title="cycle time per strategy",
+                      margin={"l": 60, "r": 20, "t": 50, "b": 40})
+    return fig
+
+
+def moves_figure(moves: list):
+    """Timeline of a work cycle: each move's motion (start_s to end_s) and dwell (end_s to
+    end_s + dwell_s); a via (fly-by) marked with a diamond at its end."""
+    import plotly.graph_objects as go
+
+    names = [str(m.get("name", i)) for i, m in enumerate(moves)]
+    start = np.array([float(m["start_s"]) for m in moves])
+    end = np.array([float(m["end_s"]) for m in moves])
+    dwell = np.array([float(m.get("dwell_s") or 0.0) for m in moves])
+    fig = go.Figure()
+    fig.add_trace(go.Bar(base=start, x=end - start, y=names, orientation="h", name="move",
+                         marker={"color": "#1f77b4"},
+                         hovertemplate="%{y}: %{base:.4f} s to %{x:.4f} s long<extra>move"
+                         "</extra>"))
+    fig.add_trace(go.Bar(base=end, x=dwell, y=names, orientation="h", name="dwell",
+                         marker={"color": "#bbbbbb"},
+                         hovertemplate="%{y}: dwell %{x:.4f} s<extra></extra>"))
+    via = [i for i, m in enumerate(moves) if m.get("via")]
+    fig.add_trace(go.Scatter(x=end[via], y=[names[i] for i in via], mode="markers",
+                             name="via (fly-by)", marker={"symbol": "diamond", "size": 11,
+                                                          "color": "#d62728"}))
+    fig.update_layout(barmode="overlay", height=140 + 40 * len(moves), xaxis_title="time [s]",
+                      yaxis={"autorange": "reversed"}, title="moves and dwells",
+                      margin={"l": 100, "r": 20, "t": 50, "b": 40})
+    return fig
+
+
+# ------------------------------------------------------------------------------------------------
+# the page
+# ------------------------------------------------------------------------------------------------
+def _summary_section(f: JobFolder, share: dict, where: str) -> str:
+    from ocp.profile.limiting import describe
+
+    s = f.summary
+    head = [("status", s.get("status")), ("cycle time (table) [s]", s.get("cycle_time_s")),
+            ("OCP cycle time [s]", s.get("ocp_cycle_time_s")),
+            ("TOPP-RA cycle time [s]", s.get("retimed_cycle_time_s")),
+            ("profile timing", s.get("profile_timing")), ("law", s.get("law")),
+            ("robot", s.get("robot")), ("controller cycle [s]", s.get("cycle_s")),
+            ("solve time [s]", s.get("solve_time_s")), ("iterations", s.get("iterations")),
+            ("solver status", s.get("solver_status")), ("torque scale", s.get("torque_scale"))]
+    parts = [kv_table([(k, v) for k, v in head if v is not None])]
+    if s.get("status") != "solved":
+        parts.append(f'<p class="bad">failed: {esc(s.get("reason", ""))}</p>')
+        if s.get("hint"):
+            parts.append(f"<p>hint: {esc(s['hint'])}</p>")
+    if s.get("postprocess"):
+        parts.append(f"<h3>post-processing</h3><p>{esc(s['postprocess'])}</p>")
+    ver = s.get("verification") or {}
+    if ver:
+        parts.append("<h3>verification of every row</h3>"
+                     + kv_table(sorted((k, v) for k, v in ver.items())))
+    if share:
+        rows = sorted(((j, q, v) for j, d in share.items() for q, v in d.items()),
+                      key=lambda x: -x[2])
+        parts.append(f"<h3>what limits the cycle</h3><p><b>{esc(describe(share))}</b> "
+                     f'<span class="note">(share of the cycle during which a limit is within '
+                     f"1 % of binding; from {esc(where)})</span></p>"
+                     + grid_table(["joint", "quantity", "share of the cycle"],
+                                  [[j, q, f"{100 * v:.1f} %"] for j, q, v in rows]))
+    elif s.get("status") == "solved":
+        parts.append(f"<h3>what limits the cycle</h3><p>no limit binds within 1 % "
+                     f'<span class="note">({esc(where)})</span></p>')
+    for seg in s.get("segment_share") or []:
+        parts.append(f"<p>{fmt(seg['start_s'], 4)} s to {fmt(seg['end_s'], 4)} s: "
+                     f"{esc(describe(seg.get('share') or {}))}</p>")
+    for w in s.get("warnings") or []:
+        parts.append(f'<p class="note">warning: {esc(w)}</p>')
+    return "".join(parts)
+
+
+def job_report_html(directory) -> str:
+    """The report page of a job folder (see the module docstring)."""
+    f = load_job_folder(directory)
+    s = f.summary
+    intervals, share, where = limiting_of(f)
+    title = f"cycleopt job {s.get('job', f.path.name)}"
+    body = [f"<h1>{esc(title)}</h1>",
+            f'<p class="note">{esc(f.path)}; written from the folder\'s files '
+            "(summary.json, setpoints, retimed.npz, ocp.npz); zoom, pan and hover in every "
+            "plot, double-click to reset.</p>",
+            "<h2>Summary</h2>", _summary_section(f, share, where)]
+    if s.get("compare"):
+        body += ["<h2>Compare</h2>", figure_div(compare_figure(s["compare"]),
+                                                 "plot-summary-compare")]
+    if s.get("moves"):
+        body += ["<h2>Work cycle</h2>", figure_div(moves_figure(s["moves"]), "plot-moves")]
+    if f.table is not None:
+        body += ["<h2>Setpoint table over the OCP solution</h2>",
+                 '<p class="note">table solid, OCP solution dashed, limits dotted (the job\'s '
+                 "scaled limits); long series are decimated to the minimum and maximum of "
+                 "each of 600 bins. The band at the bottom shows where each limit binds "
+                 "(within 1 %).</p>",
+                 figure_div(table_figure(f, intervals), "plot-table")]
+        if f.robot is not None:
+            body += ["<h2>Gripper path and arm</h2>",
+                     '<p class="note">the arm drawn through its joint frame origins; play, '
+                     "pause or drag the slider to move through the table.</p>",
+                     figure_div(path_figure(f), "plot-3d")]
+        else:
+            body.append('<p class="note">no retimed.npz: the robot is not stored, so no 3-D '
+                        "view.</p>")
+    return page(title, "".join(body))

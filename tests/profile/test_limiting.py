@@ -1,0 +1,125 @@
+"""What limits the cycle (ocp.profile.limiting) on a move whose binding limits are known in
+closed form.
+
+One prismatic joint along x without gravity carries m = 10 kg with an effort limit F = 100 N
+and a velocity limit v = 1 m/s: the fastest rest-to-rest move over d = 1 m accelerates at the
+torque limit, a = F / m = 10 m/s^2, for t_a = v / a = 0.1 s, cruises at v for
+t_c = d / v - t_a = 0.9 s, and decelerates at the torque limit (T = 1.1 s). The table is built
+here analytically (positions, velocities, accelerations and efforts m qdd in closed form), not
+by the pipeline. Expected shares (ratio >= 0.99 binds):
+
+- effort: |tau| = F on both ramps: 2 t_a / T;
+- velocity: |qd| = a t >= 0.99 v from 0.99 t_a on, until the same before the end of the
+  cruise: (t_c + 2 * 0.01 t_a) / T;
+- position (range [-0.2, 1.0], centre 0.4, half-range 0.6): |q - 0.4| >= 0.99 * 0.6, i.e.
+  q >= 0.994, in the last sqrt(2 * 0.006 / a) s of the deceleration.
+Each share is exact up to the row spans (one cycle c at each edge: tolerance 2 c / T).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from models.loader import robot_from_dict
+from ocp.profile.limiting import binding_limits, describe, limiting, ratio_series
+from ocp.profile.trajectory import Trajectory
+
+M, F, V, D = 10.0, 100.0, 1.0, 1.0
+A = F / M
+TA = V / A
+TC = D / V - TA
+T = 2 * TA + TC
+CYCLE = 1e-3
+LO, HI = -0.2, 1.0
+
+
+def slide_robot(acceleration=100.0, jerk=1e6):
+    joint = {"name": "x", "type": "prismatic_x",
+             "limits": {"position": [LO, HI], "velocity": V, "acceleration": acceleration,
+                        "jerk": jerk, "effort": F},
+             "link": {"mass": M}}
+    return robot_from_dict({"name": "slide", "gravity": [0.0, 0.0, 0.0], "joints": [joint]},
+                           "<slide>")
+
+
+def trapezoid_table() -> Trajectory:
+    """The torque-limited ramps and the velocity-limited cruise, sampled at CYCLE."""
+    k = np.arange(round(T / CYCLE) + 1)
+    t = k * CYCLE
+    t1, t2 = TA, TA + TC
+    ramp_up, cruise = t < t1 - 1e-12, (t >= t1 - 1e-12) & (t < t2 - 1e-12)
+    down = ~ramp_up & ~cruise
+    td = np.clip(T - t, 0.0, None)
+    q = np.where(ramp_up, 0.5 * A * t**2,
+                 np.where(cruise, 0.5 * A * t1**2 + V * (t - t1), D - 0.5 * A * td**2))
+    qd = np.where(ramp_up, A * t, np.where(cruise, V, A * td))
+    qdd = np.where(ramp_up, A, np.where(cruise, 0.0, -A))
+    qdd[-1] = 0.0  # at rest on the last row
+    return Trajectory(t, q[:, None], qd[:, None], qdd[:, None], (M * qdd)[:, None])
+
+
+def test_trapezoid_binding_limits_closed_form():
+    robot = slide_robot()
+    res = limiting(robot, trapezoid_table(), segments=[(0.0, T / 2), (T / 2, T)])
+    share = res["limiting_share"]["x"]
+    tol = 2 * CYCLE / T
+    t_pos = math.sqrt(2 * (HI - (0.4 + 0.99 * 0.6)) / A)
+    assert share["effort"] == pytest.approx(2 * TA / T, abs=tol)
+    assert share["velocity"] == pytest.approx((TC + 2 * 0.01 * TA) / T, abs=tol)
+    assert share["position"] == pytest.approx(t_pos / T, abs=tol)
+    assert set(share) == {"effort", "velocity", "position"}  # acceleration, jerk far off
+    by_q = {}
+    for iv in res["limiting"]:
+        by_q.setdefault(iv["quantity"], []).append(iv)
+    eff = by_q["effort"]
+    assert len(eff) == 2
+    assert eff[0]["from_s"] == pytest.approx(0.0, abs=CYCLE)
+    assert eff[0]["to_s"] == pytest.approx(TA, abs=CYCLE)
+    assert eff[1]["from_s"] == pytest.approx(TA + TC, abs=CYCLE)
+    assert eff[1]["to_s"] == pytest.approx(T, abs=CYCLE)
+    assert all(iv["ratio"] == pytest.approx(1.0, rel=1e-12) for iv in eff)
+    (vel,) = by_q["velocity"]
+    assert vel["from_s"] == pytest.approx(0.99 * TA, abs=CYCLE)
+    assert vel["to_s"] == pytest.approx(TA + TC + 0.01 * TA, abs=CYCLE)
+    (pos,) = by_q["position"]
+    assert pos["to_s"] == pytest.approx(T) and pos["from_s"] == pytest.approx(T - t_pos,
+                                                                             abs=CYCLE)
+    # per segment: the first half holds the first ramp and 0.45 s of cruise
+    first, second = (s["share"]["x"] for s in res["segment_share"])
+    half = T / 2
+    assert first["effort"] == pytest.approx(TA / half, abs=2 * CYCLE / half)
+    assert first["velocity"] == pytest.approx((half - 0.99 * TA) / half, abs=2 * CYCLE / half)
+    assert "position" not in first
+    assert second["position"] == pytest.approx(t_pos / half, abs=2 * CYCLE / half)
+    assert describe(res["limiting_share"]).startswith(
+        f"limited by x velocity {100 * (TC + 0.02 * TA) / T:.0f} %, x effort")
+
+
+def test_acceleration_and_jerk_bind_when_their_limits_are_the_ramps():
+    """With a_max = F / m the ramps bind in acceleration too; a jerk limit at the step
+    (A / c, the finite difference at the ramp edges) binds on the 4 spans with a step."""
+    robot = slide_robot(acceleration=A, jerk=A / CYCLE)
+    series = ratio_series(robot, *(getattr(trapezoid_table(), k) for k in
+                                   ("time", "position", "velocity", "acceleration", "effort")))
+    res = binding_limits(series)
+    share = res["limiting_share"]["x"]
+    assert share["acceleration"] == pytest.approx(share["effort"], abs=1e-12)
+    jerk = [iv for iv in res["limiting"] if iv["quantity"] == "jerk"]
+    assert len(jerk) == 3  # up->cruise, cruise->down, down->rest (the first row starts at A)
+    assert share["jerk"] == pytest.approx(3 * CYCLE / T, rel=1e-9)
+
+
+def test_path_tolerance_and_no_limit():
+    robot = slide_robot(acceleration=1e3)
+    tab = trapezoid_table()
+    res = limiting(robot, tab, path_residual=np.full(tab.time.size, 0.0005),
+                   path_tolerance=0.0005)
+    assert res["limiting_share"]["gripper"]["path"] == pytest.approx(1.0)
+    calm = Trajectory(tab.time, 0.3 * np.ones_like(tab.position), 0 * tab.velocity,
+                      0 * tab.acceleration, 0 * tab.effort)
+    res = limiting(robot, calm)
+    assert res == {"limiting": [], "limiting_share": {}}
+    assert describe(res["limiting_share"]) == "no limit binds within 1 %"
