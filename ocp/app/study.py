@@ -826,6 +826,9 @@ def run_study(study: Study, out, *, workers: int | None = None, scheduler: str |
     summary = write_tables(study, out, records, skipped=skipped, wall=wall, started=started,
                            workers=n_workers, cluster=cluster, lost=lost,
                            complete=not interrupted, plots=study.plots and not interrupted)
+    from ocp.app.report import write_study_report  # hook (issue 14): report.html, never raises
+
+    write_study_report(out)
     state["phase"] = "end"
     if on_progress:
         on_progress(dict(state))
