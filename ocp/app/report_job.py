@@ -205,12 +205,25 @@ def table_figure(f: JobFolder, intervals: list):
                                              line={"color": color, "width": 1, "dash": "dot"},
                                              hovertemplate=f"{name} {q} limit: %{{y:.5g}}"
                                              "<extra></extra>"), row=r, col=1)
+        if q == "jerk":  # the OCP's jerk spikes at its acceleration steps: scale to the table
+            top = _jerk_range(f)
+            if top > 0:
+                fig.update_yaxes(range=[-1.1 * top, 1.1 * top], row=r, col=1)
     _band(fig, intervals, rows)
     fig.update_xaxes(title_text="time [s]", row=rows, col=1)
     fig.update_layout(height=260 * len(QUANTITIES) + 260, hovermode="closest",
                       margin={"l": 60, "r": 20, "t": 40, "b": 40},
                       legend={"title": "joints (click to hide)"})
     return fig
+
+
+def _jerk_range(f: JobFolder) -> float:
+    """Largest |jerk| of the table or finite jerk limit (the OCP's steps left out)."""
+    top = float(np.abs(_jerk(f.table)[1]).max(initial=0.0))
+    jl = _jerk_limit(f)
+    if jl is not None and np.isfinite(jl).any():
+        top = max(top, float(np.max(jl[np.isfinite(jl)])))
+    return top
 
 
 def _band(fig, intervals: list, row: int) -> None:

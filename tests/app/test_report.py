@@ -1,0 +1,162 @@
+"""report.html of a job and a study, ``cycleopt report DIR``, and what limits the cycle of a
+job solved by the pipeline.
+
+The job is the one-joint slide of tests/profile/test_limiting.py (prismatic x, no gravity,
+m = 10 kg, F = 100 N, v = 1 m/s, over 1 m) with an acceleration limit 20 m/s^2 above F / m and
+a jerk limit J = 2000 m/s^3: the fastest move ramps its acceleration to a = F / m = 10 at J,
+holds it (the torque limit) for v / a - a / J = 0.095 s, cruises at the velocity limit for
+d / v - (v / a + a / J) = 0.895 s, and mirrors that (T = 1.105 s). The pipeline's table
+(TOPP-RA + Ruckig, a whole number of 2 ms cycles) must show exactly that structure in
+``limiting``: effort, then velocity, then effort, with the shares of the closed form to within
+the table's smoothing (SHARE_ABS).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from ocp.app.cli import main
+from ocp.app.report_job import moves_figure
+
+M, F, V, D, A_MAX, J = 10.0, 100.0, 1.0, 1.0, 20.0, 2000.0
+A = F / M
+T_HOLD = V / A - A / J
+T_CRUISE = D / V - (V / A + A / J)
+T_MOVE = 2 * (V / A + A / J) + T_CRUISE
+SHARE_ABS = 0.03      # shares: the retimed table's ramps are not exactly the 7-phase optimum
+REPORT_MAX_BYTES = 6e6
+
+
+def slide_job(directory: Path) -> Path:
+    robot = {"name": "slide", "gravity": [0.0, 0.0, 0.0], "joints": [
+        {"name": "x", "type": "prismatic_x",
+         "limits": {"position": [-0.2, 1.2], "velocity": V, "acceleration": A_MAX, "jerk": J,
+                    "effort": F}, "link": {"mass": M}}]}
+    (directory / "slide.yaml").write_text(yaml.safe_dump(robot))
+    job = {"name": "slide-move", "robot": "slide.yaml", "start": {"joints": [0.0]},
+           "target": {"joints": [D]}, "law": {"type": "free"},
+           "transcription": {"intervals": 30}, "postprocess": {"cycle": 0.002}, "plots": False}
+    path = directory / "slide_move.yaml"
+    path.write_text(yaml.safe_dump(job))
+    return path
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory):
+    """The slide job solved by ``cycleopt solve``: (out dir, summary, printed line)."""
+    d = tmp_path_factory.mktemp("slide")
+    out = d / "out"
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(["solve", str(slide_job(d)), "--out", str(out)]) == 0
+    return out, json.loads((out / "summary.json").read_text()), buf.getvalue()
+
+
+def test_pipeline_limiting_is_the_closed_form(solved):
+    out, s, line = solved
+    assert s["status"] == "solved"
+    T = s["cycle_time_s"]
+    assert T == pytest.approx(T_MOVE, abs=0.02)
+    share = s["limiting_share"]["x"]
+    assert share["effort"] == pytest.approx(2 * T_HOLD / T, abs=SHARE_ABS)
+    assert share["velocity"] == pytest.approx(T_CRUISE / T, abs=SHARE_ABS)
+    assert "acceleration" not in share  # 20 m/s^2 is never reached: F / m is the limit
+    seq = [(iv["quantity"], iv["from_s"], iv["to_s"]) for iv in s["limiting"]
+           if iv["quantity"] in ("effort", "velocity")]
+    assert [q for q, *_ in seq] == ["effort", "velocity", "effort"]
+    (_, e0, e1), (_, v0, v1), (_, e2, e3) = seq
+    assert e1 <= v0 and v1 <= e2  # the torque-limited ramps around the velocity-limited cruise
+    assert v0 == pytest.approx(V / A + A / J, abs=0.02)
+    assert e3 == pytest.approx(T - A / J, abs=0.02)
+    assert re.search(r"limited by x velocity \d+ %, x effort \d+ %", line), line
+
+
+def test_job_report_is_self_contained_and_rewritten_from_the_files(solved, tmp_path):
+    out, s, _ = solved
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert (out / "report.html").stat().st_size < REPORT_MAX_BYTES
+    assert not re.search(r"<script[^>]+src=", html), "no external script"
+    from plotly.offline import get_plotlyjs
+
+    assert html.count(get_plotlyjs()[:2000]) == 1  # plotly.js inline, once (the browser test
+    # blocks every host name: a page that fetched anything would log an error there)
+    for div in ("plot-table", "plot-3d"):
+        assert f'id="{div}"' in html
+    assert (out / "ocp.npz").is_file()
+    before = (out / "report.html").read_bytes()
+    (out / "report.html").unlink()
+    assert main(["report", str(out)]) == 0
+    assert (out / "report.html").read_bytes() == before  # the same page from the files alone
+
+
+def test_report_works_after_export(solved, capsys):
+    out, _, _ = solved
+    assert main(["export", str(out), "--cycle", "0.004"]) == 0
+    assert (out / "setpoints_0.004.csv").is_file()
+    assert main(["report", str(out)]) == 0
+    assert "report.html" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("make", ["missing", "empty", "file"])
+def test_report_bad_dir_is_one_line_exit_2(tmp_path, capsys, make):
+    d = tmp_path / "x"
+    if make == "empty":
+        d.mkdir()
+    elif make == "file":
+        d.write_text("no folder")
+    assert main(["report", str(d)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(d) in err[0]
+
+
+def test_failed_run_removes_the_report(solved, tmp_path):
+    import shutil
+
+    from ocp.app.export import write_failure
+
+    out = tmp_path / "copy"
+    shutil.copytree(solved[0], out)
+    write_failure(out, {"job": "slide-move", "reason": "test"})
+    assert not (out / "report.html").exists() and not (out / "ocp.npz").exists()
+
+
+MOVES = [{"name": "approach", "start_s": 0.0, "end_s": 0.4, "dwell_s": 0.0, "via": True},
+         {"name": "pick", "start_s": 0.4, "end_s": 0.9, "dwell_s": 0.3, "via": False},
+         {"name": "place", "start_s": 1.2, "end_s": 1.8, "dwell_s": 0.1, "via": False}]
+
+
+def test_moves_timeline_of_a_synthetic_cycle():
+    fig = moves_figure(MOVES)
+    move, dwell, via = fig.data
+    np.testing.assert_allclose(np.asarray(move.base, float), [0.0, 0.4, 1.2])
+    np.testing.assert_allclose(np.asarray(move.x, float), [0.4, 0.5, 0.6])
+    np.testing.assert_allclose(np.asarray(dwell.base, float), [0.4, 0.9, 1.8])
+    np.testing.assert_allclose(np.asarray(dwell.x, float), [0.0, 0.3, 0.1])
+    assert list(via.y) == ["approach"]
+
+
+def cycle_folder(solved, tmp_path) -> Path:
+    """The solved slide folder with a synthetic ``moves`` list in its summary."""
+    import shutil
+
+    out = tmp_path / "cycle"
+    shutil.copytree(solved[0], out)
+    s = json.loads((out / "summary.json").read_text())
+    s["moves"] = MOVES
+    (out / "summary.json").write_text(json.dumps(s))
+    assert main(["report", str(out)]) == 0
+    return out
+
+
+def test_job_report_draws_the_moves_timeline(solved, tmp_path):
+    out = cycle_folder(solved, tmp_path)
+    assert 'id="plot-moves"' in (out / "report.html").read_text(encoding="utf-8")
