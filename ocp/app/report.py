@@ -17,7 +17,6 @@ a folder that is neither raises ConfigError. The pages are built by ``report_job
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 
@@ -90,7 +89,7 @@ def write_job_report(out, ocp=None) -> str | None:
             if robot is not None:
                 atomic_write(out / OCP_FILE, ocp_npz(robot, ocp))
         write_report(out)
-    except Exception as exc:  # noqa: BLE001 - a report failure must not fail a solved job
+    except Exception as exc:
         log.warning("report.html of %s not written: %s: %s", out, type(exc).__name__, exc,
                     exc_info=log.isEnabledFor(logging.DEBUG))
         return f"{type(exc).__name__}: {exc}"
@@ -101,7 +100,7 @@ def write_study_report(out) -> str | None:
     """report.html of a study folder (after its tables); None or the reason it failed."""
     try:
         write_report(Path(out))
-    except Exception as exc:  # noqa: BLE001 - a report failure must not fail the study
+    except Exception as exc:
         log.warning("study report.html of %s not written: %s: %s", out, type(exc).__name__,
                     exc, exc_info=log.isEnabledFor(logging.DEBUG))
         return f"{type(exc).__name__}: {exc}"
@@ -130,12 +129,3 @@ def write_report(directory) -> Path:
     path = atomic_write(d / REPORT_FILE, html)
     log.info("report: wrote %s (%.1f MB)", path, path.stat().st_size / 1e6)
     return path
-
-
-def read_json(path: Path) -> dict:
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from exc
-    except ValueError as exc:
-        raise ConfigError(f"{path}: not valid JSON ({exc})") from exc

@@ -14,8 +14,11 @@ from __future__ import annotations
 import html
 import json
 import math
+from pathlib import Path
 
 import numpy as np
+
+from models.errors import ConfigError
 
 MAX_POINTS = 1200       # values per plotted trace (min/max per bin beyond that)
 PLOT_CONFIG = {"displaylogo": False, "responsive": True, "scrollZoom": True}
@@ -106,3 +109,12 @@ def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
     idx = np.concatenate([base + yp.argmin(axis=1), base + yp.argmax(axis=1), [0, t.size - 1]])
     idx = np.unique(np.clip(idx, 0, t.size - 1))
     return t[idx], y[idx]
+
+
+def read_json(path: Path) -> dict:
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from exc
+    except ValueError as exc:
+        raise ConfigError(f"{path}: not valid JSON ({exc})") from exc

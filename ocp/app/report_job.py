@@ -20,9 +20,17 @@ from pathlib import Path
 import numpy as np
 
 from models.errors import ConfigError
-
-from ocp.app.report_html import (decimate, esc, f32, figure_div, fmt, grid_table, kv_table,
-                                 page)
+from ocp.app.report_html import (
+    decimate,
+    esc,
+    f32,
+    figure_div,
+    fmt,
+    grid_table,
+    kv_table,
+    page,
+    read_json,
+)
 from ocp.profile.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -66,8 +74,6 @@ def _read_table(d: Path):
 def load_job_folder(directory) -> JobFolder:
     """The files of a job folder (ConfigError if summary.json cannot be read)."""
     from ocp.app.export import OCP_FILE, RETIMED_FILE, read_ocp_npz, read_retimed
-    from ocp.app.report import read_json
-
     d = Path(directory)
     summary = read_json(d / "summary.json")
     names, table = (None, None)
@@ -166,8 +172,8 @@ def _unit(f: JobFolder, quantity: str) -> str:
 def table_figure(f: JobFolder, intervals: list):
     """Positions, velocities, accelerations, jerks, efforts (table solid, OCP dashed, limits
     dotted) and the limiting band, on one shared time axis."""
-    from plotly.subplots import make_subplots
     import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
 
     rows = len(QUANTITIES) + 1
     titles = [f"{q} [{_unit(f, q)}]" + (" (finite differences of the acceleration)"

@@ -23,8 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from models.errors import ConfigError
-
-from ocp.app.report_html import esc, figure_div, fmt, grid_table, kv_table, page
+from ocp.app.report_html import esc, figure_div, fmt, grid_table, kv_table, page, read_json
 
 log = logging.getLogger(__name__)
 
@@ -227,8 +226,6 @@ document.getElementById('status-filter').addEventListener('change', e => {
 
 def study_report_html(directory) -> str:
     """The report page of a study folder (see the module docstring)."""
-    from ocp.app.report import read_json
-
     d = Path(directory)
     summary = read_json(d / "study.json")
     if not (d / "study.csv").is_file():

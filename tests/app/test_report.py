@@ -62,7 +62,7 @@ def solved(tmp_path_factory):
 
 
 def test_pipeline_limiting_is_the_closed_form(solved):
-    out, s, line = solved
+    _, s, line = solved
     assert s["status"] == "solved"
     T = s["cycle_time_s"]
     assert T == pytest.approx(T_MOVE, abs=0.02)
@@ -73,7 +73,7 @@ def test_pipeline_limiting_is_the_closed_form(solved):
     seq = [(iv["quantity"], iv["from_s"], iv["to_s"]) for iv in s["limiting"]
            if iv["quantity"] in ("effort", "velocity")]
     assert [q for q, *_ in seq] == ["effort", "velocity", "effort"]
-    (_, e0, e1), (_, v0, v1), (_, e2, e3) = seq
+    (_, _e0, e1), (_, v0, v1), (_, e2, e3) = seq
     assert e1 <= v0 and v1 <= e2  # the torque-limited ramps around the velocity-limited cruise
     assert v0 == pytest.approx(V / A + A / J, abs=0.02)
     assert e3 == pytest.approx(T - A / J, abs=0.02)
@@ -81,7 +81,7 @@ def test_pipeline_limiting_is_the_closed_form(solved):
 
 
 def test_job_report_is_self_contained_and_rewritten_from_the_files(solved, tmp_path):
-    out, s, _ = solved
+    out, _, _ = solved
     html = (out / "report.html").read_text(encoding="utf-8")
     assert (out / "report.html").stat().st_size < REPORT_MAX_BYTES
     assert not re.search(r"<script[^>]+src=", html), "no external script"

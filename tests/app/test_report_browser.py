@@ -25,7 +25,6 @@ import numpy as np
 import pytest
 
 from ocp.app.report import write_report
-
 from tests.app.test_report import cycle_folder, solved  # noqa: F401  (the fixture)
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or \

@@ -51,7 +51,6 @@ def trapezoid_table() -> Trajectory:
     t = k * CYCLE
     t1, t2 = TA, TA + TC
     ramp_up, cruise = t < t1 - 1e-12, (t >= t1 - 1e-12) & (t < t2 - 1e-12)
-    down = ~ramp_up & ~cruise
     td = np.clip(T - t, 0.0, None)
     q = np.where(ramp_up, 0.5 * A * t**2,
                  np.where(cruise, 0.5 * A * t1**2 + V * (t - t1), D - 0.5 * A * td**2))
