@@ -267,7 +267,7 @@ def study_report_html(directory) -> str:
         lrows = _read_csv(d / "line.csv")
         lcols = list(lrows[0].keys()) if lrows else []
         body += ["<h2>Line sizing</h2>",
-                 f"<p>takt time {esc(fmt((summary.get('line') or {}).get('takt_time_s')))} s "
+                 f"<p>takt time {esc(fmt(_takt(summary, lrows)))} s "
                  "per part</p>",
                  grid_table(lcols, [[_cell(r.get(c), c) for c in lcols] for r in lrows],
                             "line")]
@@ -280,6 +280,11 @@ def study_report_html(directory) -> str:
     cases = {int(r["case"]): _case_details(d, r) for r in rows}
     script = SCRIPT % json.dumps(cases, default=str).replace("</", "<\\/")
     return page(title, "".join(body), script)
+
+
+def _takt(summary: dict, lrows: list[dict]) -> float | None:
+    t = (summary.get("line") or {}).get("takt_time_s")
+    return t if t is not None else (_num(lrows[0].get("takt_time_s")) if lrows else None)
 
 
 _RESULT_EXTRA = ("setup_time_s", "case_wall_s", "worker", "finished_at", "nlp_built",

@@ -160,3 +160,24 @@ def cycle_folder(solved, tmp_path) -> Path:
 def test_job_report_draws_the_moves_timeline(solved, tmp_path):
     out = cycle_folder(solved, tmp_path)
     assert 'id="plot-moves"' in (out / "report.html").read_text(encoding="utf-8")
+
+
+def test_study_writes_its_report(tmp_path):
+    """A real 2-case study (the slide at two torque scales): report.html with both cases,
+    their limits from the records, and ``cycleopt report`` rewrites it."""
+    from ocp.app.study import load_study, run_study
+
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump({
+        "name": "slide-drives", "base": str(slide_job(tmp_path)), "mode": "grid",
+        "plots": False, "axes": [{"key": "limits.torque_scale", "values": [0.8, 1.0]}]}))
+    out = tmp_path / "out"
+    summary = run_study(load_study(study), out, workers=1)
+    assert summary["solved"] == 2
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert len(re.findall(r'<tr data-case="\d+"', html)) == 2
+    assert 'id="plot-axis-limits.torque_scale"' in html  # the axis name defaults to its key
+    assert "limited by x velocity" in html  # the case records carry limiting_share
+    before = (out / "report.html").read_bytes()
+    assert main(["report", str(out)]) == 0
+    assert (out / "report.html").read_bytes() == before

@@ -148,7 +148,7 @@ def test_job_report_in_chromium(browser, solved, tmp_path):  # noqa: F811
 
 def synthetic_study(directory: Path) -> Path:
     """A workspace-plane study folder written by hand (study.json, study.csv, one record):
-    3 solved cases and 1 failed one."""
+    3 solved cases and 1 failed one, and a line sizing of two variants."""
     d = directory / "study"
     (d / "cases").mkdir(parents=True)
     cols = ["case", "digest", "target.position", "target_x", "target_y", "target_z", "target_u",
@@ -169,6 +169,9 @@ def synthetic_study(directory: Path) -> Path:
         "name": "synthetic", "mode": "grid", "cases": 4, "solved": 3, "failed": 1,
         "axes": [{"key": "target.position", "name": "target.position", "points": 4,
                   "workspace": "plane"}]}))
+    (d / "line.csv").write_text(
+        "variant,payload,pick_cycle_s,cycle_per_part_s,takt_time_s,robots,utilisation,status,"
+        "reason\n0,2.0,0.8,0.8,0.5,2,0.8,ok,\n1,5.0,1.2,1.2,0.5,3,0.8,ok,\n")
     (d / "cases" / "d1.json").write_text(json.dumps({"status": "solved", "summary": {
         "postprocess": "TOPP-RA retimed", "limiting_share": {"q1": {"velocity": 0.6}}}}))
     write_report(d)
@@ -181,7 +184,10 @@ def test_study_report_in_chromium(browser, tmp_path):
     assert errors == [], errors
     pts = plot_points(browser)
     assert set(pts) == {"plot-axis-target_u", "plot-axis-target_v", "plot-heatmap",
-                        "plot-solve-time"}
+                        "plot-solve-time", "plot-line"}
+    robots = browser.execute_script(
+        "return Array.from(document.getElementById('plot-line')._fullData[0].y);")
+    assert robots == [2, 3]
     for name, traces in pts.items():
         assert traces and all(n > 0 for n in traces), (name, traces)
     colours, ink = screenshot_ink(browser, tmp_path / "study.png")
