@@ -75,7 +75,14 @@ def grid_table(columns, rows, table_id: str = "", row_attrs=None) -> str:
 
 
 def figure_div(fig, div_id: str) -> str:
-    """A plotly figure as a <div> and its script (plotly.js itself is in the page head)."""
+    """A plotly figure (a Figure, or a figure dict, e.g. with animation frames built as
+    plain dicts: plotly's validation of 150 frames costs ~0.5 s) as a <div> and its script;
+    plotly.js itself is in the page head."""
+    if isinstance(fig, dict):
+        import plotly.io as pio
+
+        return pio.to_html(fig, validate=False, full_html=False, include_plotlyjs=False,
+                           div_id=div_id, config=PLOT_CONFIG, auto_play=False)
     return fig.to_html(full_html=False, include_plotlyjs=False, div_id=div_id,
                        config=PLOT_CONFIG, auto_play=False)
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from models.errors import ConfigError
 from ocp.app.report_html import (
+    MAX_POINTS,
     decimate,
     esc,
     f32,
@@ -36,6 +37,7 @@ from ocp.profile.trajectory import Trajectory
 log = logging.getLogger(__name__)
 
 MAX_FRAMES = 150         # animation frames of the stick figure (rows evenly picked)
+TABLE_VALUES = 7200      # plotted table values per quantity over all joints (6 joints: 1200)
 QUANTITIES = ("position", "velocity", "acceleration", "jerk", "effort")
 COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
           "#7f7f7f", "#bcbd22", "#17becf")
@@ -176,6 +178,7 @@ def table_figure(f: JobFolder, intervals: list):
     from plotly.subplots import make_subplots
 
     rows = len(QUANTITIES) + 1
+    points = max(200, min(MAX_POINTS, TABLE_VALUES // max(len(f.names), 1)))
     titles = [f"{q} [{_unit(f, q)}]" + (" (finite differences of the acceleration)"
                                         if q == "jerk" else "") for q in QUANTITIES]
     fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.03,
@@ -185,7 +188,7 @@ def table_figure(f: JobFolder, intervals: list):
         for j, name in enumerate(f.names):
             color = COLORS[j % len(COLORS)]
             t, y = _series(f.table, q)
-            td, yd = decimate(t, y[:, j])
+            td, yd = decimate(t, y[:, j], points)
             fig.add_trace(go.Scatter(x=f32(td), y=f32(yd), mode="lines", name=name,
                                      legendgroup=name, showlegend=r == 1,
                                      line={"color": color, "width": 1.6},
@@ -261,7 +264,7 @@ def _frame_rows(n_rows: int) -> np.ndarray:
 
 def path_figure(f: JobFolder):
     """The gripper path in 3-D (table, OCP, law line), the arm as a stick figure from the
-    joint frames, and an animation of the whole table (play, pause, slider)."""
+    joint frames, and an animation of the whole table (play, pause, slider); a figure dict."""
     import plotly.graph_objects as go
 
     from models.frames import frame_origins
@@ -293,9 +296,10 @@ def path_figure(f: JobFolder):
                                mode="lines+markers", name="arm (joint frames)",
                                line={"color": "#333", "width": 7},
                                marker={"size": 4, "color": "#333"}))
-    fig.frames = [go.Frame(name=f"{t.time[k]:.4f}", traces=[stick],
-                           data=[go.Scatter3d(x=f32(p[:, 0]), y=f32(p[:, 1]), z=f32(p[:, 2]))])
-                  for k, p in zip(rows, pts)]
+    frames = [{"name": f"{t.time[k]:.4f}", "traces": [stick],
+               "data": [{"type": "scatter3d", **{a: np.round(p[:, i], 6).tolist()
+                                                 for i, a in enumerate("xyz")}}]}
+              for k, p in zip(rows, pts)]
     steps = [{"method": "animate", "label": f"{t.time[k]:.3f}",
               "args": [[f"{t.time[k]:.4f}"], {"mode": "immediate", "frame": {
                   "duration": 0, "redraw": True}, "transition": {"duration": 0}}]}
@@ -320,7 +324,9 @@ def path_figure(f: JobFolder):
                       "buttons": [play, pause]}],
         sliders=[{"active": 0, "steps": steps, "x": 0.18, "len": 0.8, "y": 0.0,
                   "currentvalue": {"prefix": "t = ", "suffix": " s"}}])
-    return fig
+    out = fig.to_dict()  # the frames as plain dicts (see report_html.figure_div)
+    out["frames"] = frames
+    return out
 
 
 def compare_figure(entries: list):
@@ -430,8 +436,8 @@ def job_report_html(directory) -> str:
     if f.table is not None:
         body += ["<h2>Setpoint table over the OCP solution</h2>",
                  '<p class="note">table solid, OCP solution dashed, limits dotted (the job\'s '
-                 "scaled limits); long series are decimated to the minimum and maximum of "
-                 "each of 600 bins. The band at the bottom shows where each limit binds "
+                 "scaled limits); a long series is decimated to the minimum and maximum of "
+                 "each of its bins (peaks kept). The band at the bottom shows where each limit binds "
                  "(within 1 %).</p>",
                  figure_div(table_figure(f, intervals), "plot-table")]
         if f.robot is not None:
