@@ -181,3 +181,44 @@ def test_study_writes_its_report(tmp_path):
     before = (out / "report.html").read_bytes()
     assert main(["report", str(out)]) == 0
     assert (out / "report.html").read_bytes() == before
+
+
+def test_decimation_keeps_every_peak():
+    from ocp.app.report_html import decimate
+
+    t = np.arange(100_000) * 1e-4
+    y = np.sin(t)
+    y[[1234, 56_789]] = [7.0, -9.0]
+    td, yd = decimate(t, y, 1000)
+    assert td.size <= 1002 and np.all(np.diff(td) > 0)
+    assert yd.max() == 7.0 and yd.min() == -9.0 and td[0] == t[0] and td[-1] == t[-1]
+
+
+def test_long_six_joint_table_report_stays_under_6_mb(tmp_path):
+    """A 20 s table of the paper arm at 4 ms (5001 rows), written with the exporter's own
+    formats (no solve): the report decimates it to stay under 6 MB, and computes what limits
+    it from the table when summary.json has no ``limiting``."""
+    from models import load_robot
+    from ocp.app.export import retimed_npz, setpoints_csv, summary_json
+    from ocp.profile.trajectory import QuarticPieces, Trajectory
+
+    robot = load_robot(Path(__file__).resolve().parents[2] / "configs/robots/paper_6dof.yaml")
+    t = np.arange(5001) * 0.004
+    w = 2 * np.pi / t[-1]
+    q0 = np.array([0.0, 3.14, 4.71, 0.0, 0.05, 3.14])
+    amp = np.array([0.5, 0.2, 0.2, 0.5, 0.04, 0.5])
+    s = (1 - np.cos(w * t))[:, None]
+    q, qd, qdd = q0 + amp * s, amp * w * np.sin(w * t)[:, None], amp * w**2 * np.cos(w * t)[:, None]
+    eff = np.reshape(robot.inverse_dynamics(q, qd, qdd), q.shape)
+    table = Trajectory(t, q, qd, qdd, eff)
+    (tmp_path / "setpoints.csv").write_text(setpoints_csv(robot, table))
+    pieces = QuarticPieces(np.array([0.0]), np.array([t[-1]]), q0[None, :], np.zeros((1, 6)),
+                           np.zeros((1, 3, 6)))
+    (tmp_path / "retimed.npz").write_bytes(retimed_npz(robot, None, {"cycle": 0.004}, pieces))
+    (tmp_path / "summary.json").write_text(summary_json(
+        {"status": "solved", "job": "long", "cycle_time_s": t[-1], "law": "free"}))
+    assert main(["report", str(tmp_path)]) == 0
+    size = (tmp_path / "report.html").stat().st_size
+    assert size < REPORT_MAX_BYTES, size
+    html = (tmp_path / "report.html").read_text(encoding="utf-8")
+    assert "computed from the table" in html
