@@ -17,6 +17,7 @@ a folder that is neither raises ConfigError. The pages are built by ``report_job
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from pathlib import Path
 
@@ -59,8 +60,6 @@ def job_limiting(job, problem, res, table, jerk_limit=None, segments=None) -> di
         eff = table.effort if table.effort is not None else np.reshape(
             robot.inverse_dynamics(table.position, table.velocity, table.acceleration),
             table.position.shape)
-        import dataclasses
-
         out = limiting(robot, dataclasses.replace(table, effort=eff),
                        effort_scale=job.torque_scale, jerk_limit=jerk_limit,
                        path_residual=residual, path_tolerance=job.path_tolerance,

@@ -409,9 +409,15 @@ def _summary_section(f: JobFolder, share: dict, where: str) -> str:
     elif s.get("status") == "solved":
         parts.append(f"<h3>what limits the cycle</h3><p>no limit binds within 1 % "
                      f'<span class="note">({esc(where)})</span></p>')
-    for seg in s.get("segment_share") or []:
-        parts.append(f"<p>{fmt(seg['start_s'], 4)} s to {fmt(seg['end_s'], 4)} s: "
-                     f"{esc(describe(seg.get('share') or {}))}</p>")
+    segs = s.get("segment_share") or []
+    moves = s.get("moves") or []
+    names = [m.get("name", i) for i, m in enumerate(moves)] if len(moves) == len(segs) else \
+        [None] * len(segs)
+    if segs:
+        parts.append("<h3>what limits each segment</h3>" + grid_table(
+            ["move", "from [s]", "to [s]", "limited by"],
+            [[n if n is not None else i, fmt(seg["start_s"], 4), fmt(seg["end_s"], 4),
+              describe(seg.get("share") or {})] for i, (n, seg) in enumerate(zip(names, segs))]))
     for w in s.get("warnings") or []:
         parts.append(f'<p class="note">warning: {esc(w)}</p>')
     return "".join(parts)

@@ -222,3 +222,34 @@ def test_long_six_joint_table_report_stays_under_6_mb(tmp_path):
     assert size < REPORT_MAX_BYTES, size
     html = (tmp_path / "report.html").read_text(encoding="utf-8")
     assert "computed from the table" in html
+
+
+def test_report_of_a_failed_job_says_why(solved, tmp_path):
+    import shutil
+
+    from ocp.app.export import write_failure
+
+    out = tmp_path / "failed"
+    shutil.copytree(solved[0], out)
+    write_failure(out, {"job": "slide-move", "reason": "solver status Infeasible_Problem"})
+    assert main(["report", str(out)]) == 0
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert "failed: solver status Infeasible_Problem" in html and 'id="plot-table"' not in html
+
+
+def test_per_move_shares_are_named_after_the_moves(solved, tmp_path):
+    """A cycle's summary with ``segment_share`` (job_limiting(..., segments=moves)): the
+    report names each move's top limit."""
+    from ocp.profile.limiting import describe
+
+    out = cycle_folder(solved, tmp_path)
+    s = json.loads((out / "summary.json").read_text())
+    s["segment_share"] = [{"start_s": m["start_s"], "end_s": m["end_s"],
+                           "share": {"x": {"velocity": 0.25 * (i + 1)}}}
+                          for i, m in enumerate(MOVES)]
+    (out / "summary.json").write_text(json.dumps(s))
+    assert main(["report", str(out)]) == 0
+    html = (out / "report.html").read_text(encoding="utf-8")
+    for i, m in enumerate(MOVES):
+        assert f"<td>{m['name']}</td>" in html
+        assert describe({"x": {"velocity": 0.25 * (i + 1)}}) in html
