@@ -131,6 +131,11 @@ def run_cycle(job: Job, out: Path, *, write: bool = True, plots: bool | None = N
     if not ver["ok"]:
         return fail("the setpoint table failed row-by-row verification: "
                     + "; ".join(ver.get("violations", [])[:3]))
+    # hook (issue 14, report engineer): what limits the cycle, and each move
+    from ocp.app.report import cycle_limiting, write_job_report
+
+    summary.update(cycle_limiting(job, [c.problem for c in ctxs], [c.res for c in ctxs], table,
+                                  move_of_row, summary["moves"]))
     summary["status"] = "solved"
     if job.compare and compare is not None:
         compare(job, summary)
@@ -143,6 +148,11 @@ def run_cycle(job: Job, out: Path, *, write: bool = True, plots: bool | None = N
                       move_index=move_of_row)
         if job.plots if plots is None else plots:
             _write_plots(out, job, setup, ctxs, table, move_of_row)
+        # hook (issue 14): ocp.npz + report.html, never raises (failure logged, recorded)
+        report_error = write_job_report(out, ocp=_joined(ctxs)[0], robot=setup.problems[0].robot,
+                                        settings={"effort_scale": float(job.torque_scale)})
+        if report_error:
+            summary["report_error"] = report_error
     return summary
 
 

@@ -263,10 +263,13 @@ def read_setpoints_npz(path) -> tuple[list[str], Trajectory]:
             label=str(path))
 
 
-def ocp_npz(robot: Robot, traj: Trajectory, samples: int = 400) -> bytes:
+def ocp_npz(robot: Robot, traj: Trajectory, samples: int = 400,
+            settings: dict | None = None) -> bytes:
     """ocp.npz: the OCP solution at ``samples`` evenly spaced times (its interpolant: between
     the nodes too) with efforts by inverse dynamics (``time``, ``position``, ``velocity``,
-    ``acceleration``, ``effort``), and its mesh nodes (``node_time``, ``node_position``)."""
+    ``acceleration``, ``effort``), its mesh nodes (``node_time``, ``node_position``), the robot
+    (``robot_json``, the job's scaled limits) and ``settings_json`` (``effort_scale``,
+    ``default_jerk``): what the report needs where there is no retimed.npz (a work cycle)."""
     t = np.linspace(float(traj.time[0]), float(traj.time[-1]), max(int(samples), 2))
     q, qd, qdd = traj.sample(t)
     eff = np.reshape(robot.inverse_dynamics(q, qd, qdd), q.shape)
@@ -274,17 +277,22 @@ def ocp_npz(robot: Robot, traj: Trajectory, samples: int = 400) -> bytes:
     np.savez(buf, time=t, position=q, velocity=qd, acceleration=qdd, effort=eff,
              node_time=np.asarray(traj.time, float),
              node_position=np.asarray(traj.position, float),
-             joint_names=np.array(robot.joint_names))
+             joint_names=np.array(robot.joint_names),
+             robot_json=np.array(json.dumps(robot_to_dict(robot))),
+             settings_json=np.array(json.dumps(_jsonable(settings or {}))))
     return buf.getvalue()
 
 
-def read_ocp_npz(path) -> tuple[Trajectory, np.ndarray, np.ndarray]:
-    """(dense Trajectory with effort, node times (M,), node positions (M, n)) of an ocp.npz."""
+def read_ocp_npz(path) -> tuple[Trajectory, np.ndarray, np.ndarray, Robot, dict]:
+    """(dense Trajectory with effort, node times (M,), node positions (M, n), robot, settings)
+    of an ocp.npz."""
     try:
         with np.load(Path(path)) as z:
             traj = Trajectory(z["time"], z["position"], z["velocity"], z["acceleration"],
                               z["effort"], label="ocp")
-            return traj, np.array(z["node_time"]), np.array(z["node_position"])
+            robot = robot_from_dict(json.loads(str(z["robot_json"])), f"{path}:robot_json")
+            return (traj, np.array(z["node_time"]), np.array(z["node_position"]), robot,
+                    json.loads(str(z["settings_json"])))
     except (OSError, KeyError, ValueError) as exc:
         raise ConfigError(f"{path}: not a cycleopt ocp.npz ({exc!r})") from exc
 

@@ -105,7 +105,8 @@ def write_job(out: Path, ctx: TableContext, chosen: Candidate, summary: dict,
     # raises, a failure is logged and recorded (summary.json is not rewritten)
     from ocp.app.report import write_job_report
 
-    report_error = write_job_report(out, ocp=ctx.res.trajectory)
+    report_error = write_job_report(out, ocp=ctx.res.trajectory, robot=robot,
+                                    settings={"effort_scale": float(job.torque_scale)})
     if report_error:
         summary["report_error"] = report_error
 

@@ -71,24 +71,49 @@ def job_limiting(job, problem, res, table, jerk_limit=None, segments=None) -> di
                                                   "segment_share")}
 
 
+def cycle_limiting(job, problems, results, table, move_of_row, moves: list[dict]) -> dict:
+    """``job_limiting`` of a work cycle's table: each row's path residual against its own
+    move's law (none for free moves), the base robot's limits, and the shares per move
+    (``segment_share``: one segment per move, from its start to its arrival plus dwell)."""
+    from ocp.profile.limiting import distance_to_polyline, limiting
+    from ocp.profile.tables import jerk_limits
+
+    try:
+        robot = problems[0].robot
+        tool = robot.tool_position(table.position)
+        residual = np.zeros(table.time.size)
+        for k, (prob, res) in enumerate(zip(problems, results)):
+            rows = np.flatnonzero(np.asarray(move_of_row) == k)
+            curve = law_curve(prob, res)
+            if curve is not None and rows.size:
+                residual[rows] = distance_to_polyline(tool[rows], curve)
+        segs = [(m["start_s"], m["end_s"] + (m.get("dwell_s") or 0.0)) for m in moves
+                if m.get("start_s") is not None and m.get("end_s") is not None]
+        out = limiting(robot, table, effort_scale=job.torque_scale,
+                       jerk_limit=jerk_limits(robot)[0], path_residual=residual,
+                       path_tolerance=job.path_tolerance, segments=segs)
+    except (ValueError, ArithmeticError, RuntimeError, TypeError, KeyError) as exc:
+        log.warning("limiting figures of the cycle skipped: %s", exc)
+        return {"limiting_error": f"{type(exc).__name__}: {exc}"}
+    return out
+
+
 # ------------------------------------------------------------------------------------------------
 # hooks
 # ------------------------------------------------------------------------------------------------
-def write_job_report(out, ocp=None) -> str | None:
-    """ocp.npz (from ``ocp``, the OCP solution's Trajectory, if given) and report.html of a
+def write_job_report(out, ocp=None, robot=None, settings: dict | None = None) -> str | None:
+    """ocp.npz (``ocp``: the OCP solution's Trajectory, ``robot``: the job's robot with its
+    scaled limits, ``settings``: ``effort_scale``, ``default_jerk``) and report.html of a
     solved job's folder. Returns None, or the reason the report was not written (logged as a
     warning); never raises for a report failure."""
-    from ocp.app.export import OCP_FILE, atomic_write, ocp_npz, read_retimed
+    from ocp.app.export import OCP_FILE, atomic_write, ocp_npz
 
     out = Path(out)
     try:
-        if ocp is not None:
-            robot = read_retimed(out / "retimed.npz")[0] if (out / "retimed.npz").is_file() \
-                else None
-            if robot is not None:
-                atomic_write(out / OCP_FILE, ocp_npz(robot, ocp))
+        if ocp is not None and robot is not None:
+            atomic_write(out / OCP_FILE, ocp_npz(robot, ocp, settings=settings))
         write_report(out)
-    except Exception as exc:
+    except Exception as exc:  # a report failure must not fail a solved job
         log.warning("report.html of %s not written: %s: %s", out, type(exc).__name__, exc,
                     exc_info=log.isEnabledFor(logging.DEBUG))
         return f"{type(exc).__name__}: {exc}"

@@ -1,7 +1,7 @@
 """The job report (``report.html`` of a job folder), built from the folder's files alone:
 ``summary.json``, the table (``setpoints.csv``, else ``.json``, else ``.npz``), the robot and
-settings of ``retimed.npz`` (the job's scaled limits), ``ocp.npz`` (the OCP solution) and
-``plots/`` is not read (the PNGs are written beside it, unchanged).
+settings of ``retimed.npz`` (the job's scaled limits), ``ocp.npz`` (the OCP solution, and the
+robot where there is no retimed.npz); ``plots/`` is not read (the PNGs stay beside it).
 
 Sections: summary (cycle times, post-processing, verification, what limits the cycle, compare
 chart), the table over the OCP solution (positions, velocities, accelerations, jerks, efforts
@@ -85,9 +85,11 @@ def load_job_folder(directory) -> JobFolder:
     if (d / RETIMED_FILE).is_file():
         robot, _m, settings, _s, _t = read_retimed(d / RETIMED_FILE)
     ocp = nodes = None
-    if (d / OCP_FILE).is_file():
-        ocp, nt, nq = read_ocp_npz(d / OCP_FILE)
+    if (d / OCP_FILE).is_file():  # a work cycle has no retimed.npz: its robot is here
+        ocp, nt, nq, ocp_robot, ocp_settings = read_ocp_npz(d / OCP_FILE)
         nodes = (nt, nq)
+        robot = robot or ocp_robot
+        settings = {**ocp_settings, **settings}
     if robot is not None and names is not None and list(robot.joint_names) != list(names):
         raise ConfigError(f"{d}: the table's joints {names} are not the stored robot's "
                           f"{robot.joint_names}")
@@ -444,7 +446,9 @@ def job_report_html(directory) -> str:
                  '<p class="note">table solid, OCP solution dashed, limits dotted (the job\'s '
                  "scaled limits); a long series is decimated to the minimum and maximum of "
                  "each of its bins (peaks kept). The band at the bottom shows where each limit binds "
-                 "(within 1 %).</p>",
+                 "(within 1 %)."
+                 + (" The OCP of a work cycle has no dwells: its time runs on without them."
+                    if s.get("moves") else "") + "</p>",
                  figure_div(table_figure(f, intervals), "plot-table")]
         if f.robot is not None:
             body += ["<h2>Gripper path and arm</h2>",
