@@ -253,3 +253,41 @@ def test_per_move_shares_are_named_after_the_moves(solved, tmp_path):
     for i, m in enumerate(MOVES):
         assert f"<td>{m['name']}</td>" in html
         assert describe({"x": {"velocity": 0.25 * (i + 1)}}) in html
+
+
+def test_cycle_limiting_gives_each_move_its_share():
+    """Two moves of the closed-form slide trapezoid (tests/profile/test_limiting.py), the
+    second a path move along the line y = 5 mm while the slide moves along y = 0: the path
+    tolerance (5 mm) binds on every row of that move and of no other; each move's segment
+    share of effort and velocity is the closed form of its own half."""
+    from types import SimpleNamespace
+
+    from ocp.app.report import cycle_limiting
+    from tests.profile.test_limiting import CYCLE, TA, TC, T, slide_robot, trapezoid_table
+
+    robot = slide_robot()
+    one = trapezoid_table()
+    n = one.time.size
+    from ocp.profile.trajectory import Trajectory
+
+    def cat(a):
+        return np.concatenate([a, a[1:]])
+
+    table = Trajectory(np.arange(2 * n - 1) * CYCLE, cat(one.position), cat(one.velocity),
+                       cat(one.acceleration), cat(one.effort))
+    move_of_row = np.r_[np.zeros(n, int), np.ones(n - 1, int)]
+    line = SimpleNamespace(law="path", robot=robot, p_start=np.array([0.0, 0.005, 0.0]),
+                           p_target=np.array([1.0, 0.005, 0.0]))
+    problems = [SimpleNamespace(law="free", robot=robot), line]
+    moves = [{"start_s": 0.0, "end_s": T, "dwell_s": 0.0},
+             {"start_s": T, "end_s": 2 * T, "dwell_s": 0.0}]
+    job = SimpleNamespace(torque_scale=1.0, path_tolerance=0.005)
+    res = cycle_limiting(job, problems, [None, None], table, move_of_row, moves)
+    first, second = (s["share"] for s in res["segment_share"])
+    tol = 2 * CYCLE / T
+    for sh in (first, second):
+        assert sh["x"]["effort"] == pytest.approx(2 * TA / T, abs=tol)
+        assert sh["x"]["velocity"] == pytest.approx((TC + 0.02 * TA) / T, abs=tol)
+    assert "gripper" not in first
+    assert second["gripper"]["path"] == pytest.approx(1.0, abs=tol)
+    assert res["limiting_share"]["gripper"]["path"] == pytest.approx(0.5, abs=tol)
