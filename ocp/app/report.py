@@ -4,9 +4,11 @@ Hooks (called by the pipeline and the study runner):
 
 - ``job_limiting(job, problem, res, table, jerk_limit)``: ``summary["limiting"]`` and
   ``summary["limiting_share"]`` (``ocp.profile.limiting``) of the verified table;
-- ``write_job_report(out, ocp=res.trajectory)``: after a solved job's outputs are written:
-  ``ocp.npz`` (the OCP solution's samples) and ``report.html``, both atomically; never raises
-  (a failure is logged and returned as a string, the solved job stands);
+  ``cycle_limiting(...)`` the same for a work cycle, with ``segment_share`` per move;
+- ``write_job_report(out, ocp=res.trajectory, robot=robot, settings=...)``: after a solved
+  job's outputs are written: ``ocp.npz`` (the OCP solution's samples and the robot) and
+  ``report.html``, both atomically; never raises (a failure is logged and returned as a
+  string, the solved job stands);
 - ``write_study_report(out)``: the study's ``report.html`` after its tables; never raises.
 
 ``write_report(directory)`` (``cycleopt report DIR``) rewrites the report of a job folder
