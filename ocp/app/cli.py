@@ -201,9 +201,27 @@ def _cmd_paper(args) -> int:
 def _cmd_export(args) -> int:
     from ocp.app.export import reexport
 
-    path = reexport(Path(args.dir), cycle=args.cycle, fmt=args.format)
+    summary = _solved_cycle_summary(Path(args.dir))
+    if summary is not None:  # a work cycle: its sections are made again (ocp.app.cycle)
+        from ocp.app.cycle import reexport_cycle
+
+        path = reexport_cycle(Path(args.dir), args.cycle, args.format, summary)
+    else:
+        path = reexport(Path(args.dir), cycle=args.cycle, fmt=args.format)
     print(f"wrote {path}")
     return 0
+
+
+def _solved_cycle_summary(d: Path) -> dict | None:
+    """The summary of a solved work cycle's folder, else None (reexport reports the rest)."""
+    import json
+
+    try:
+        summary = json.loads((d / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    ok = isinstance(summary, dict) and summary.get("status") == "solved"
+    return summary if ok and summary.get("law") == "cycle" else None
 
 
 def _cmd_report(args) -> int:

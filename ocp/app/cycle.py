@@ -145,7 +145,7 @@ def run_cycle(job: Job, out: Path, *, write: bool = True, plots: bool | None = N
 
         write_outputs(out, setup.problems[0].robot, table, summary,
                       settings={"cycle": float(job.cycle), "timing": "cycle"},
-                      move_index=move_of_row)
+                      move_index=move_of_row, extra=_cycle_file(job, ctxs))
         if job.plots if plots is None else plots:
             _write_plots(out, job, setup, ctxs, table, move_of_row)
         # hook (issue 14): ocp.npz + report.html, never raises (failure logged, recorded)
@@ -362,3 +362,89 @@ def _write_plots(out: Path, job: Job, setup: CycleSetup, ctxs, table, move_of_ro
                         title=f"{job.name} (cycle of {len(job.moves)} moves)")
     except ImportError:
         log.warning("plots skipped")
+
+
+# ------------------------------------------------------------------------------------------------
+# re-export at another cycle (``cycleopt export`` on a cycle's folder)
+# ------------------------------------------------------------------------------------------------
+def _cycle_file(job: Job, ctxs) -> dict[str, bytes]:
+    """cycle.npz: the resolved job and every move's OCP motion (Hermite-Simpson pieces and
+    phase durations), so that ``reexport_cycle`` makes the table again without solving."""
+    import io
+    import json
+
+    from ocp.profile.trajectory import QuarticPieces
+
+    arrays = {"job_json": np.array(json.dumps(job.raw, default=str))}
+    for k, ctx in enumerate(ctxs):
+        pieces = ctx.res.trajectory.interpolant
+        if not isinstance(pieces, QuarticPieces):
+            return {}  # Radau: no storable motion; reexport says so
+        arrays.update(pieces.to_arrays(prefix=f"m{k}_"))
+        arrays[f"m{k}_durations"] = np.asarray(ctx.res.durations, float)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    from ocp.app.export import CYCLE_FILE
+
+    return {CYCLE_FILE: buf.getvalue()}
+
+
+def reexport_cycle(directory: Path, cycle: float | None, fmt: str, summary: dict) -> Path:
+    """A cycle's table at another controller cycle (and/or format), made again from the
+    stored OCP motions by the same sections and rules, verified before it is written."""
+    import json
+
+    from models.errors import ConfigError, VerificationError
+    from ocp.app.export import (CYCLE_FILE, FORMATS, _cycle_tag, atomic_write, setpoints_csv,
+                                setpoints_json, setpoints_npz)
+    from ocp.app.job import job_from_dict
+    from ocp.app.stages import OcpCheck, OCP_LIMIT_SLACK
+
+    if fmt not in FORMATS:
+        raise ConfigError(f"export: format = {fmt!r}, expected one of {', '.join(FORMATS)}")
+    path = Path(directory) / CYCLE_FILE
+    try:
+        z = np.load(path, allow_pickle=False)
+        raw = json.loads(str(z["job_json"]))
+    except (OSError, ValueError, KeyError) as exc:
+        raise ConfigError(f"{path}: missing or damaged ({type(exc).__name__}); a Radau cycle "
+                          "stores no motion: solve the job again") from exc
+    if cycle is not None:
+        raw.setdefault("postprocess", {})["cycle"] = float(cycle)
+    job = job_from_dict(raw, str(summary.get("source", path)))
+    setup = build_cycle(job)
+    ctxs = []
+    for k, prob in enumerate(setup.problems):
+        part = _stored_part(z, k, prob.robot)
+        figures = (summary.get("ocp_verification") or [{}] * len(setup.problems))[k]
+        chk = OcpCheck(figures, float(figures.get("max_torque_ratio") or 0) <= OCP_LIMIT_SLACK
+                       and float(figures.get("max_velocity_ratio") or 0) <= OCP_LIMIT_SLACK)
+        prob_k = dataclasses.replace(prob, q_start=part.q[0])
+        ctxs.append(TableContext(move_job(job, k), prob_k, Solved(part, setup.methods[k]), chk))
+    table, move_of_row, _notes, reason = cycle_table(job, ctxs)
+    if table is None:
+        raise VerificationError(f"{directory}: no table at cycle {job.cycle}: {reason}")
+    ver = verify_cycle(job, setup, ctxs, table, move_of_row)
+    if not ver["ok"]:
+        raise VerificationError(f"{directory}: the table at cycle {job.cycle} failed "
+                                "verification: " + "; ".join(ver.get("violations", [])[:3]))
+    robot = setup.problems[0].robot
+    data = {"csv": lambda: setpoints_csv(robot, table, move_of_row).encode(),
+            "json": lambda: setpoints_json(robot, table, job.cycle).encode(),
+            "npz": lambda: setpoints_npz(robot, table)}[fmt]()
+    out = Path(directory) / f"setpoints_{_cycle_tag(job.cycle)}.{fmt}"
+    atomic_write(out, data)
+    return out
+
+
+def _stored_part(z, k: int, robot):
+    """Move k's OCP motion from cycle.npz as an OcpResult (what the table stage reads)."""
+    from ocp.problem.transcription import OcpResult
+    from ocp.profile.trajectory import QuarticPieces
+
+    pieces = QuarticPieces.from_arrays(z, prefix=f"m{k}_")
+    traj = pieces.trajectory(robot)
+    durations = np.asarray(z[f"m{k}_durations"], float)
+    return OcpResult(True, "stored", float(durations.sum()), durations, traj.time,
+                     traj.position, traj.velocity, traj.acceleration, traj.effort, traj.time,
+                     0, 0.0, 0.0, None, traj)

@@ -58,7 +58,8 @@ OCP_FILE = "ocp.npz"          # the OCP solution's samples (``ocp_npz``), for th
 REPORT_FILE = "report.html"   # the interactive report (ocp.app.report)
 #: files of a solved run other than the tables, written after summary.json (report hook):
 #: removed by every new run first, so none of them can describe an earlier run
-DERIVED_FILES = (OCP_FILE, REPORT_FILE)
+CYCLE_FILE = "cycle.npz"      # a work cycle's OCP motions and job, for reexport (ocp.app.cycle)
+DERIVED_FILES = (OCP_FILE, REPORT_FILE, CYCLE_FILE)
 FORMATS = ("csv", "json", "npz")
 
 
@@ -412,7 +413,7 @@ def _remove_plots(out_dir: Path) -> list[Path]:
 
 def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, retimed=None,
                   settings: dict | None = None, ocp_pieces: QuarticPieces | None = None,
-                  move_index=None) -> dict[str, Path]:
+                  move_index=None, extra: dict[str, bytes] | None = None) -> dict[str, Path]:
     """Write a solved job: setpoints.csv, setpoints.json, retimed.npz (if ``retimed``) and
     summary.json, each atomically, summary last (see the module docstring).
 
@@ -435,7 +436,8 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
     elif traj.time.size > 1:
         cycle = float(traj.time[1] - traj.time[0])
     contents = {"setpoints.csv": setpoints_csv(robot, traj, move_index).encode(),
-                "setpoints.json": setpoints_json(robot, traj, cycle).encode()}
+                "setpoints.json": setpoints_json(robot, traj, cycle).encode(),
+                **(extra or {})}  # a work cycle's cycle.npz
     motion = _motion_of(retimed)
     if motion is not None or ocp_pieces is not None:
         st = dict(settings or {})

@@ -166,6 +166,29 @@ def test_every_row_carries_its_moves_payload(tmp_path):
     assert [m["payload_kg"] for m in s["moves"]] == [0.0, 3.0]
 
 
+def test_cycle_reexports_at_another_cycle(tmp_path):
+    """cycleopt export on a cycle's folder: the sections made again from the stored OCP
+    motions at 1 ms, checked here from the CSV (rows at k x 1 ms, start and end at rest at the
+    cycle's joints, the via still passed, moves in order)."""
+    import ocp.app.cli as cli
+
+    moves = [{"target": {"joints": [1.0]}, "via": True}, {"target": {"joints": [0.5]}}]
+    jerk = {"transcription": {"intervals": 12}}
+    s = solve(cycle_job(slider(), [0.0], moves, **jerk), tmp_path)
+    assert s["status"] == "solved", s.get("reason")
+    assert cli.main(["export", str(tmp_path), "--cycle", "0.001"]) == 0
+    rows = read_table(tmp_path / "setpoints_0.001.csv")
+    t = np.array([float(r["time"]) for r in rows])
+    x = np.array([float(r["x_position"]) for r in rows])
+    v = np.array([float(r["x_velocity"]) for r in rows])
+    move = np.array([int(r["move"]) for r in rows])
+    assert np.allclose(t, np.arange(len(t)) * 0.001, rtol=0, atol=1e-12)
+    assert x[0] == 0.0 and abs(x[-1] - 0.5) < 1e-7 and v[0] == 0.0 and v[-1] == 0.0
+    assert abs(x.max() - 1.0) < 1e-5 and list(np.unique(move)) == [0, 1]
+    # same motion as the solved table: the duration changes by the rounding to the cycle only
+    assert abs(t[-1] - s["cycle_time_s"]) <= 0.002 + 1e-9
+
+
 @pytest.mark.parametrize("moves, extra, key", [
     ([], {}, r"moves = \[\], expected a non-empty list"),
     ([{"target": {"joints": [1.0]}, "via": True, "dwell": 0.2}, {"target": "start"}], {},
