@@ -415,8 +415,7 @@ def _line(chk: Checker, spec, axis_tokens: list) -> Line | None:
             t = chk.vector(op["target"], f"{path}.target", 3)
             if t is not None:
                 over.append(("target.position", ("target", "position"), t))
-        if not over:
-            chk.fail(path, op, "expected set: {key path: value} or target: [x, y, z]")
+        # no set and no target: the variant's job as it is (a whole work cycle per part)
         for key, tokens, _ in over:
             for ax in axis_tokens:
                 same_endpoint = (tokens[0] in ENDPOINTS and ax[0] == tokens[0]
@@ -568,6 +567,11 @@ def load_study(path) -> Study:
 
 def _group(job) -> str:
     """The problem structure of a case (what one cached NLP serves)."""
+    if job.is_cycle:  # a cycle: its moves' laws, kinds and meshes
+        return repr((job.robot.geometry, tuple((m.law, m.via, m.tolerance > 0, m.intervals,
+                                                m.target is None or m.target.joints is not None)
+                                               for m in job.moves), job.intervals, job.scheme,
+                     tuple(sorted(job.solver.items()))))
     return repr((job.robot.geometry, job.law, job.target.joints is not None,
                  job.keep_orientation, bool(np.any(job.initial_velocity != 0)), job.intervals,
                  job.scheme, job.degree if job.scheme == "radau" else None,

@@ -189,6 +189,35 @@ def test_cycle_reexports_at_another_cycle(tmp_path):
     assert abs(t[-1] - s["cycle_time_s"]) <= 0.002 + 1e-9
 
 
+def test_study_sweeps_a_moves_payload_and_sizes_a_line_by_the_cycle(tmp_path):
+    """A study whose base job is a cycle: the key path reaches into a move's payload, each case
+    is a whole cycle, and line sizing takes the cycle's cycle_time_s as the cycle per part."""
+    import yaml
+
+    from ocp.app.study import load_study, run_study
+
+    moves = [{"target": {"joints": [1.0]}, "dwell": 0.05},
+             {"target": "start", "payload": {"mass": 1.0}}]
+    base = tmp_path / "cycle.yaml"
+    base.write_text(yaml.safe_dump(cycle_job(slider(mass=2.0, velocity=0.5), [0.0], moves)))
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump({
+        "name": "cycle-study", "base": "cycle.yaml", "plots": False,
+        "axes": [{"key": "moves[1].payload.mass", "name": "payload", "values": [1.0, 40.0]}],
+        "line": {"takt_time": 1.0, "operations": [{"name": "cycle"}]}}))
+    run_study(load_study(study), tmp_path / "out", workers=1)
+    rows = list(csv.DictReader(open(tmp_path / "out" / "study.csv")))
+    assert [r["status"] for r in rows] == ["solved", "solved"]
+    times = [float(r["cycle_time_s"]) for r in rows]
+    # velocity-limited cruise (0.5 m/s over 1 m each way): at least 4 s with the dwell
+    assert min(times) >= 2 * 1.0 / 0.5
+    line = list(csv.DictReader(open(tmp_path / "out" / "line.csv")))
+    per_part = sorted(float(r["cycle_per_part_s"]) for r in line)
+    assert per_part == pytest.approx(sorted(times))
+    robots = sorted(int(r["robots"]) for r in line)
+    assert robots == sorted(math.ceil(c / 1.0) for c in sorted(times))
+
+
 @pytest.mark.parametrize("moves, extra, key", [
     ([], {}, r"moves = \[\], expected a non-empty list"),
     ([{"target": {"joints": [1.0]}, "via": True, "dwell": 0.2}, {"target": "start"}], {},
