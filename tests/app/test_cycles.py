@@ -170,7 +170,7 @@ def test_cycle_reexports_at_another_cycle(tmp_path):
     """cycleopt export on a cycle's folder: the sections made again from the stored OCP
     motions at 1 ms, checked here from the CSV (rows at k x 1 ms, start and end at rest at the
     cycle's joints, the via still passed, moves in order)."""
-    import ocp.app.cli as cli
+    from ocp.app import cli
 
     moves = [{"target": {"joints": [1.0]}, "via": True}, {"target": {"joints": [0.5]}}]
     jerk = {"transcription": {"intervals": 12}}
