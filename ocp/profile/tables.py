@@ -31,6 +31,7 @@ MAX_LINES_PER_CHECK lines per check plus a count of the rest).
 from __future__ import annotations
 
 import dataclasses
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -199,7 +200,23 @@ def verify_table(robot: Robot, traj: Trajectory, cycle: float, *, start_q, targe
         out.update(ok=False, violations=f.lines)
         return out
 
-    # -- time -------------------------------------------------------------------------------
+    s = SimpleNamespace(robot=robot, lim=lim, n=n, t=t, q=q, qd=qd, qdd=qdd, rows=rows,
+                        cycle=cycle, tol=tol, f=f, out=out, unit=unit, vunit=vunit,
+                        aunit=aunit, junit=junit, jerk_lim=jerk_lim, traj=traj,
+                        effort_scale=effort_scale, effort_robots=effort_robots,
+                        start_q=start_q, target_q=target_q, jerk=None)
+    for check in (_check_time, _check_positions, _check_kinematics, _check_efforts,
+                  _check_rest, _check_ends, _check_consistency):
+        check(s)
+
+    out["ok"] = not f.lines
+    out["violations"] = f.lines
+    return out
+
+
+def _check_time(s) -> None:
+    """Rows at exactly k * cycle."""
+    t, rows, cycle, f, out = s.t, s.rows, s.cycle, s.f, s.out
     k_cycle = np.arange(rows) * float(cycle)
     dt_err = np.abs(t - k_cycle)
     out["time_error_s"] = float(dt_err.max()) if rows else 0.0
@@ -211,7 +228,10 @@ def verify_table(robot: Robot, traj: Trajectory, cycle: float, *, start_q, targe
         if bad_t.sum() > MAX_LINES_PER_CHECK:
             f.lines.append(f"time: {int(bad_t.sum()) - MAX_LINES_PER_CHECK} more rows off")
 
-    # -- positions --------------------------------------------------------------------------
+
+def _check_positions(s) -> None:
+    """Positions within their limits (tol x range)."""
+    lim, q, tol, f, out, unit = s.lim, s.q, s.tol, s.f, s.out, s.unit
     lo, hi = lim.position_lower, lim.position_upper
     over = np.maximum(q - hi[None, :], 0.0)
     under = np.maximum(lo[None, :] - q, 0.0)
@@ -223,7 +243,12 @@ def verify_table(robot: Robot, traj: Trajectory, cycle: float, *, start_q, targe
     f.add("position", under > allowed, q, np.broadcast_to(lo, q.shape), unit,
           "below lower limit", score=under)
 
-    # -- velocity, acceleration, jerk -------------------------------------------------------
+
+def _check_kinematics(s) -> None:
+    """Velocity, acceleration and jerk (finite difference / cycle) within their limits."""
+    lim, n, qd, qdd, rows, cycle = s.lim, s.n, s.qd, s.qdd, s.rows, s.cycle
+    tol, f, out, vunit, aunit, junit = s.tol, s.f, s.out, s.vunit, s.aunit, s.junit
+    jerk_lim = s.jerk_lim
     r_vel = _safe_ratio(qd, lim.velocity[None, :])
     out["max_velocity_ratio"] = float(r_vel.max())
     f.add("|velocity|", r_vel > 1 + tol, qd, lim.velocity[None, :], vunit, score=r_vel)
@@ -236,8 +261,15 @@ def verify_table(robot: Robot, traj: Trajectory, cycle: float, *, start_q, targe
     out["max_jerk"] = (np.abs(jerk).max(axis=0) if rows > 1 else np.zeros(n)).tolist()
     f.add("|jerk| (finite difference of acceleration / cycle)", r_jerk > 1 + tol, jerk,
           jerk_lim[None, :], junit, row_offset=1, score=r_jerk)
+    s.jerk = jerk
 
-    # -- efforts ----------------------------------------------------------------------------
+
+def _check_efforts(s) -> None:
+    """Efforts by inverse dynamics (each row with its robot) and the effort column within the
+    limits; the column equals inverse dynamics."""
+    robot, lim, n, q, qd = s.robot, s.lim, s.n, s.q, s.qd
+    qdd, rows, tol, f, out = s.qdd, s.rows, s.tol, s.f, s.out
+    traj, effort_scale, effort_robots = s.traj, s.effort_scale, s.effort_robots
     tau = np.reshape(robot.inverse_dynamics(q, qd, qdd), (rows, n))
     for idx, other in effort_robots or ():
         if len(idx):
@@ -261,7 +293,11 @@ def verify_table(robot: Robot, traj: Trajectory, cycle: float, *, start_q, targe
               "differs from inverse dynamics", score=col_err)
     out["max_torque_ratio"] = float(max_ratio)
 
-    # -- rest at both ends ------------------------------------------------------------------
+
+def _check_rest(s) -> None:
+    """At rest (velocity and acceleration zero) in the first and last rows."""
+    robot, lim, n, t, qd = s.robot, s.lim, s.n, s.t, s.qd
+    qdd, rows, f, out, vunit, aunit = s.qdd, s.rows, s.f, s.out, s.vunit, s.aunit
     acc_scale = np.where(np.isfinite(lim.acceleration), lim.acceleration, 1.0)
     for label, r in (("first", 0), ("last", rows - 1)):
         v_err = np.abs(qd[r]) / lim.velocity
@@ -276,7 +312,11 @@ def verify_table(robot: Robot, traj: Trajectory, cycle: float, *, start_q, targe
                                f"joint {robot.joint_names[j]} = {qdd[r, j]:.9g} {aunit(j)}, "
                                "must be 0")
 
-    # -- start and target -------------------------------------------------------------------
+
+def _check_ends(s) -> None:
+    """The first and last rows at the start and target joints (and gripper points)."""
+    robot, q, rows, f, out, unit = s.robot, s.q, s.rows, s.f, s.out, s.unit
+    start_q, target_q = s.start_q, s.target_q
     start_q = np.asarray(start_q, float)
     target_q = np.asarray(target_q, float)
     ends = robot.tool_position(np.vstack([q[0], q[-1], start_q, target_q]))
@@ -295,7 +335,13 @@ def verify_table(robot: Robot, traj: Trajectory, cycle: float, *, start_q, targe
                            f"{0 if key == 'start' else rows - 1} = {row[j]!r} {unit(j)}, "
                            f"expected {ref[j]!r} (tolerance {JOINT_TOL:g})")
 
-    # -- column consistency -----------------------------------------------------------------
+
+def _check_consistency(s) -> None:
+    """The velocity and acceleration columns consistent with the position and velocity
+    differences (within the jerk bounds)."""
+    q, qd, qdd, rows, cycle = s.q, s.qd, s.qdd, s.rows, s.cycle
+    tol, f, out, vunit, aunit = s.tol, s.f, s.out, s.vunit, s.aunit
+    jerk, jerk_lim = s.jerk, s.jerk_lim
     if rows > 1:
         j_obs = np.abs(jerk).max(axis=0)
         j_eff = np.where(np.isfinite(jerk_lim), jerk_lim, j_obs)
@@ -324,6 +370,4 @@ def verify_table(robot: Robot, traj: Trajectory, cycle: float, *, start_q, targe
         out.update(velocity_consistency_error=0.0, velocity_consistency_ratio=0.0,
                    acceleration_consistency_error=0.0, acceleration_consistency_ratio=0.0)
 
-    out["ok"] = not f.lines
-    out["violations"] = f.lines
-    return out
+
