@@ -311,6 +311,47 @@ def smooth(robot: Robot, traj: Trajectory, cycle: float = 0.004, *, mode: str = 
     SolveError : Ruckig reports an error, or the motion does not finish within max_duration.
     """
     t_start = _time.perf_counter()
+    jerk, defaulted, vmax, amax = _ruckig_limits(robot, traj, cycle, mode, prefilter,
+                                                 limit_scale, default_jerk)
+    ref = _Reference(traj)
+    if prefilter == "fir" and ref.T > 0:
+        window = fir_window(ref, jerk, cycle)
+        target_ref = _FirReference(ref, window) if window > 0 else ref
+    else:
+        window = 0.0
+        target_ref = ref
+    if max_duration is None:
+        max_duration = 10.0 * ref.T + 10.0
+    if target_ref.T > max_duration:
+        raise SolveError(
+            f"smooth: the jerk-limited motion needs at least {target_ref.T:.6g} s (filter window "
+            f"{window:.6g} s for jerk limits {jerk.tolist()}), more than max_duration "
+            f"{max_duration:.6g} s", status="too_long")
+    P, V, A = _track(robot, target_ref, ref.q_start, ref.q_end, cycle, vmax, amax, jerk,
+                     max_duration)
+    time = np.arange(P.shape[0]) * cycle
+    table = Trajectory(time, P, V, A, robot.inverse_dynamics(P, V, A), label="smoothed")
+    tq = target_ref.state(np.minimum(time, target_ref.T))[0]
+    tracking = float(np.abs(P - tq).max())
+    joint_dev, tool_dev = path_deviation(robot, traj, P, cycle)
+    ver = verify_table(robot, table, cycle, start_q=ref.q_start, target_q=ref.q_end,
+                       effort_scale=effort_scale, jerk_limit=jerk)
+    status = "ok" if ver["ok"] else "verification_failed"
+    message = "" if ver["ok"] else "; ".join(ver["violations"][:3])
+    if defaulted:
+        used = jerk[[robot.joint_names.index(j) for j in defaulted]].tolist()
+        message = (message + "; " if message else "") + \
+            f"joints {defaulted} have no jerk limit: used {used}"
+    return SmoothResult(table, float(cycle), float(time[-1]), ref.T, float(time[-1] - ref.T),
+                        window, joint_dev, float(joint_dev.max()), tool_dev * 1e3, tracking, ver,
+                        status, message, prefilter, float(limit_scale), jerk, defaulted,
+                        _time.perf_counter() - t_start)
+
+
+def _ruckig_limits(robot: Robot, traj: Trajectory, cycle: float, mode: str, prefilter: str,
+                   limit_scale: float, default_jerk):
+    """(jerk (n,), joints given a default jerk, v_max, a_max) for Ruckig; ConfigError for the
+    bad inputs of ``smooth``."""
     n = robot.n_dof
     lim = robot.limits
     if mode != "online":
@@ -347,25 +388,16 @@ def smooth(robot: Robot, traj: Trajectory, cycle: float = 0.004, *, mode: str = 
             raise ConfigError(f"smooth: the trajectory must be at rest at its {label} sample; "
                               f"velocity of joint {robot.joint_names[j]} is "
                               f"{traj.velocity[r, j]:.6g}")
+    return jerk, defaulted, vmax, amax
 
-    ref = _Reference(traj)
-    q_start, q_target = ref.q_start, ref.q_end
-    if prefilter == "fir" and ref.T > 0:
-        window = fir_window(ref, jerk, cycle)
-        target_ref = _FirReference(ref, window) if window > 0 else ref
-    else:
-        window = 0.0
-        target_ref = ref
+
+def _track(robot: Robot, target_ref, q_start, q_target, cycle: float, vmax, amax, jerk,
+           max_duration: float):
+    """Ruckig (online) following ``target_ref`` one cycle at a time, then to rest at
+    ``q_target``: (P, V, A), each (K + 1, n), the last row snapped onto the target."""
+    n, lim = robot.n_dof, robot.limits
     t_ref_end = target_ref.T
-    if max_duration is None:
-        max_duration = 10.0 * ref.T + 10.0
-    if t_ref_end > max_duration:
-        raise SolveError(
-            f"smooth: the jerk-limited motion needs at least {t_ref_end:.6g} s (filter window "
-            f"{window:.6g} s for jerk limits {jerk.tolist()}), more than max_duration "
-            f"{max_duration:.6g} s", status="too_long")
     k_max = int(np.ceil(max_duration / cycle)) + 1
-
     # one batch of reference states at every cycle time of the reference
     k_ref = int(np.floor(t_ref_end / cycle)) + 1
     t_cyc = np.arange(k_ref + 1) * cycle
@@ -423,25 +455,7 @@ def smooth(robot: Robot, traj: Trajectory, cycle: float = 0.004, *, mode: str = 
         raise SolveError(f"smooth: Ruckig finished {snap:.3g} away from the target state",
                          status="not_at_target")
     P[-1], V[-1], A[-1] = q_target, 0.0, 0.0
-
-    K = P.shape[0] - 1
-    time = np.arange(K + 1) * cycle
-    effort = robot.inverse_dynamics(P, V, A)
-    table = Trajectory(time, P, V, A, effort, label="smoothed")
-    tq = target_ref.state(np.minimum(time, t_ref_end))[0]
-    tracking = float(np.abs(P - tq).max())
-    joint_dev, tool_dev = path_deviation(robot, traj, P, cycle)
-    ver = verify_table(robot, table, cycle, start_q=q_start, target_q=q_target,
-                       effort_scale=effort_scale, jerk_limit=jerk)
-    status = "ok" if ver["ok"] else "verification_failed"
-    message = "" if ver["ok"] else "; ".join(ver["violations"][:3])
-    if defaulted:
-        message = (message + "; " if message else "") + \
-            f"joints {defaulted} have no jerk limit: used {jerk[[robot.joint_names.index(j) for j in defaulted]].tolist()}"
-    return SmoothResult(table, float(cycle), float(time[-1]), ref.T, float(time[-1] - ref.T),
-                        window, joint_dev, float(joint_dev.max()), tool_dev * 1e3, tracking, ver,
-                        status, message, prefilter, float(limit_scale), jerk, defaulted,
-                        _time.perf_counter() - t_start)
+    return P, V, A
 
 
 # ------------------------------------------------------------------------------------------------
