@@ -452,41 +452,8 @@ def retime(robot: Robot, traj: Trajectory, *, effort_scale: float = 1.0, velocit
     q_knots = position[keep]
     path = geometric_path(s_knots, q_knots)
 
-    if gridpoints is None or np.isscalar(gridpoints):
-        n_int = max(MIN_INTERVALS, 2 * (s_knots.size - 1)) if gridpoints is None \
-            else int(gridpoints)
-        if n_int < 1:
-            raise ConfigError(f"retime: gridpoints = {gridpoints}, must be >= 1")
-        grid = _join_grid(s_knots, np.linspace(0.0, 1.0, n_int + 1))
-    else:
-        grid = np.asarray(gridpoints, float)
-        if grid.ndim != 1 or grid.size < 2 or grid[0] != 0.0 or grid[-1] != 1.0 \
-                or np.any(np.diff(grid) <= 0):
-            raise ConfigError("retime: gridpoints must be increasing from 0 to 1")
-
-    def inv_dyn(q, qd, qdd):
-        return robot.inverse_dynamics(np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd))
-
-    pc_vel = toppra.constraint.JointVelocityConstraint(np.c_[-vel, vel])
-    pc_acc = toppra.constraint.JointAccelerationConstraint(
-        np.c_[-acc, acc], discretization_scheme=DiscretizationType.Interpolation)
-
-    def solve(grid, x_ref_of=None) -> RetimedMotion:
-        ts = (k_ts, x_ref_of) if x_ref_of is not None else None
-        pc_tau = BatchedTorqueConstraint(inv_dyn, np.c_[-tau_hi, tau_hi], torque_speed=ts)
-        inst = toppra.algorithm.TOPPRA([pc_vel, pc_acc, pc_tau], path, gridpoints=grid,
-                                       solver_wrapper="seidel",
-                                       parametrizer="ParametrizeConstAccel")
-        inst.compute_parameterization(0.0, 0.0)
-        data = inst.problem_data
-        if data.return_code != toppra.algorithm.ParameterizationReturnCode.Ok \
-                or data.sd_vec is None or np.any(~np.isfinite(data.sd_vec)):
-            raise SolveError(
-                f"retime: TOPP-RA found no parametrisation ({data.return_code.value}) of the "
-                f"path of robot {robot.name} with {grid.size} grid points, effort_scale "
-                f"{effort_scale}" + _diagnose_static(robot, path, grid, tau_hi),
-                status=str(data.return_code.name))
-        return RetimedMotion(s_knots, q_knots, grid, np.asarray(data.sd_vec, float) ** 2)
+    grid = _initial_grid(s_knots, gridpoints)
+    solve = _topp_solver(robot, path, s_knots, q_knots, vel, acc, tau_hi, k_ts, effort_scale)
 
     refinements = 0
     while True:
@@ -518,6 +485,53 @@ def retime(robot: Robot, traj: Trajectory, *, effort_scale: float = 1.0, velocit
                         check.max_torque_ratio, check.max_velocity_ratio,
                         check.max_acceleration_ratio, check.points, status, message, motion,
                         tau_hi, vel, acc, _time.perf_counter() - t_start)
+
+
+def _initial_grid(s_knots: np.ndarray, gridpoints) -> np.ndarray:
+    """The TOPP-RA grid: uniform (``gridpoints`` intervals, default max(MIN_INTERVALS,
+    2 (M - 1))) joined with the sample knots, or the given increasing s values in [0, 1]."""
+    if gridpoints is None or np.isscalar(gridpoints):
+        n_int = max(MIN_INTERVALS, 2 * (s_knots.size - 1)) if gridpoints is None \
+            else int(gridpoints)
+        if n_int < 1:
+            raise ConfigError(f"retime: gridpoints = {gridpoints}, must be >= 1")
+        return _join_grid(s_knots, np.linspace(0.0, 1.0, n_int + 1))
+    grid = np.asarray(gridpoints, float)
+    if grid.ndim != 1 or grid.size < 2 or grid[0] != 0.0 or grid[-1] != 1.0 \
+            or np.any(np.diff(grid) <= 0):
+        raise ConfigError("retime: gridpoints must be increasing from 0 to 1")
+    return grid
+
+
+def _topp_solver(robot: Robot, path, s_knots, q_knots, vel, acc, tau_hi, k_ts,
+                 effort_scale: float):
+    """solve(grid, x_ref_of=None) -> RetimedMotion: TOPP-RA with the velocity, acceleration
+    and torque constraints (torque-speed lines linearised about ``x_ref_of``, s -> sd^2)."""
+    def inv_dyn(q, qd, qdd):
+        return robot.inverse_dynamics(np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd))
+
+    pc_vel = toppra.constraint.JointVelocityConstraint(np.c_[-vel, vel])
+    pc_acc = toppra.constraint.JointAccelerationConstraint(
+        np.c_[-acc, acc], discretization_scheme=DiscretizationType.Interpolation)
+
+    def solve(grid, x_ref_of=None) -> RetimedMotion:
+        ts = (k_ts, x_ref_of) if x_ref_of is not None else None
+        pc_tau = BatchedTorqueConstraint(inv_dyn, np.c_[-tau_hi, tau_hi], torque_speed=ts)
+        inst = toppra.algorithm.TOPPRA([pc_vel, pc_acc, pc_tau], path, gridpoints=grid,
+                                       solver_wrapper="seidel",
+                                       parametrizer="ParametrizeConstAccel")
+        inst.compute_parameterization(0.0, 0.0)
+        data = inst.problem_data
+        if data.return_code != toppra.algorithm.ParameterizationReturnCode.Ok \
+                or data.sd_vec is None or np.any(~np.isfinite(data.sd_vec)):
+            raise SolveError(
+                f"retime: TOPP-RA found no parametrisation ({data.return_code.value}) of the "
+                f"path of robot {robot.name} with {grid.size} grid points, effort_scale "
+                f"{effort_scale}" + _diagnose_static(robot, path, grid, tau_hi),
+                status=str(data.return_code.name))
+        return RetimedMotion(s_knots, q_knots, grid, np.asarray(data.sd_vec, float) ** 2)
+
+    return solve
 
 
 def retimed_trajectory(robot: Robot, motion: RetimedMotion) -> Trajectory:
