@@ -56,6 +56,10 @@ def _cmd_solve(args) -> int:
             clear_outputs(args.out)
         raise
     out = Path(args.out) if args.out else Path("results") / job.name
+    if job.plots:
+        from ocp.app.plots import prestart_plot_workers
+
+        prestart_plot_workers()  # they import matplotlib while this process solves
     try:
         summary = run_job(job, out)
     except ConfigError:

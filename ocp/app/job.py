@@ -27,12 +27,13 @@ SCHEMES = ("radau", "hermite_simpson")
 SOLVERS = ("ipopt", "fatrop")
 COMPARE = ("ptp", "path", "law", "free")
 TOP_KEYS = ("name", "robot", "start", "target", "law", "limits", "transcription", "solver",
-            "postprocess", "compare", "plots", "description")
+            "postprocess", "compare", "plots", "description", "verify")
 LAW_KEYS = ("type", "initial_velocity", "orientation")
 LIMIT_KEYS = ("torque_scale", "velocity_scale", "acceleration_scale", "jerk_scale")
 TRANSCRIPTION_KEYS = ("intervals", "scheme", "degree", "jerk")
 SOLVER_KEYS = ("name", "max_iter", "tol", "print_level", "max_cpu_time", "codegen")
 POST_KEYS = ("cycle", "timing", "path_tolerance", "orientation_tolerance")
+VERIFY_KEYS = ("simulate",)
 MIN_CYCLE = 1e-5  # s: the finest controller cycle accepted (100 kHz)
 TIMINGS = ("law", "fastest")
 
@@ -71,6 +72,7 @@ class Job:
     timing: str = "law"  # postprocess.timing: keep accel_decel's timing (law) or the fastest table
     path_tolerance: float = 0.005  # m: how far the OCP and the table may leave the law's path
     orientation_tolerance: float = 0.01  # rad: the same for orientation: keep
+    simulate: bool = False  # verify.simulate: forward-simulate the OCP's efforts (CVODES drift)
 
     @property
     def digest(self) -> str:
@@ -280,6 +282,9 @@ def job_from_dict(data: dict, source: str) -> Job:
     plots = raw.get("plots", True)
     if not isinstance(plots, bool):
         chk.fail("plots", plots, "expected true or false")
+    simulate = section("verify", VERIFY_KEYS).get("simulate", False)
+    if not isinstance(simulate, bool):
+        chk.fail("verify.simulate", simulate, "expected true or false")
     chk.raise_if()
     return Job(
         name=name, source=source, robot=robot, start=start, target=target, law=law,
@@ -289,6 +294,6 @@ def job_from_dict(data: dict, source: str) -> Job:
         intervals=intervals, scheme=scheme, degree=degree, solver=solver, cycle=cycle,
         ocp_jerk=bool(ocp_jerk), timing=timing or "law",
         path_tolerance=path_tol or 0.005, orientation_tolerance=ori_tol or 0.01,
-        compare=list(compare), plots=bool(plots),
+        compare=list(compare), plots=bool(plots), simulate=simulate is True,
         raw=raw,
     )

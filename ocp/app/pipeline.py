@@ -68,10 +68,13 @@ def build_problem(job: Job, robot=None) -> tuple[MinTimeProblem, np.ndarray | No
 def _versions() -> dict:
     import casadi
     import ruckig
-    import toppra
+
+    # [speed, issue 13] toppra's version from its metadata: importing toppra here cost 1 s
+    # (it has no __version__: this said "?")
+    from ocp.profile.retime import toppra_version
 
     return {"python": platform.python_version(), "casadi": casadi.__version__,
-            "numpy": np.__version__, "toppra": getattr(toppra, "__version__", "?"),
+            "numpy": np.__version__, "toppra": toppra_version(),
             "ruckig": getattr(ruckig, "__version__", "?")}
 
 
@@ -280,7 +283,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
 
     from ocp.problem.verify import distance_to_law_path, verify_ocp
 
-    ocp_check = verify_ocp(problem, res)
+    ocp_check = verify_ocp(problem, res, simulate=job.simulate)  # [speed] drift opt-in
     summary["ocp_verification"] = ocp_check
     path_error = _path_error(job, problem, ocp_check, "the OCP solution (between its nodes)")
     if path_error:
@@ -467,14 +470,14 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
             from ocp.problem.verify import law_points
 
             try:
-                from ocp.app.plots import write_job_plots
+                from ocp.app.plots import start_job_plots  # [speed] worker processes
 
                 lp = law_points(problem, res, np.linspace(0, res.cycle_time, 200))
                 if problem.law == "path":
                     lp = problem.p_start + np.outer(np.linspace(0, 1, 50),
                                                     problem.p_target - problem.p_start)
-                write_job_plots(out, robot, res.trajectory, table, effort_scale=job.torque_scale,
-                                law_points=lp, title=f"{job.name} ({job.law})")
+                start_job_plots(out, robot, res.trajectory, table, effort_scale=job.torque_scale,
+                                law_points=lp, title=f"{job.name} ({job.law})").wait()  # [speed]
             except ImportError:  # plots module not available
                 log.warning("plots skipped")
     return summary

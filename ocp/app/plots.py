@@ -41,6 +41,7 @@ import re
 import sys
 import threading
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -75,11 +76,31 @@ def _mpl():
     return Figure, FigureCanvasAgg
 
 
-def _new_figure(figsize) -> Any:
+def _new_figure(figsize, layout: str | None = "constrained") -> Any:
+    """A Figure on an Agg canvas. The job figures pass ``layout=None`` and place their axes
+    with fixed margins (``_fixed_margins``): constrained layout measured every text twice and
+    was 40 % of their drawing time."""
     Figure, FigureCanvasAgg = _mpl()
-    fig = Figure(figsize=figsize, layout="constrained")
+    fig = Figure(figsize=figsize, layout=layout)
     FigureCanvasAgg(fig)
     return fig
+
+
+def _fixed_margins(fig, top_in: float = 0.75, hspace: float = 0.35, wspace: float = 0.22,
+                   right_in: float = 0.2):
+    """Margins in inches (two-line suptitle on top, tick labels left and below)."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=0.75 / w, right=1 - right_in / w, bottom=0.5 / h,
+                        top=1 - top_in / h, hspace=hspace, wspace=wspace)
+
+
+def _figure_legend(fig, ax) -> None:
+    """One legend for the figure (every subplot has the same styles), in the top left corner
+    beside the title, off the data (``loc="best"`` per subplot searched every data point)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.005, 0.998),
+                   fontsize=7, ncol=1, frameon=False)
 
 
 def _save(fig, path: Path) -> Path:
@@ -87,15 +108,22 @@ def _save(fig, path: Path) -> Path:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     try:
-        fig.savefig(tmp, dpi=DPI, format="png")
+        # zlib level 1: a third of the encoding time of the default 6, files ~20 % larger
+        fig.savefig(tmp, dpi=DPI, format="png", pil_kwargs={"compress_level": 1})
         os.replace(tmp, path)
     finally:
         try:
             tmp.unlink()
         except FileNotFoundError:
             pass
-        fig.clear()
     return path
+
+
+def _panel_title(ax, text: str) -> None:
+    """A subplot's title inside its top left corner (``set_title`` re-measures every tick label
+    of the figure to place itself: a quarter of the job figures' drawing time)."""
+    ax.text(0.01, 0.97, text, transform=ax.transAxes, fontsize=8.5, va="top", ha="left",
+            bbox={"boxstyle": "square,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7})
 
 
 def _safe_name(text: str) -> str:
@@ -179,17 +207,19 @@ def _torque_speed_bound(robot, qd: np.ndarray, effort_scale: float) -> np.ndarra
 # ------------------------------------------------------------------------------------------------
 def _per_joint_figure(robot, final, ocp, what, unit_of, series_final, series_ocp, limits,
                       title, path, extra=None, clip_ocp=False):
-    """One subplot per joint: final solid, OCP dashed + nodes, ± limits dotted."""
+    """One subplot per joint: final solid, OCP dashed + nodes, ± limits dotted; one legend
+    (the styles are the same in every subplot), each subplot's limit in its y label."""
     n = robot.n_dof
-    fig = _new_figure((11.0, 1.0 + 2.2 * math.ceil(n / (2 if n > 3 else 1))))
+    fig = _new_figure((11.0, 1.0 + 2.0 * math.ceil(n / (2 if n > 3 else 1))), layout=None)
+    _fixed_margins(fig, hspace=0.45)
     axs = _joint_grid(fig, n)
     tf, yf = series_final
     for i, ax in enumerate(axs):
         ax.plot(tf, yf[:, i], "-", color=_color(i), lw=1.6, label=FINAL_LABEL)
         lim = limits[i] if limits is not None else np.inf
+        note = ""
         if series_ocp is not None and series_ocp[0].size:
             to, yo = series_ocp
-            label = OCP_LABEL
             if clip_ocp:
                 span = max(float(np.max(np.abs(yf[:, i]), initial=0.0)),
                            float(lim) if np.isfinite(lim) else 0.0)
@@ -197,18 +227,20 @@ def _per_joint_figure(robot, final, ocp, what, unit_of, series_final, series_ocp
                     off = int(np.sum(np.abs(yo[:, i]) > 1.25 * span))
                     if off:
                         ax.set_ylim(-1.25 * span, 1.25 * span)
-                        label += f", {off} off scale"
-            ax.plot(to, yo[:, i], color="0.25", **_ocp_style(to.size), label=label)
+                        note = f", OCP: {off} off scale"
+            ax.plot(to, yo[:, i], color="0.25", **_ocp_style(to.size), label=OCP_LABEL)
         if np.isfinite(lim):
-            ax.axhline(lim, ls=":", color="k", lw=1.1, label=f"±{LIMIT_LABEL} {lim:.4g}")
+            ax.axhline(lim, ls=":", color="k", lw=1.1, label=f"±{LIMIT_LABEL}")
             ax.axhline(-lim, ls=":", color="k", lw=1.1)
+            note = f", limit ±{lim:.4g}" + note
         if extra is not None:
             extra(ax, i)
-        ax.set_ylabel(f"{robot.joint_names[i]} [{unit_of(i)}]")
-        ax.set_title(f"{robot.joint_names[i]} ({'revolute' if robot.is_revolute[i] else 'prismatic'})",
-                     fontsize=9)
+        ax.set_ylabel(f"[{unit_of(i)}]")
+        kind = "revolute" if robot.is_revolute[i] else "prismatic"
+        _panel_title(ax, f"{robot.joint_names[i]} ({kind}{note})")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        ax.locator_params(axis="y", nbins=4)
+    _figure_legend(fig, axs[0])
     _suptitle(fig, what, title, final, ocp)
     return _save(fig, path)
 
@@ -219,7 +251,8 @@ def _positions_figure(robot, final, ocp, title, path):
     groups = [(idx, unit, name) for idx, unit, name in
               ((rev, "rad", "rotation angles (revolute joints)"),
                (pri, "m", "extension (prismatic joints)")) if idx.size]
-    fig = _new_figure((10.0, 1.2 + 3.4 * len(groups)))
+    fig = _new_figure((11.5, 1.2 + 3.4 * len(groups)), layout=None)
+    _fixed_margins(fig, right_in=1.9)
     axs = np.atleast_1d(fig.subplots(len(groups), 1, sharex=True, squeeze=False)).ravel()
     style = _ocp_style(ocp.time.size) if ocp is not None else {}
     for ax, (idx, unit, name) in zip(axs, groups):
@@ -232,16 +265,17 @@ def _positions_figure(robot, final, ocp, title, path):
             ax.plot([], [], color="0.3", **style, label=OCP_LABEL)
         ax.plot([], [], "-", color="0.3", lw=1.6, label=f"{FINAL_LABEL} (solid)")
         ax.set_ylabel(f"position [{unit}]")
-        ax.set_title(name, fontsize=9)
+        _panel_title(ax, name)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="best", ncol=2)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the axes
     axs[-1].set_xlabel("t [s]")
     _suptitle(fig, "joint positions", title, final, ocp)
     return _save(fig, path)
 
 
 def _gripper_xyz_figure(p_final, final, p_ocp, ocp, title, path):
-    fig = _new_figure((10.0, 8.0))
+    fig = _new_figure((10.0, 8.0), layout=None)
+    _fixed_margins(fig)
     axs = fig.subplots(3, 1, sharex=True)
     style = _ocp_style(ocp.time.size) if ocp is not None else {}
     for k, (ax, name) in enumerate(zip(axs, "xyz")):
@@ -249,9 +283,9 @@ def _gripper_xyz_figure(p_final, final, p_ocp, ocp, title, path):
         if p_ocp is not None:
             ax.plot(ocp.time, p_ocp[:, k], color="0.25", **style, label=OCP_LABEL)
         ax.set_ylabel(f"{name} [m]")
-        ax.set_title(f"gripper {name}", fontsize=9)
+        _panel_title(ax, f"gripper {name}")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+    _figure_legend(fig, axs[0])
     axs[-1].set_xlabel("t [s]")
     _suptitle(fig, "gripper coordinates (base frame)", title, final, ocp)
     return _save(fig, path)
@@ -260,7 +294,8 @@ def _gripper_xyz_figure(p_final, final, p_ocp, ocp, title, path):
 def _gripper_path_figure(p_final, final, p_ocp, ocp, law_points, title, path):
     import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3-D projection)
 
-    fig = _new_figure((8.5, 7.5))
+    fig = _new_figure((8.5, 7.5), layout=None)
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.9)
     ax = fig.add_subplot(projection="3d")
     ax.plot(p_final[:, 0], p_final[:, 1], p_final[:, 2], "-", color="C0", lw=1.8,
             label=FINAL_LABEL)
@@ -305,75 +340,277 @@ def _gripper_path_figure(p_final, final, p_ocp, ocp, law_points, title, path):
     return _save(fig, path)
 
 
-def write_job_plots(out_dir: Path, robot, ocp_traj: Trajectory | None, final_traj: Trajectory,
-                    *, effort_scale: float = 1.0, law_points: np.ndarray | None = None,
-                    title: str = "") -> list[Path]:
-    """Write the job figures into ``out_dir/plots`` (created); returns the written paths.
+@dataclass(frozen=True)
+class _JointInfo:
+    """What the job figures need of a robot, as plain data (it crosses to a worker process)."""
 
-    ``final_traj`` is the executable profile (solid), ``ocp_traj`` the OCP solution (dashed, nodes
-    marked) or None; ``law_points`` (M, 3) [m] the gripper law's points, drawn dashed in the 3-D
-    path. Limits are the robot's (efforts times ``effort_scale``).
-    """
+    name: str
+    n_dof: int
+    joint_names: tuple
+    is_revolute: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    effort: np.ndarray
+
+    def unit(self, i: int) -> str:
+        return "rad" if self.is_revolute[i] else "m"
+
+    def effort_unit(self, i: int) -> str:
+        return "N m" if self.is_revolute[i] else "N"
+
+
+#: The job figures, in the order they are drawn; ``JOB_FIGURE_GROUPS`` splits them between two
+#: processes with about equal drawing time (measured, results/bench/process.md).
+JOB_FIGURES = ("joint_positions", "joint_velocities", "joint_accelerations", "joint_jerks",
+               "efforts", "gripper_xyz", "gripper_path_3d")
+JOB_FIGURE_GROUPS = (("joint_velocities", "joint_accelerations", "gripper_xyz",
+                      "joint_positions"),
+                     ("efforts", "joint_jerks", "gripper_path_3d"))
+
+
+def _plain(traj: Trajectory | None) -> Trajectory | None:
+    """The samples of a trajectory without its interpolant (which may hold CasADi objects)."""
+    if traj is None:
+        return None
+    return Trajectory(np.asarray(traj.time, float), np.asarray(traj.position, float),
+                      np.asarray(traj.velocity, float), np.asarray(traj.acceleration, float),
+                      None if traj.effort is None else np.asarray(traj.effort, float),
+                      label=traj.label)
+
+
+def job_plot_data(robot, ocp_traj: Trajectory | None, final_traj: Trajectory, *,
+                  effort_scale: float = 1.0, law_points: np.ndarray | None = None,
+                  title: str = "") -> dict:
+    """Everything the job figures show, as numpy arrays and strings (no robot, no CasADi):
+    efforts (stored, else inverse dynamics), gripper points, limits. ``draw_job_plots`` takes
+    it, in this process or another one."""
     n = robot.n_dof
     for name, tr in (("final_traj", final_traj), ("ocp_traj", ocp_traj)):
         if tr is not None and tr.n_dof != n:
             raise ValueError(f"{name} has {tr.n_dof} joints, robot {robot.name!r} has {n}")
+    lim = robot.limits
+    info = _JointInfo(robot.name, n, tuple(robot.joint_names),
+                      np.asarray(robot.is_revolute, bool), np.asarray(lim.velocity, float),
+                      np.asarray(lim.acceleration, float), np.asarray(lim.jerk, float),
+                      np.asarray(lim.effort, float))
+    tau_f, computed_f = _effort(robot, final_traj)
+    return {"info": info, "final": _plain(final_traj), "ocp": _plain(ocp_traj),
+            "tau_final": tau_f, "tau_final_computed": computed_f,
+            "tau_ocp": _effort(robot, ocp_traj)[0] if ocp_traj is not None else None,
+            "speed_bound": _torque_speed_bound(robot, final_traj.velocity, effort_scale),
+            "p_final": _tool(robot, final_traj),
+            "p_ocp": _tool(robot, ocp_traj) if ocp_traj is not None else None,
+            "law_points": None if law_points is None else np.asarray(law_points, float),
+            "effort_scale": float(effort_scale), "title": str(title)}
+
+
+def draw_job_plots(out_dir: Path, data: dict, names=JOB_FIGURES) -> list[Path]:
+    """Draw the job figures ``names`` (of ``JOB_FIGURES``) of ``job_plot_data`` into
+    ``out_dir/plots`` (created); returns the written paths."""
     plots = Path(out_dir) / PLOTS_DIR
     plots.mkdir(parents=True, exist_ok=True)
-    lim = robot.limits
+    robot, final, ocp, title = data["info"], data["final"], data["ocp"], data["title"]
     rate_unit = {1: "/s", 2: "/s²", 3: "/s³"}
 
     def unit(order):
         return lambda i: f"{robot.unit(i)}{rate_unit[order]}"
 
-    written = [_positions_figure(robot, final_traj, ocp_traj, title,
-                                 plots / "joint_positions.png")]
-
     def ocp_series(field):
-        return None if ocp_traj is None else (ocp_traj.time, getattr(ocp_traj, field))
+        return None if ocp is None else (ocp.time, getattr(ocp, field))
 
-    written.append(_per_joint_figure(
-        robot, final_traj, ocp_traj, "joint velocities", unit(1),
-        (final_traj.time, final_traj.velocity),
-        ocp_series("velocity"),
-        np.asarray(lim.velocity, float), title, plots / "joint_velocities.png"))
-    written.append(_per_joint_figure(
-        robot, final_traj, ocp_traj, "joint accelerations", unit(2),
-        (final_traj.time, final_traj.acceleration),
-        ocp_series("acceleration"),
-        np.asarray(lim.acceleration, float), title, plots / "joint_accelerations.png"))
-    written.append(_per_joint_figure(
-        robot, final_traj, ocp_traj, "joint jerks (finite differences of acceleration)", unit(3),
-        _finite_jerk(final_traj), _finite_jerk(ocp_traj) if ocp_traj is not None else None,
-        np.asarray(lim.jerk, float), title, plots / "joint_jerks.png", clip_ocp=True))
-
-    tau_f, computed_f = _effort(robot, final_traj)
-    tau_o = _effort(robot, ocp_traj)[0] if ocp_traj is not None else None
-    bound = _torque_speed_bound(robot, final_traj.velocity, effort_scale)
+    bound = data["speed_bound"]
 
     def speed_bound(ax, i):
         if bound is not None and np.any(np.isfinite(bound[:, i])):
-            ax.plot(final_traj.time, bound[:, i], ":", color="C3", lw=1.0,
+            ax.plot(final.time, bound[:, i], ":", color="C3", lw=1.0,
                     label="torque-speed bound")
-            ax.plot(final_traj.time, -bound[:, i], ":", color="C3", lw=1.0)
+            ax.plot(final.time, -bound[:, i], ":", color="C3", lw=1.0)
 
-    what = f"joint efforts, limits ±effort × {effort_scale:g}"
-    if computed_f:
-        what += " (executable effort from inverse dynamics)"
-    written.append(_per_joint_figure(
-        robot, final_traj, ocp_traj, what, robot.effort_unit, (final_traj.time, tau_f),
-        (ocp_traj.time, tau_o) if ocp_traj is not None else None,
-        np.asarray(lim.effort, float) * effort_scale, title, plots / "efforts.png",
-        extra=speed_bound))
-
-    p_final = _tool(robot, final_traj)
-    p_ocp = _tool(robot, ocp_traj) if ocp_traj is not None else None
-    written.append(_gripper_xyz_figure(p_final, final_traj, p_ocp, ocp_traj, title,
-                                       plots / "gripper_xyz.png"))
-    written.append(_gripper_path_figure(p_final, final_traj, p_ocp, ocp_traj, law_points, title,
-                                        plots / "gripper_path_3d.png"))
+    effort_what = f"joint efforts, limits ±effort × {data['effort_scale']:g}"
+    if data["tau_final_computed"]:
+        effort_what += " (executable effort from inverse dynamics)"
+    draw = {
+        "joint_positions": lambda path: _positions_figure(robot, final, ocp, title, path),
+        "joint_velocities": lambda path: _per_joint_figure(
+            robot, final, ocp, "joint velocities", unit(1), (final.time, final.velocity),
+            ocp_series("velocity"), robot.velocity, title, path),
+        "joint_accelerations": lambda path: _per_joint_figure(
+            robot, final, ocp, "joint accelerations", unit(2),
+            (final.time, final.acceleration), ocp_series("acceleration"), robot.acceleration,
+            title, path),
+        "joint_jerks": lambda path: _per_joint_figure(
+            robot, final, ocp, "joint jerks (finite differences of acceleration)", unit(3),
+            _finite_jerk(final), _finite_jerk(ocp) if ocp is not None else None, robot.jerk,
+            title, path, clip_ocp=True),
+        "efforts": lambda path: _per_joint_figure(
+            robot, final, ocp, effort_what, robot.effort_unit, (final.time, data["tau_final"]),
+            (ocp.time, data["tau_ocp"]) if ocp is not None else None,
+            robot.effort * data["effort_scale"], title, path, extra=speed_bound),
+        "gripper_xyz": lambda path: _gripper_xyz_figure(data["p_final"], final, data["p_ocp"],
+                                                        ocp, title, path),
+        "gripper_path_3d": lambda path: _gripper_path_figure(
+            data["p_final"], final, data["p_ocp"], ocp, data["law_points"], title, path),
+    }
+    written = [draw[name](plots / f"{name}.png") for name in names]
     log.debug("wrote %d job plots to %s", len(written), plots)
     return written
+
+
+def write_job_plots(out_dir: Path, robot, ocp_traj: Trajectory | None, final_traj: Trajectory,
+                    *, effort_scale: float = 1.0, law_points: np.ndarray | None = None,
+                    title: str = "") -> list[Path]:
+    """Write the job figures into ``out_dir/plots`` (created) in this process; returns the
+    written paths.
+
+    ``final_traj`` is the executable profile (solid), ``ocp_traj`` the OCP solution (dashed, nodes
+    marked) or None; ``law_points`` (M, 3) [m] the gripper law's points, drawn dashed in the 3-D
+    path. Limits are the robot's (efforts times ``effort_scale``).
+    """
+    data = job_plot_data(robot, ocp_traj, final_traj, effort_scale=effort_scale,
+                         law_points=law_points, title=title)
+    return draw_job_plots(out_dir, data)
+
+
+# ------------------------------------------------------------------------------------------------
+# job figures in worker processes (off the command's critical path)
+# ------------------------------------------------------------------------------------------------
+def _worker_main(conn) -> None:
+    """A plot worker: import matplotlib at once (while the parent still solves), then draw
+    what it is sent: ``(out_dir, data, names)`` -> ``("ok", [paths])`` or ``("error", text)``;
+    ``None`` ends it."""
+    try:
+        _mpl()
+        import mpl_toolkits.mplot3d  # noqa: F401
+        msg = conn.recv()
+    except (EOFError, OSError, ImportError):
+        return
+    if msg is None:
+        return
+    out_dir, data, names = msg
+    try:
+        conn.send(("ok", [str(p) for p in draw_job_plots(out_dir, data, names)]))
+    except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+class _Worker:
+    def __init__(self, ctx):
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True,
+                                name="cycleopt-plots")
+        self.proc.start()
+        child.close()
+
+    def stop(self) -> None:
+        try:
+            self.conn.send(None)
+        except (OSError, ValueError):
+            pass
+        self.proc.join(timeout=2.0)
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join()
+        self.conn.close()
+
+
+_IDLE: list[_Worker] = []
+
+
+def _context():
+    import multiprocessing as mp
+
+    # fork: the worker starts in milliseconds with numpy and this module already imported;
+    # where fork is unavailable (Windows, macOS default) spawn works the same, only slower
+    return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+
+
+def prestart_plot_workers(count: int = len(JOB_FIGURE_GROUPS)) -> None:
+    """Start ``count`` plot workers now, so that they import matplotlib while this process
+    solves; ``start_job_plots`` uses them. Harmless if never used (``stop_plot_workers``, also
+    at exit)."""
+    import atexit
+
+    if not _IDLE:
+        atexit.register(stop_plot_workers)
+    try:
+        ctx = _context()
+        while len(_IDLE) < count:
+            _IDLE.append(_Worker(ctx))
+    except OSError as exc:  # no processes to spare: start_job_plots draws in process
+        log.info("plot workers not started: %s", exc)
+
+
+def stop_plot_workers() -> None:
+    """End the idle plot workers."""
+    while _IDLE:
+        _IDLE.pop().stop()
+
+
+class JobPlots:
+    """Job figures being drawn by worker processes; ``wait()`` returns when every file is
+    written (or raises RuntimeError naming the figure that failed)."""
+
+    def __init__(self, out_dir: Path, data: dict, groups):
+        self._jobs = []
+        self._local = []
+        ctx = None
+        for names in groups:
+            worker = _IDLE.pop() if _IDLE else None
+            if worker is None:
+                try:
+                    ctx = ctx or _context()
+                    worker = _Worker(ctx)
+                except OSError as exc:
+                    log.info("no plot worker (%s): drawing in process", exc)
+                    self._local.append(names)
+                    continue
+            try:
+                worker.conn.send((str(out_dir), data, tuple(names)))
+            except (OSError, ValueError) as exc:  # the worker died: draw here instead
+                log.info("plot worker gone (%s): drawing in process", exc)
+                worker.stop()
+                self._local.append(names)
+                continue
+            self._jobs.append((worker, tuple(names)))
+        self._out_dir, self._data = out_dir, data
+        self._result: list[Path] | None = None
+
+    def wait(self) -> list[Path]:
+        if self._result is not None:
+            return self._result
+        written = []
+        for names in self._local:
+            written += draw_job_plots(self._out_dir, self._data, names)
+        errors = []
+        for worker, names in self._jobs:
+            try:
+                status, value = worker.conn.recv()
+            except (EOFError, OSError):
+                status, value = "error", f"the plot worker exited ({worker.proc.exitcode})"
+            worker.stop()
+            if status == "ok":
+                written += [Path(p) for p in value]
+            else:
+                errors.append(f"{', '.join(names)}: {value}")
+        if errors:
+            raise RuntimeError("job plots failed: " + "; ".join(errors))
+        self._result = written
+        return written
+
+
+def start_job_plots(out_dir: Path, robot, ocp_traj: Trajectory | None, final_traj: Trajectory,
+                    *, effort_scale: float = 1.0, law_points: np.ndarray | None = None,
+                    title: str = "", groups=JOB_FIGURE_GROUPS) -> JobPlots:
+    """Start drawing the job figures (``write_job_plots``) in worker processes, one per group
+    of figures (the ones ``prestart_plot_workers`` started, else new ones), and return at once
+    with a handle: ``handle.wait()`` returns the written paths when all are complete. The data
+    is computed here first (``job_plot_data``), so the workers need no robot."""
+    data = job_plot_data(robot, ocp_traj, final_traj, effort_scale=effort_scale,
+                         law_points=law_points, title=title)
+    return JobPlots(Path(out_dir), data, groups)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -66,8 +66,12 @@ def _step_integrator(geom, n: int):
                          {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 20000})
 
 
-def verify_ocp(problem: MinTimeProblem, res: OcpResult, dense_factor: int = 10) -> dict:
-    """Figures of the OCP solution on a grid ``dense_factor`` x denser than its nodes."""
+def verify_ocp(problem: MinTimeProblem, res: OcpResult, dense_factor: int = 10,
+               simulate: bool = False) -> dict:
+    """Figures of the OCP solution on a grid ``dense_factor`` x denser than its nodes; with
+    ``simulate`` also ``simulation_drift`` (``simulate_drift``: a CVODES forward simulation of
+    the OCP's efforts, 0.2 s on the paper job; no check and no table depends on it, so it is
+    the job key ``verify.simulate``, off by default)."""
     robot = problem.robot
     traj = res.trajectory
     t = np.linspace(0.0, res.cycle_time, dense_factor * (len(res.node_times) - 1) + 1)
@@ -96,7 +100,8 @@ def verify_ocp(problem: MinTimeProblem, res: OcpResult, dense_factor: int = 10) 
     if problem.keep_orientation:
         out["orientation_residual_rad"] = orientation_residual(robot, problem.q_start, q)
     out["target_error_m"] = float(np.linalg.norm(tool[-1] - problem.p_target))
-    out["simulation_drift"] = simulate_drift(problem, res)
+    if simulate:
+        out["simulation_drift"] = simulate_drift(problem, res)
     return out
 
 

@@ -48,10 +48,6 @@ import time as _time
 from dataclasses import dataclass, field
 
 import numpy as np
-import toppra
-import toppra.algorithm
-import toppra.constraint
-from toppra.constraint import DiscretizationType
 
 from models.errors import ConfigError, SolveError
 from models.robot import Robot
@@ -59,6 +55,65 @@ from models.robot import Robot
 from ocp.profile.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
+
+
+def _toppra():
+    """The ``toppra`` package, imported on first use (not with this module: a job that never
+    retimes, and every module importing this one, skips its import).
+
+    toppra imports ``matplotlib.pyplot`` at the top of ``toppra.algorithm`` (for its debugging
+    plots only, never called here): half of toppra's 1 s import. While toppra is imported,
+    ``matplotlib`` and ``matplotlib.pyplot`` are placeholder modules that import the real ones
+    the first time toppra touches an attribute of them; afterwards they are taken out of
+    ``sys.modules`` again, so every other import of matplotlib gets the real package.
+    """
+    import sys
+
+    if "toppra.algorithm" in sys.modules:
+        import toppra
+
+        return toppra
+    stubs = {}
+    for name in ("matplotlib", "matplotlib.pyplot"):
+        if name not in sys.modules:
+            stubs[name] = sys.modules[name] = _DeferredModule(name)
+    if "matplotlib.pyplot" in stubs and "matplotlib" in stubs:
+        # ``import matplotlib.pyplot as plt`` reads the attribute off the parent package
+        setattr(stubs["matplotlib"], "pyplot", stubs["matplotlib.pyplot"])
+    try:
+        import toppra
+        import toppra.algorithm
+        import toppra.constraint
+    finally:
+        for name, stub in stubs.items():
+            if sys.modules.get(name) is stub:
+                del sys.modules[name]
+    return toppra
+
+
+def toppra_version() -> str:
+    """toppra's version from its package metadata (without importing it), or "?"."""
+    import importlib.metadata as md
+
+    try:
+        return md.version("toppra")
+    except md.PackageNotFoundError:
+        return "?"
+
+
+class _DeferredModule(type(logging)):
+    """A module object that imports the module of its name on its first attribute lookup."""
+
+    __spec__ = None  # read by the import system; must not trigger the import
+
+    def __getattr__(self, attr):
+        import importlib
+        import sys
+
+        if sys.modules.get(self.__name__) is self:
+            del sys.modules[self.__name__]
+        return getattr(importlib.import_module(self.__name__), attr)
+
 
 DENSE_TOL = 1e-3                 # relative excess allowed by the dense check
 UNLIMITED_ACCELERATION = 1e6     # [rad/s^2 or m/s^2] given to TOPP-RA for joints without a limit
@@ -102,9 +157,10 @@ def path_parameter(robot: Robot, position: np.ndarray) -> tuple[np.ndarray, np.n
     return s, idx
 
 
-def geometric_path(s_knots: np.ndarray, q_knots: np.ndarray) -> toppra.SplineInterpolator:
-    """The C2 cubic spline q(s) through (s_knots, q_knots) (not-a-knot ends)."""
-    return toppra.SplineInterpolator(np.asarray(s_knots, float), np.asarray(q_knots, float),
+def geometric_path(s_knots: np.ndarray, q_knots: np.ndarray):
+    """The C2 cubic spline q(s) through (s_knots, q_knots) (not-a-knot ends), a
+    ``toppra.SplineInterpolator``."""
+    return _toppra().SplineInterpolator(np.asarray(s_knots, float), np.asarray(q_knots, float),
                                      bc_type="not-a-knot")
 
 
@@ -124,7 +180,7 @@ class RetimedMotion:
     q_knots: np.ndarray
     grid: np.ndarray
     x: np.ndarray
-    path: toppra.SplineInterpolator = field(init=False, repr=False)
+    path: object = field(init=False, repr=False)  # toppra.SplineInterpolator
     t_grid: np.ndarray = field(init=False, repr=False)     # (N+1,) time at each grid point
     u: np.ndarray = field(init=False, repr=False)          # (N,) path acceleration per interval
 
@@ -192,51 +248,70 @@ class RetimedMotion:
 # ------------------------------------------------------------------------------------------------
 # constraints
 # ------------------------------------------------------------------------------------------------
-class BatchedTorqueConstraint(toppra.constraint.JointTorqueConstraint):
-    """``JointTorqueConstraint`` evaluating inverse dynamics on whole batches of grid points.
+def _batched_torque_constraint_class():
+    """BatchedTorqueConstraint, defined on first use (it subclasses a toppra class)."""
+    toppra = _toppra()
+    DiscretizationType = toppra.constraint.DiscretizationType
 
-    ``inv_dyn(q, qd, qdd)`` takes (K, n) arrays and returns (K, n). With ``torque_speed`` =
-    (k, x_ref) it also imposes the tangent-bound form of |tau_j| <= tau_max_j - k_j |qd_j|
-    (see the module docstring): k (n,) with 0 where a joint has no torque-speed limit, x_ref a
-    callable s (K,) -> reference squared path speed (K,).
-    """
+    class BatchedTorqueConstraint(toppra.constraint.JointTorqueConstraint):
+        """``JointTorqueConstraint`` evaluating inverse dynamics on whole batches of grid points.
 
-    def __init__(self, inv_dyn, tau_lim, torque_speed=None,
-                 discretization_scheme=DiscretizationType.Interpolation):
-        tau_lim = np.asarray(tau_lim, float)
-        super().__init__(inv_dyn, tau_lim, np.zeros(tau_lim.shape[0]), discretization_scheme)
-        self.torque_speed = torque_speed
-        self.identical = True
+        ``inv_dyn(q, qd, qdd)`` takes (K, n) arrays and returns (K, n). With ``torque_speed`` =
+        (k, x_ref) it also imposes the tangent-bound form of |tau_j| <= tau_max_j - k_j |qd_j|
+        (see the module docstring): k (n,) with 0 where a joint has no torque-speed limit, x_ref a
+        callable s (K,) -> reference squared path speed (K,).
+        """
 
-    def compute_constraint_params(self, path, gridpoints):
-        if path.dof != self.get_dof():
-            raise ValueError(f"constraint has {self.get_dof()} joints, path {path.dof}")
-        n = path.dof
-        p, ps, pss = path(gridpoints), path(gridpoints, 1), path(gridpoints, 2)
-        zero = np.zeros_like(p)
-        c = self.inv_dyn(p, zero, zero)
-        a = self.inv_dyn(p, zero, ps) - c
-        b = self.inv_dyn(p, ps, pss) - c
-        # rows: +tau_j <= hi_j and -tau_j <= -lo_j, each with the torque-speed term added
-        beta = np.zeros_like(p)
-        gamma = np.zeros_like(p)
-        if self.torque_speed is not None:
-            k, x_ref_of = self.torque_speed
-            x_ref = np.asarray(x_ref_of(gridpoints), float)
-            x_ref = np.maximum(x_ref, _X_REF_FLOOR * max(float(np.max(x_ref)), 1e-12))
-            sd_ref = np.sqrt(x_ref)[:, None]
-            kq = np.asarray(k)[None, :] * np.abs(ps)
-            beta = kq / (2.0 * sd_ref)
-            gamma = kq * sd_ref / 2.0
-        a2 = np.hstack([a, -a])
-        b2 = np.hstack([b + beta, -b + beta])
-        c2 = np.hstack([c + gamma, -c + gamma])
-        F = np.eye(2 * n)
-        g = np.concatenate([self.tau_lim[:, 1], -self.tau_lim[:, 0]])
-        if self.discretization_type == DiscretizationType.Collocation:
-            return a2, b2, c2, F, g, None, None
-        return toppra.constraint.linear_constraint.canlinear_colloc_to_interpolate(
-            a2, b2, c2, F, g, None, None, gridpoints, identical=True)
+        def __init__(self, inv_dyn, tau_lim, torque_speed=None,
+                     discretization_scheme=DiscretizationType.Interpolation):
+            tau_lim = np.asarray(tau_lim, float)
+            super().__init__(inv_dyn, tau_lim, np.zeros(tau_lim.shape[0]), discretization_scheme)
+            self.torque_speed = torque_speed
+            self.identical = True
+
+        def compute_constraint_params(self, path, gridpoints):
+            if path.dof != self.get_dof():
+                raise ValueError(f"constraint has {self.get_dof()} joints, path {path.dof}")
+            n = path.dof
+            p, ps, pss = path(gridpoints), path(gridpoints, 1), path(gridpoints, 2)
+            zero = np.zeros_like(p)
+            c = self.inv_dyn(p, zero, zero)
+            a = self.inv_dyn(p, zero, ps) - c
+            b = self.inv_dyn(p, ps, pss) - c
+            # rows: +tau_j <= hi_j and -tau_j <= -lo_j, each with the torque-speed term added
+            beta = np.zeros_like(p)
+            gamma = np.zeros_like(p)
+            if self.torque_speed is not None:
+                k, x_ref_of = self.torque_speed
+                x_ref = np.asarray(x_ref_of(gridpoints), float)
+                x_ref = np.maximum(x_ref, _X_REF_FLOOR * max(float(np.max(x_ref)), 1e-12))
+                sd_ref = np.sqrt(x_ref)[:, None]
+                kq = np.asarray(k)[None, :] * np.abs(ps)
+                beta = kq / (2.0 * sd_ref)
+                gamma = kq * sd_ref / 2.0
+            a2 = np.hstack([a, -a])
+            b2 = np.hstack([b + beta, -b + beta])
+            c2 = np.hstack([c + gamma, -c + gamma])
+            F = np.eye(2 * n)
+            g = np.concatenate([self.tau_lim[:, 1], -self.tau_lim[:, 0]])
+            if self.discretization_type == DiscretizationType.Collocation:
+                return a2, b2, c2, F, g, None, None
+            return toppra.constraint.linear_constraint.canlinear_colloc_to_interpolate(
+                a2, b2, c2, F, g, None, None, gridpoints, identical=True)
+
+    return BatchedTorqueConstraint
+
+
+_CLASSES: dict = {}
+
+
+def __getattr__(name):
+    # ``from ocp.profile.retime import BatchedTorqueConstraint`` (PEP 562): toppra on demand
+    if name == "BatchedTorqueConstraint":
+        if name not in _CLASSES:
+            _CLASSES[name] = _batched_torque_constraint_class()
+        return _CLASSES[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # ------------------------------------------------------------------------------------------------
@@ -467,6 +542,9 @@ def retime(robot: Robot, traj: Trajectory, *, effort_scale: float = 1.0, velocit
     def inv_dyn(q, qd, qdd):
         return robot.inverse_dynamics(np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd))
 
+    toppra = _toppra()
+    DiscretizationType = toppra.constraint.DiscretizationType
+    BatchedTorqueConstraint = __getattr__("BatchedTorqueConstraint")
     pc_vel = toppra.constraint.JointVelocityConstraint(np.c_[-vel, vel])
     pc_acc = toppra.constraint.JointAccelerationConstraint(
         np.c_[-acc, acc], discretization_scheme=DiscretizationType.Interpolation)

@@ -135,3 +135,42 @@ def test_study_plots_without_grid_or_rows(tmp_path):
         assert_png(p)
     assert write_study_plots(tmp_path / "empty", [], ["scale"]) == []
     assert_no_open_figures(tmp_path)
+
+
+# -- background drawing (issue 13: plots off the critical path) ----------------------------------
+def test_start_job_plots_writes_every_figure_in_workers(robot, tmp_path):
+    """The worker processes write the same files as drawing in process, and the pixels of a
+    figure are the same (both draw from the same data with the same code)."""
+    import multiprocessing
+
+    from ocp.app.plots import prestart_plot_workers, start_job_plots, stop_plot_workers
+
+    final = quintic(robot, 2.0, np.arange(501) * 0.004, with_effort=True)
+    ocp = quintic(robot, 1.9, np.linspace(0.0, 1.9, 31), with_effort=False)
+    prestart_plot_workers(1)  # one prestarted worker, one started on demand
+    try:
+        handle = start_job_plots(tmp_path / "bg", robot, ocp, final, effort_scale=0.8, title="bg")
+        written = handle.wait()
+    finally:
+        stop_plot_workers()
+    assert sorted(p.name for p in written) == sorted(JOB_FILES)
+    local = write_job_plots(tmp_path / "fg", robot, ocp, final, effort_scale=0.8, title="bg")
+    for p in local:
+        bg = tmp_path / "bg" / "plots" / p.name
+        assert_png(bg)
+        assert bg.read_bytes() == p.read_bytes(), p.name
+    assert handle.wait() == written  # a second wait returns the same, without new work
+    assert not [p for p in (tmp_path / "bg").rglob(".*")], "temporary files left"
+    assert not [c for c in multiprocessing.active_children() if c.name == "cycleopt-plots"]
+
+
+def test_start_job_plots_reports_a_failed_figure(robot, tmp_path):
+    """A figure that cannot be written fails ``wait()`` with its name (no silent success)."""
+    from ocp.app.plots import start_job_plots
+
+    final = quintic(robot, 2.0, np.arange(101) * 0.02, with_effort=True)
+    (tmp_path / "plots").mkdir()
+    (tmp_path / "plots" / "efforts.png").mkdir()  # a folder where the file must go
+    handle = start_job_plots(tmp_path, robot, None, final)
+    with pytest.raises(RuntimeError, match="efforts"):
+        handle.wait()
