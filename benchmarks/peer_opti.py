@@ -108,14 +108,21 @@ def peer_solve(intervals: int) -> dict:
               "status": stats["return_status"], "opti_solve_call_s": t_end - t_solve,
               "build_s": t_solve - t_build, "script_s": t_end - t_start}
     # the same solve again from the same guess: Opti reuses its nlpsol, so this is IPOPT alone
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     again = opti.solve()
     result["solve_s"] = time.perf_counter() - t0
+    result["solve_cpu_s"] = time.process_time() - c0
     result["T_again"] = float(again.value(T))
     return result
 
 
+def _children_cpu() -> float:
+    t = os.times()
+    return t.children_user + t.children_system
+
+
 def _peer_process(intervals: int) -> tuple[float, dict]:
+    c0 = _children_cpu()
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--peer",
                            "--intervals", str(intervals)], capture_output=True, text=True,
@@ -124,6 +131,7 @@ def _peer_process(intervals: int) -> tuple[float, dict]:
     if proc.returncode != 0:
         raise RuntimeError(proc.stderr[-2000:])
     res = json.loads(proc.stdout.strip().splitlines()[-1])
+    res["process_cpu_s"] = _children_cpu() - c0 - res["solve_cpu_s"]
     return wall - (res["solve_s"]), res  # the whole command of a user solves once
 
 
@@ -142,13 +150,37 @@ def _job_file(tmp: Path, intervals: int, plots: bool) -> Path:
 def _ours_process(job: Path, out: Path, cache: Path) -> tuple[float, dict]:
     env = dict(os.environ, CYCLEOPT_CACHE=str(cache))
     env.pop("CYCLEOPT_CODEGEN", None)
+    c0 = _children_cpu()
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "ocp", "solve", str(job), "--out", str(out)],
                           capture_output=True, text=True, cwd=ROOT, env=env, timeout=900)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(proc.stderr[-2000:])
-    return wall, json.loads((out / "summary.json").read_text())
+    summary = json.loads((out / "summary.json").read_text())
+    summary["process_cpu_s"] = _children_cpu() - c0  # plot workers included
+    return wall, summary
+
+
+def _ours_solve_cpu(job: Path, cache: Path, runs: int) -> float:
+    """CPU seconds of this pipeline's solve (``solve_problem``, compiled NLP), in process."""
+    os.environ["CYCLEOPT_CACHE"] = str(cache)
+    sys.path.insert(0, str(ROOT))
+    from ocp.app.job import load_job
+    from ocp.app.pipeline import build_problem
+    from ocp.problem.solve import solve_problem
+    from ocp.problem.transcription import Collocation
+
+    j = load_job(job)
+    problem, qh = build_problem(j)
+    method = Collocation(j.intervals, j.scheme, j.degree)
+    solve_problem(problem, method, j.solver, q_end_hint=qh)  # builds (loads) the NLP
+    cpu = []
+    for _ in range(runs):
+        c0 = time.process_time()
+        solve_problem(problem, method, j.solver, q_end_hint=qh)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(cpu)
 
 
 def main(argv=None) -> int:
@@ -185,12 +217,15 @@ def main(argv=None) -> int:
             rows[plots] = ours
             if plots:
                 peers = peer
+        ours_solve_cpu = _ours_solve_cpu(_job_file(tmp, args.intervals, False), cache, args.runs)
     ours_w = med(w for w, _ in rows[True])
     ours_np = med(w for w, _ in rows[False])
     ours_solve = med(s["solve_time_s"] for _, s in rows[True] + rows[False])
     peer_w = med(w for w, _ in peers)
     peer_solve_s = med(p["solve_s"] for _, p in peers)
     peer_build = med(p["build_s"] for _, p in peers)
+    peer_cpu = med(p["process_cpu_s"] for _, p in peers)
+    peer_solve_cpu = med(p["solve_cpu_s"] for _, p in peers)
     T_ours = rows[True][0][1]["ocp_cycle_time_s"]
     T_peer = peers[0][1]["T"]
     dT = abs(T_peer - T_ours) / T_ours
@@ -204,8 +239,14 @@ def main(argv=None) -> int:
              "|---|---|---|---|",
              f"| whole command, wall [s] | {ours_w:.3f} (plots: false {ours_np:.3f}) | "
              f"{peer_w:.3f} | {peer_w / ours_w:.2f} (plots: false {peer_w / ours_np:.2f}) |",
-             f"| solve (IPOPT) [s] | {ours_solve:.3f} | {peer_solve_s:.3f} | "
+             f"| whole command, CPU [s] | {med(s['process_cpu_s'] for _, s in rows[True]):.3f} "
+             f"(plots: false {med(s['process_cpu_s'] for _, s in rows[False]):.3f}) | "
+             f"{peer_cpu:.3f} | {peer_cpu / med(s['process_cpu_s'] for _, s in rows[True]):.2f} "
+             f"(plots: false {peer_cpu / med(s['process_cpu_s'] for _, s in rows[False]):.2f}) |",
+             f"| solve (IPOPT), wall [s] | {ours_solve:.3f} | {peer_solve_s:.3f} | "
              f"{peer_solve_s / ours_solve:.2f} |",
+             f"| solve (IPOPT), CPU [s] | {ours_solve_cpu:.3f} | {peer_solve_cpu:.3f} | "
+             f"{peer_solve_cpu / ours_solve_cpu:.2f} |",
              f"| NLP set-up in the process [s] | {med(s['setup_time_s'] for _, s in rows[True]):.3f}"
              f" (compiled NLP: {s0.get('compiled_nlp')}) | {peer_build:.3f} (Opti build) + "
              f"{med(p['opti_solve_call_s'] for _, p in peers) - peer_solve_s:.3f} (nlpsol in the "
@@ -219,7 +260,8 @@ def main(argv=None) -> int:
              f"{'met' if peer_w / ours_w >= TARGET_RATIO else 'NOT met'} "
              f"({peer_w / ours_w:.2f}x), solve "
              f"{'met' if peer_solve_s / ours_solve >= TARGET_RATIO else 'NOT met'} "
-             f"({peer_solve_s / ours_solve:.2f}x); T {'within' if dT <= TARGET_T_REL else 'NOT within'}"
+             f"({peer_solve_s / ours_solve:.2f}x wall, {peer_solve_cpu / ours_solve_cpu:.2f}x CPU)"
+             f"; T {'within' if dT <= TARGET_T_REL else 'NOT within'}"
              f" 1 % ({dT:.2%}).", ""]
     text = "\n".join(lines)
     Path(args.out).write_text(text)

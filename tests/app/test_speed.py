@@ -94,3 +94,29 @@ def test_drift_simulation_only_when_asked(tmp_path):
     assert set(drift) == {"max_joint_drift", "final_joint_drift", "final_gripper_drift_m"}
     assert all(np.isfinite(v) and v > 0.0 for v in drift.values()), drift
     assert np.isclose(on["cycle_time_s"], off["cycle_time_s"], rtol=1e-9)
+
+
+def test_cli_solve_interpreted_mx_form_reaches_the_same_optimum(tmp_path):
+    """``cycleopt solve`` runs an interpreted NLP unexpanded (MX form, cheap set-up); its
+    optimum must be the expanded one's (``run_job``, the form the golden file pins)."""
+    import json
+    import os
+
+    import yaml
+
+    from ocp.app.pipeline import run_job
+
+    data = _job()
+    data["robot"] = str(ROOT / "configs" / "robots" / "paper_6dof.yaml")
+    path = tmp_path / "job.yaml"
+    path.write_text(yaml.safe_dump(data))
+    env = dict(os.environ, CYCLEOPT_CODEGEN="off")
+    out = subprocess.run([sys.executable, "-m", "ocp", "solve", str(path), "--out",
+                          str(tmp_path / "cli")], capture_output=True, text=True, cwd=ROOT,
+                         env=env, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    cli = json.loads((tmp_path / "cli" / "summary.json").read_text())
+    assert cli["compiled_nlp"] is False
+    ref = run_job(job_from_dict(_job(), "job.yaml"), tmp_path / "ref", write=False)
+    assert np.isclose(cli["ocp_cycle_time_s"], ref["ocp_cycle_time_s"], rtol=1e-6, atol=0)
+    assert np.isclose(cli["cycle_time_s"], ref["cycle_time_s"], rtol=1e-6, atol=0)
