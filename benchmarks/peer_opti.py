@@ -187,6 +187,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--intervals", type=int, default=50)
+    ap.add_argument("--ours-intervals", type=int, default=None,
+                    help="this pipeline's mesh (default: --intervals); HS at 25 intervals is "
+                         "as close to the optimum as trapezoidal at 50")
     ap.add_argument("--peer", action="store_true", help="run the peer formulation and print JSON")
     ap.add_argument("--out", default=str(ROOT / "results" / "bench" / "peer.md"))
     args = ap.parse_args(argv)
@@ -204,8 +207,9 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         cache = tmp / "cache"
         rows = {}
+        ours_n = args.ours_intervals or args.intervals
         for plots in (True, False):
-            job = _job_file(tmp, args.intervals, plots)
+            job = _job_file(tmp, ours_n, plots)
             _ours_process(job, tmp / "prime", cache)  # first run: starts the compilation
             while list(cache.glob("nlp_*.lock")):
                 time.sleep(0.5)
@@ -217,7 +221,7 @@ def main(argv=None) -> int:
             rows[plots] = ours
             if plots:
                 peers = peer
-        ours_solve_cpu = _ours_solve_cpu(_job_file(tmp, args.intervals, False), cache, args.runs)
+        ours_solve_cpu = _ours_solve_cpu(_job_file(tmp, ours_n, False), cache, args.runs)
     ours_w = med(w for w, _ in rows[True])
     ours_np = med(w for w, _ in rows[False])
     ours_solve = med(s["solve_time_s"] for _, s in rows[True] + rows[False])
@@ -233,7 +237,8 @@ def main(argv=None) -> int:
     lines = [machine.markdown_header("Peer comparison: the same free move, hand-written Opti + "
                                      "IPOPT", info).rstrip(),
              f"- load average at end: {' / '.join(f'{x:.2f}' for x in os.getloadavg())}",
-             f"- intervals: {args.intervals}; runs: {args.runs} (medians)", "",
+             f"- intervals: this pipeline {ours_n} (Hermite-Simpson), the peer {args.intervals} "
+             f"(trapezoidal); runs: {args.runs} (medians)", "",
              __doc__.split("\n\n", 1)[1].rsplit("Run:", 1)[0].strip(), "",
              "| | this pipeline | hand-written Opti | ratio (Opti / pipeline) |",
              "|---|---|---|---|",

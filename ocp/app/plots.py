@@ -205,14 +205,35 @@ def _torque_speed_bound(robot, qd: np.ndarray, effort_scale: float) -> np.ndarra
 # ------------------------------------------------------------------------------------------------
 # job figures
 # ------------------------------------------------------------------------------------------------
-def _per_joint_figure(robot, final, ocp, what, unit_of, series_final, series_ocp, limits,
-                      title, path, extra=None, clip_ocp=False):
-    """One subplot per joint: final solid, OCP dashed + nodes, ± limits dotted; one legend
-    (the styles are the same in every subplot), each subplot's limit in its y label."""
-    n = robot.n_dof
+def _joint_figure(n: int, grids: dict | None):
+    """The per-joint Figure and its axes: new, or the one of ``grids`` emptied of its data
+    (creating the axes and their tick artists is a third of such a figure's drawing time, so
+    the four per-joint figures of a job share one)."""
+    if grids is not None and n in grids:
+        fig, axs = grids[n]
+        for ax in axs:
+            for art in [*ax.lines, *ax.texts, *ax.collections]:
+                art.remove()
+            ax.relim()
+            ax.set_autoscaley_on(True)
+            ax.set_autoscalex_on(True)
+        for leg in list(fig.legends):
+            leg.remove()
+        return fig, axs
     fig = _new_figure((11.0, 1.0 + 2.0 * math.ceil(n / (2 if n > 3 else 1))), layout=None)
     _fixed_margins(fig, hspace=0.45)
     axs = _joint_grid(fig, n)
+    if grids is not None:
+        grids[n] = (fig, axs)
+    return fig, axs
+
+
+def _per_joint_figure(robot, final, ocp, what, unit_of, series_final, series_ocp, limits,
+                      title, path, extra=None, clip_ocp=False, grids=None):
+    """One subplot per joint: final solid, OCP dashed + nodes, ± limits dotted; one legend
+    (the styles are the same in every subplot), each subplot's limit in its y label."""
+    n = robot.n_dof
+    fig, axs = _joint_figure(n, grids)
     tf, yf = series_final
     for i, ax in enumerate(axs):
         ax.plot(tf, yf[:, i], "-", color=_color(i), lw=1.6, label=FINAL_LABEL)
@@ -240,6 +261,7 @@ def _per_joint_figure(robot, final, ocp, what, unit_of, series_final, series_ocp
         _panel_title(ax, f"{robot.joint_names[i]} ({kind}{note})")
         ax.grid(True, alpha=0.3)
         ax.locator_params(axis="y", nbins=4)
+        ax.autoscale_view()
     _figure_legend(fig, axs[0])
     _suptitle(fig, what, title, final, ocp)
     return _save(fig, path)
@@ -364,9 +386,8 @@ class _JointInfo:
 #: processes with about equal drawing time (measured, results/bench/process.md).
 JOB_FIGURES = ("joint_positions", "joint_velocities", "joint_accelerations", "joint_jerks",
                "efforts", "gripper_xyz", "gripper_path_3d")
-JOB_FIGURE_GROUPS = (("joint_velocities", "joint_accelerations", "gripper_xyz",
-                      "joint_positions"),
-                     ("efforts", "joint_jerks", "gripper_path_3d"))
+JOB_FIGURE_GROUPS = (("joint_velocities", "joint_accelerations", "gripper_xyz"),
+                     ("efforts", "joint_jerks", "gripper_path_3d", "joint_positions"))
 
 
 def _plain(traj: Trajectory | None) -> Trajectory | None:
@@ -420,6 +441,7 @@ def draw_job_plots(out_dir: Path, data: dict, names=JOB_FIGURES) -> list[Path]:
         return None if ocp is None else (ocp.time, getattr(ocp, field))
 
     bound = data["speed_bound"]
+    grids: dict = {}  # the per-joint figures share one Figure
 
     def speed_bound(ax, i):
         if bound is not None and np.any(np.isfinite(bound[:, i])):
@@ -434,19 +456,19 @@ def draw_job_plots(out_dir: Path, data: dict, names=JOB_FIGURES) -> list[Path]:
         "joint_positions": lambda path: _positions_figure(robot, final, ocp, title, path),
         "joint_velocities": lambda path: _per_joint_figure(
             robot, final, ocp, "joint velocities", unit(1), (final.time, final.velocity),
-            ocp_series("velocity"), robot.velocity, title, path),
+            ocp_series("velocity"), robot.velocity, title, path, grids=grids),
         "joint_accelerations": lambda path: _per_joint_figure(
             robot, final, ocp, "joint accelerations", unit(2),
             (final.time, final.acceleration), ocp_series("acceleration"), robot.acceleration,
-            title, path),
+            title, path, grids=grids),
         "joint_jerks": lambda path: _per_joint_figure(
             robot, final, ocp, "joint jerks (finite differences of acceleration)", unit(3),
             _finite_jerk(final), _finite_jerk(ocp) if ocp is not None else None, robot.jerk,
-            title, path, clip_ocp=True),
+            title, path, clip_ocp=True, grids=grids),
         "efforts": lambda path: _per_joint_figure(
             robot, final, ocp, effort_what, robot.effort_unit, (final.time, data["tau_final"]),
             (ocp.time, data["tau_ocp"]) if ocp is not None else None,
-            robot.effort * data["effort_scale"], title, path, extra=speed_bound),
+            robot.effort * data["effort_scale"], title, path, extra=speed_bound, grids=grids),
         "gripper_xyz": lambda path: _gripper_xyz_figure(data["p_final"], final, data["p_ocp"],
                                                         ocp, title, path),
         "gripper_path_3d": lambda path: _gripper_path_figure(
