@@ -43,6 +43,7 @@ still fails, the result says so (``status == "dense_check_failed"``); it is neve
 
 from __future__ import annotations
 
+import functools
 import logging
 import time as _time
 from dataclasses import dataclass, field
@@ -91,8 +92,10 @@ def _toppra():
     return toppra
 
 
+@functools.lru_cache(maxsize=1)
 def toppra_version() -> str:
-    """toppra's version from its package metadata (without importing it), or "?"."""
+    """toppra's version from its package metadata (without importing it), or "?"; read once
+    per process (a metadata lookup scans the path: 30-40 ms, and every job asks)."""
     import importlib.metadata as md
 
     try:
