@@ -147,9 +147,11 @@ def run_cycle(job: Job, out: Path, *, write: bool = True, plots: bool | None = N
                       settings={"cycle": float(job.cycle), "timing": "cycle"},
                       move_index=move_of_row, extra=_cycle_file(job, ctxs))
         if job.plots if plots is None else plots:
-            _write_plots(out, job, setup, ctxs, table, move_of_row)
+            _write_plots(out, job, setup, ctxs, table, move_of_row, summary["moves"])
         # hook (issue 14): ocp.npz + report.html, never raises (failure logged, recorded)
-        report_error = write_job_report(out, ocp=_joined(ctxs)[0], robot=setup.problems[0].robot,
+        dwells = [m["dwell_s"] for m in summary["moves"]]
+        report_error = write_job_report(out, ocp=_joined(ctxs, dwells)[0],
+                                        robot=setup.problems[0].robot,
                                         settings={"effort_scale": float(job.torque_scale)})
         if report_error:
             summary["report_error"] = report_error
@@ -245,10 +247,12 @@ def _via_section(job: Job, ctxs: list[TableContext], first: int):
     return cand, local + first
 
 
-def _joined(ctxs: list[TableContext]):
-    """The moves' OCP motions one after the other: (Trajectory, start time of each move)."""
-    durs = [c.res.cycle_time for c in ctxs]
-    starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
+def _joined(ctxs: list[TableContext], dwells=None):
+    """The moves' OCP motions one after the other, each ``dwells[k]`` [s] at rest after its
+    move (default none): (Trajectory, start time of each move)."""
+    durs = np.array([c.res.cycle_time for c in ctxs])
+    gaps = np.zeros(len(ctxs)) if dwells is None else np.asarray(dwells, float)
+    starts = np.concatenate([[0.0], np.cumsum(durs + gaps)[:-1]])
     trajs = [c.res.trajectory for c in ctxs]
 
     def interp(t):
@@ -261,7 +265,8 @@ def _joined(ctxs: list[TableContext]):
             q[sel], qd[sel], qdd[sel] = trajs[k].sample(t[sel] - starts[k])
         return q, qd, qdd
 
-    times = np.concatenate([tr.time[(0 if k == 0 else 1):] + starts[k]
+    times = np.concatenate([np.append(tr.time[(0 if k == 0 else 1):] + starts[k],
+                                      [starts[k] + tr.duration + gaps[k]] if gaps[k] else [])
                             for k, tr in enumerate(trajs)])
     q, qd, qdd = interp(times)
     return Trajectory(times, q, qd, qdd, None, label="cycle ocp", interpolant=interp), starts
@@ -351,15 +356,27 @@ def _job_payload_kg(job: Job) -> float:
     return float(payload["mass"]) if payload else 0.0
 
 
-def _write_plots(out: Path, job: Job, setup: CycleSetup, ctxs, table, move_of_row) -> None:
+def _write_plots(out: Path, job: Job, setup: CycleSetup, ctxs, table, move_of_row,
+                 moves: list[dict]) -> None:
+    """The job figures of the cycle's table over its moves' OCP motions (joined, without the
+    dwells), with the moves' boundaries on the time axes and the vias (tolerance zones) in 3-D."""
     try:
-        from ocp.app.plots import write_job_plots
+        from ocp.app.plots import start_job_plots
 
-        traj, _ = _joined(ctxs)
-        points = np.vstack([c.problem.robot.tool_position(c.res.q) for c in ctxs])
-        write_job_plots(out, setup.problems[0].robot, traj, table,
+        traj, _ = _joined(ctxs, [m["dwell_s"] for m in moves])
+        lines = [c.problem.p_start + np.outer(np.linspace(0, 1, 20),
+                                              c.problem.p_target - c.problem.p_start)
+                 for c in ctxs if c.problem.law in ("path", "accel_decel")]
+        points = np.vstack(lines) if lines else None
+        marks = {"boundaries": [(m["end_s"], m["name"]) for m in moves[:-1]
+                                if m["end_s"] is not None],
+                 "vias": [{"point": setup.problems[k].p_target.tolist(),
+                           "tolerance": mv.tolerance}
+                          for k, mv in enumerate(job.moves) if mv.via]}
+        start_job_plots(out, setup.problems[0].robot, traj, table,
                         effort_scale=job.torque_scale, law_points=points,
-                        title=f"{job.name} (cycle of {len(job.moves)} moves)")
+                        title=f"{job.name} (cycle of {len(job.moves)} moves)",
+                        marks=marks).wait()
     except ImportError:
         log.warning("plots skipped")
 

@@ -121,15 +121,15 @@ def _write_plots(out: Path, ctx: TableContext, chosen: Candidate, summary: dict)
         write_compare_chart(Path(out) / "plots" / "compare.png", summary["compare"],
                             f"{job.name}: cycle time per strategy")  # never raises
     try:
-        from ocp.app.plots import write_job_plots
+        from ocp.app.plots import start_job_plots  # drawn by worker processes (issue 13)
 
         lp = law_points(problem, res, np.linspace(0, res.cycle_time, 200))
         if problem.law == "path":
             lp = problem.p_start + np.outer(np.linspace(0, 1, 50),
                                             problem.p_target - problem.p_start)
-        write_job_plots(out, problem.robot, res.trajectory, chosen.table,
+        start_job_plots(out, problem.robot, res.trajectory, chosen.table,
                         effort_scale=job.torque_scale, law_points=lp,
-                        title=f"{job.name} ({job.law})")
+                        title=f"{job.name} ({job.law})").wait()
     except ImportError:  # plots module not available
         log.warning("plots skipped")
 

@@ -82,10 +82,13 @@ def build_problem(job: Job, robot=None) -> tuple[MinTimeProblem, np.ndarray | No
 def versions() -> dict:
     import casadi
     import ruckig
-    import toppra
+
+    # toppra's version from its metadata: importing toppra here cost 1 s (issue 13), and it
+    # has no __version__
+    from ocp.profile.retime import toppra_version
 
     return {"python": platform.python_version(), "casadi": casadi.__version__,
-            "numpy": np.__version__, "toppra": getattr(toppra, "__version__", "?"),
+            "numpy": np.__version__, "toppra": toppra_version(),
             "ruckig": getattr(ruckig, "__version__", "?")}
 
 
@@ -239,7 +242,7 @@ class OcpCheck:
 def check_ocp(job: Job, problem: MinTimeProblem, res: OcpResult) -> OcpCheck:
     from ocp.problem.verify import verify_ocp
 
-    figures = verify_ocp(problem, res)
+    figures = verify_ocp(problem, res, simulate=job.simulate)  # the drift is opt-in
     check = OcpCheck(figures, False)
     check.limits_held = (check.ratio("max_torque_ratio") <= OCP_LIMIT_SLACK
                          and check.ratio("max_velocity_ratio") <= OCP_LIMIT_SLACK)
