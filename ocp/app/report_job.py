@@ -447,8 +447,9 @@ def job_report_html(directory) -> str:
                  "scaled limits); a long series is decimated to the minimum and maximum of "
                  "each of its bins (peaks kept). The band at the bottom shows where each limit binds "
                  "(within 1 %)."
-                 + (" The OCP of a work cycle has no dwells: its time runs on without them."
-                    if s.get("moves") else "") + "</p>",
+                 + (" A work cycle's OCP is drawn with the dwells at rest (the OCP itself "
+                    "has none; its own time is ocp_cycle_time_s)." if s.get("moves") else "")
+                 + "</p>",
                  figure_div(table_figure(f, intervals), "plot-table")]
         if f.robot is not None:
             body += ["<h2>Gripper path and arm</h2>",
