@@ -20,7 +20,7 @@ import numpy as np
 from models import load_robot
 from models.errors import ConfigError
 from models.robot import Robot
-from models.validate import Checker, read_yaml
+from models.validate import Checker, read_yaml, short
 
 LAWS = ("constant_acceleration", "accel_decel", "free", "path")
 SCHEMES = ("radau", "hermite_simpson")
@@ -34,6 +34,9 @@ TRANSCRIPTION_KEYS = ("intervals", "scheme", "degree", "jerk")
 SOLVER_KEYS = ("name", "max_iter", "tol", "print_level", "max_cpu_time", "codegen")
 POST_KEYS = ("cycle", "timing", "path_tolerance", "orientation_tolerance")
 MIN_CYCLE = 1e-5  # s: the finest controller cycle accepted (100 kHz)
+# transcription.intervals: the NLP grows linearly (about 1 MB of memory per interval for the
+# 6-DOF arm, more while IPOPT factorises); the examples use 50. README "Input limits".
+MAX_INTERVALS = 5000
 TIMINGS = ("law", "fastest")
 
 
@@ -140,7 +143,7 @@ def read_job_dict(path) -> dict:
         rpath = (path.parent / robot).resolve()
         if not rpath.is_file():
             what = "is a directory" if rpath.is_dir() else "not found"
-            raise ConfigError(f"{path}: robot: {robot!r}: robot file {rpath} {what} (the path "
+            raise ConfigError(f"{path}: robot: {short(robot)}: robot file {rpath} {what} (the path "
                               f"is relative to the job file's folder)")
         data["robot"] = read_yaml(rpath, "robot file")
         data["_robot_source"] = str(Path(path.parent, robot))
@@ -225,7 +228,8 @@ def job_from_dict(data: dict, source: str) -> Job:
               for k in LIMIT_KEYS}
     tr = section("transcription", TRANSCRIPTION_KEYS)
     intervals = chk.number(tr.get("intervals"), "transcription.intervals", positive=True,
-                           integer=True, default=50)
+                           integer=True, default=50, maximum=MAX_INTERVALS,
+                           why_max=" (the NLP grows with the mesh; README: Input limits)")
     scheme = chk.string(tr.get("scheme"), "transcription.scheme", SCHEMES, default="hermite_simpson")
     ocp_jerk = tr.get("jerk", True)
     if not isinstance(ocp_jerk, bool):

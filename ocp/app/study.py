@@ -153,8 +153,8 @@ def assign(doc: dict, tokens: tuple, value, base_dir: Path | None = None) -> Non
                 if i == 0 and tok in JOB_SECTIONS:
                     node[tok] = {}
                 else:
-                    keys = ", ".join(map(str, node)) or "none"
-                    raise _PathError(f"{where} has no key {tok!r} (its keys: {keys})")
+                    keys = short(", ".join(map(str, list(node)[:20])) or "none", 200)
+                    raise _PathError(f"{where} has no key {short(tok)} (its keys: {keys})")
             if i == 0 and tok in JOB_SECTIONS and node.get(tok) is None:
                 node[tok] = {}
         if last:
