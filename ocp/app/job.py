@@ -34,8 +34,8 @@ TRANSCRIPTION_KEYS = ("intervals", "scheme", "degree", "jerk")
 SOLVER_KEYS = ("name", "max_iter", "tol", "print_level", "max_cpu_time", "codegen")
 POST_KEYS = ("cycle", "timing", "path_tolerance", "orientation_tolerance")
 MIN_CYCLE = 1e-5  # s: the finest controller cycle accepted (100 kHz)
-# transcription.intervals: the NLP grows linearly (about 1 MB of memory per interval for the
-# 6-DOF arm, more while IPOPT factorises); the examples use 50. README "Input limits".
+# transcription.intervals: the NLP grows linearly with the mesh (millions of intervals reached
+# 24 GB before the kernel killed it); the examples use 50. README "Input limits".
 MAX_INTERVALS = 5000
 TIMINGS = ("law", "fastest")
 
