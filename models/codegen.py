@@ -23,6 +23,7 @@ The compiler is ``$CC`` if set, else the first of ``cc``, ``gcc``, ``clang`` on 
 from __future__ import annotations
 
 import hashlib
+import json
 import logging
 import os
 import platform
@@ -104,6 +105,118 @@ def cache_key(f: ca.Function, flags=("-O2",)) -> str:
     return h.hexdigest()[:32]
 
 
+# ------------------------------------------------------------------------------------------------
+# integrity of cached files: a record beside each one, checked before it is loaded
+# ------------------------------------------------------------------------------------------------
+#: Where doubtful cache files are moved (inside the cache folder), with a ``.why`` note each.
+QUARANTINE_DIR = "quarantine"
+_WARNED: set[str] = set()
+
+
+def record_path(path: Path) -> Path:
+    """The integrity record of ``path``: ``<path>.json`` beside it."""
+    path = Path(path)
+    return path.with_name(path.name + ".json")
+
+
+def file_digest(path: Path) -> str:
+    """sha256 of the file's bytes (hex)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_record(path: Path, final: Path | None = None, **identity) -> dict:
+    """Record ``path``'s size and sha256 (and ``identity``: e.g. the key and the hash of the
+    Function it implements) atomically in ``record_path(final or path)``. Call it on the
+    finished file *before* moving the file into place (``final``): a reader that sees the file
+    then sees its record. Returns the record."""
+    path = Path(path)
+    final = Path(final) if final is not None else path
+    rec = {"file": final.name, "size": path.stat().st_size, "sha256": file_digest(path),
+           **identity}
+    target = record_path(final)
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.{os.urandom(4).hex()}.tmp")
+    tmp.write_text(json.dumps(rec, sort_keys=True))
+    os.replace(tmp, target)
+    return rec
+
+
+def record_problem(path: Path, **identity) -> str | None:
+    """Why ``path`` is not shown to be the file its record describes, or None when it is:
+    a regular file, a readable record naming it, equal size, equal sha256, and every
+    ``identity`` item equal to the record's. Reads bytes only (never loads the file)."""
+    path = Path(path)
+    try:
+        if not path.is_file() or path.is_symlink():
+            return "not a regular file"
+        rec = json.loads(record_path(path).read_text())
+        if not isinstance(rec, dict):
+            return "its record is not a mapping"
+        size = path.stat().st_size
+        if rec.get("file") != path.name:
+            return f"its record names {str(rec.get('file'))[:80]!r}"
+        if rec.get("size") != size:
+            return f"size {size} bytes, recorded {rec.get('size')}"
+        for k, v in identity.items():
+            if rec.get(k) != v:
+                return f"recorded {k} differs (a library of another Function)"
+        if rec.get("sha256") != file_digest(path):
+            return "checksum differs from the one recorded at compile time"
+    except FileNotFoundError:
+        return "no integrity record (written by an older version, or copied in)"
+    except (OSError, ValueError) as err:
+        return f"unreadable record ({type(err).__name__})"
+    return None
+
+
+def verified_path(path: Path, **identity) -> Path | None:
+    """``path`` if it exists and ``record_problem`` finds nothing; None if it does not exist;
+    a doubtful file is quarantined (warned once) and None returned. Never raises."""
+    path = Path(path)
+    if not os.path.lexists(path):
+        return None
+    why = record_problem(path, **identity)
+    if why is None:
+        return path
+    quarantine(path, why)
+    return None
+
+
+def quarantine(path: Path, why: str) -> None:
+    """Move ``path`` (file or folder) and its record aside into the cache's quarantine folder
+    with a note why, warn once per path; never raises (a file that cannot be moved stays, and
+    is doubted again next time)."""
+    path = Path(path)
+    key = str(path)
+    if key not in _WARNED:
+        _WARNED.add(key)
+        log.warning("codegen: not using %s: %s; it is moved to %s/ and the interpreted "
+                    "Function is used", path, why, QUARANTINE_DIR)
+    try:
+        qdir = path.parent / QUARANTINE_DIR
+        qdir.mkdir(exist_ok=True)
+        stamp = f"{time.strftime('%Y%m%dT%H%M%S')}.{os.getpid()}"
+        os.replace(path, qdir / f"{path.name}.{stamp}")
+        (qdir / f"{path.name}.{stamp}.why").write_text(why + "\n")
+        rec = record_path(path)
+        if rec.exists():
+            os.replace(rec, qdir / f"{rec.name}.{stamp}")
+    except OSError as err:
+        log.info("codegen: cannot quarantine %s: %s", path, err)
+
+
+def _same_signature(loaded: ca.Function, ref: ca.Function) -> bool:
+    """Same name, number of inputs/outputs and sparsity of each as ``ref``."""
+    if loaded.name() != ref.name() or loaded.n_in() != ref.n_in() \
+            or loaded.n_out() != ref.n_out():
+        return False
+    return (all(loaded.sparsity_in(i) == ref.sparsity_in(i) for i in range(ref.n_in()))
+            and all(loaded.sparsity_out(i) == ref.sparsity_out(i) for i in range(ref.n_out())))
+
+
 def compile_function(
     f: ca.Function, cache_dir: Path | None = None, flags=("-O2",)
 ) -> ca.Function:
@@ -128,15 +241,19 @@ def compile_function(
     key = cache_key(f, flags)
     lib = cache / f"cg_{key}.so"
     name = f.name()
-    if lib.is_file():
+    identity = {"key": key}  # the key hashes f.serialize(): a foreign library's record differs
+    if verified_path(lib, **identity) is not None:
         try:
             loaded = _load(name, lib)
+            if not _same_signature(loaded, f):
+                raise ModelError(f"codegen: {lib} does not implement {name!r}")
         except ModelError as err:  # e.g. a library from an incompatible system: rebuild it
-            log.warning("%s; compiling it again", err)
+            quarantine(lib, str(err))
         else:
             STATS["cache_hits"] += 1
             log.debug("codegen: cache hit %s for %s", lib.name, name)
             return loaded
+    _clear_the_way(lib)
 
     compiler = find_compiler()
     work = _work_dir(cache, f".{key}.")
@@ -152,8 +269,12 @@ def compile_function(
         tmp_lib = work / f"cg_{key}.so"
         log.info("codegen: compiling %s (%d instructions)", name, _n_instructions(f))
         _compile(compiler, flags, src, tmp_lib, repr(name))
-        os.replace(src, cache / c_name)  # kept next to the library for inspection
-        os.replace(tmp_lib, lib)  # atomic: readers see no library or a whole one
+        try:
+            os.replace(src, cache / c_name)  # kept next to the library for inspection
+            write_record(tmp_lib, lib, **identity)
+            os.replace(tmp_lib, lib)  # atomic: readers see no library or a whole one
+        except OSError as err:
+            raise ModelError(f"codegen: cannot write {lib}: {err}") from err
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return _load(name, lib)
@@ -166,7 +287,17 @@ def _work_dir(cache: Path, prefix: str) -> Path:
         cache.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise ModelError(f"codegen: cannot create the cache directory {cache}: {err}") from err
-    return Path(tempfile.mkdtemp(prefix=prefix, dir=cache))
+    try:
+        return Path(tempfile.mkdtemp(prefix=prefix, dir=cache))
+    except OSError as err:  # a read-only cache
+        raise ModelError(f"codegen: cannot write into the cache directory {cache}: "
+                         f"{err.strerror or err}") from err
+
+
+def _clear_the_way(lib: Path) -> None:
+    """Before compiling into ``lib``: move aside whatever non-file sits there (a folder)."""
+    if os.path.lexists(lib) and not lib.is_file():
+        quarantine(lib, "not a regular file")
 
 
 def _compile(compiler: list[str], flags, src: Path, lib: Path, what: str) -> None:
@@ -306,11 +437,40 @@ def _nlp_paths(oracle: ca.Function, cache_dir, flags) -> tuple[str, Path, Path]:
     return key, cache, cache / f"nlp_{key}.so"
 
 
+_LOADABLE: dict[tuple, bool] = {}  # (path, inode, size, mtime) -> passed load_nlp_library
+
+
 def nlp_library(oracle: ca.Function, cache_dir: Path | None = None,
                 flags=NLP_FLAGS) -> Path | None:
-    """The cached library of ``oracle`` (``compile_nlp``), or None if it is not compiled yet."""
-    _, _, lib = _nlp_paths(oracle, cache_dir, tuple(flags))
-    return lib if lib.is_file() else None
+    """The cached library of ``oracle`` (``compile_nlp``) once it is shown to be the one
+    compiled for it (``verified_path``: size, sha256 and key recorded at compile time; read,
+    not loaded), or None: not compiled yet, or doubtful (then quarantined, warned once)."""
+    key, _, lib = _nlp_paths(oracle, cache_dir, tuple(flags))
+    return verified_path(lib, key=key)
+
+
+def load_nlp_library(oracle: ca.Function, cache_dir: Path | None = None,
+                     flags=NLP_FLAGS) -> Path | None:
+    """``nlp_library``, then a trial load of its ``nlp`` Function compared with ``oracle``
+    (name, inputs, outputs, sparsity): the path that ``nlpsol`` may load, or None (not
+    compiled, or doubtful: quarantined, warned once). Never raises."""
+    lib = nlp_library(oracle, cache_dir, flags)
+    if lib is None:
+        return None
+    try:
+        st = lib.stat()
+        memo = (str(lib), st.st_ino, st.st_size, st.st_mtime_ns)
+        if _LOADABLE.get(memo):
+            return lib
+        loaded = ca.external("nlp", str(lib))
+        if not _same_signature(loaded, oracle):
+            quarantine(lib, "its nlp Function has another signature than this NLP")
+            return None
+    except (OSError, RuntimeError) as err:
+        quarantine(lib, f"cannot be loaded ({type(err).__name__}: {str(err)[:200]})")
+        return None
+    _LOADABLE[memo] = True
+    return lib
 
 
 def compile_nlp(nlp, cache_dir: Path | None = None, flags=NLP_FLAGS) -> Path:
@@ -327,9 +487,10 @@ def compile_nlp(nlp, cache_dir: Path | None = None, flags=NLP_FLAGS) -> Path:
     flags = tuple(str(x) for x in flags)
     oracle = nlp if isinstance(nlp, ca.Function) else nlp_oracle(nlp)
     key, cache, lib = _nlp_paths(oracle, cache_dir, flags)
-    if lib.is_file():
+    if load_nlp_library(oracle, cache_dir, flags) is not None:
         STATS["cache_hits"] += 1
         return lib
+    _clear_the_way(lib)
     compiler = find_compiler()
     work = _work_dir(cache, f".nlp{key}.")
     try:
@@ -347,9 +508,15 @@ def compile_nlp(nlp, cache_dir: Path | None = None, flags=NLP_FLAGS) -> Path:
         tmp_lib = work / f"nlp_{key}.so"
         _compile(compiler, flags, work / c_name, tmp_lib, "the NLP")
         log.info("codegen: NLP generated and compiled in %.1f s", time.perf_counter() - t0)
-        os.replace(tmp_lib, lib)
+        try:
+            write_record(tmp_lib, lib, key=key)  # the record first: see write_record
+            os.replace(tmp_lib, lib)
+        except OSError as err:
+            raise ModelError(f"codegen: cannot write {lib}: {err}") from err
     finally:
         shutil.rmtree(work, ignore_errors=True)
+    if load_nlp_library(oracle, cache_dir, flags) is None:
+        raise ModelError(f"codegen: the NLP library just compiled ({lib.name}) does not load")
     return lib
 
 
@@ -359,7 +526,7 @@ def compile_nlp_in_background(oracle: ca.Function, cache_dir: Path | None = None
     cache (``python -m models.codegen``), so that the next process of this structure loads it.
 
     Returns the process, or None when nothing was started: the library exists, another process
-    holds its lock (``nlp_<key>.lock``, younger than ``LOCK_MAX_AGE_S``), MAX_BACKGROUND_COMPILES
+    holds its lock (``nlp_<key>.lock``: pid and start time of a live process), MAX_BACKGROUND_COMPILES
     compilations are already running in this cache, an earlier attempt
     failed (``nlp_<key>.failed`` holds the reason; delete it to retry), or there is no compiler
     or no writable cache (logged). The process outlives its parent; it writes its output to
@@ -404,52 +571,103 @@ def compile_nlp_in_background(oracle: ca.Function, cache_dir: Path | None = None
         log.info("codegen: cannot start the background compiler: %s", err)
         _release_lock(lock, token)
         return None
+    _hand_over(lock, token, proc.pid)  # the compiler holds the lock now, its parent may end
     log.info("codegen: compiling the NLP in the background (pid %d) -> %s", proc.pid, lib.name)
     return proc
 
 
+def process_start(pid: int) -> str | None:
+    """The start time of process ``pid`` (clock ticks since boot, ``/proc/<pid>/stat`` field
+    22), or None if there is no such process. With the pid it names one process for good (pids
+    are reused, start times are not)."""
+    try:
+        stat = Path(f"/proc/{int(pid)}/stat").read_text()
+    except (OSError, ValueError):
+        return None
+    fields = stat[stat.rfind(")") + 2:].split()  # the command name may contain spaces
+    return fields[19] if len(fields) > 19 else None
+
+
+def lock_text(pid: int | None = None, token: str = "") -> str:
+    """A lock's content: ``pid start token`` of the process that holds it (default: this one)."""
+    pid = os.getpid() if pid is None else pid
+    return f"{pid} {process_start(pid) or '?'} {token}\n"
+
+
+def lock_holder(lock: Path) -> int | None:
+    """The pid of the live process that holds ``lock``, or None: no lock, or stale (its
+    process is dead or its pid now names another process). A lock in the old format (a token
+    only) is live while younger than LOCK_MAX_AGE_S."""
+    try:
+        text = Path(lock).read_text()
+        age = time.time() - Path(lock).stat().st_mtime
+    except OSError:
+        return None
+    parts = text.split()
+    if len(parts) >= 2 and parts[0].isdigit():
+        pid = int(parts[0])
+        start = process_start(pid)
+        if start is not None and (parts[1] == "?" or parts[1] == start):
+            return pid
+        return None
+    return -1 if age < LOCK_MAX_AGE_S else None
+
+
 def _fresh_locks(cache: Path) -> list[Path]:
-    """The locks of compilations still running (younger than LOCK_MAX_AGE_S)."""
-    out = []
-    for f in cache.glob("nlp_*.lock"):
-        try:
-            if time.time() - f.stat().st_mtime < LOCK_MAX_AGE_S:
-                out.append(f)
-        except FileNotFoundError:  # finished meanwhile
-            pass
-    return out
+    """The locks of compilations still running (their process is alive)."""
+    return [f for f in cache.glob("nlp_*.lock") if lock_holder(f) is not None]
 
 
-def _take_lock(lock: Path) -> str | None:
-    """Create ``lock`` exclusively (replacing a stale one) holding a fresh token; the token, or
-    None if another process has the lock. Only the holder of the token removes the lock."""
+def _take_lock(lock: Path, pid: int | None = None) -> str | None:
+    """Create ``lock`` exclusively (replacing a stale one: its process is dead) holding this
+    process's pid and start time and a fresh token; the token, or None if a live process has
+    the lock. Only the holder of the token removes the lock."""
     import secrets
 
     for _ in range(2):
         try:
             fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         except FileExistsError:
-            try:
-                age = time.time() - lock.stat().st_mtime
-            except FileNotFoundError:
-                continue
-            if age < LOCK_MAX_AGE_S:
+            if lock_holder(lock) is not None:
                 return None
-            lock.unlink(missing_ok=True)
+            _remove_stale(lock)
             continue
         except OSError:
             return None
         token = f"{os.getpid()}-{secrets.token_hex(8)}"
         with os.fdopen(fd, "w") as fh:
-            fh.write(token + "\n")
+            fh.write(lock_text(pid, token))
         return token
     return None
+
+
+def _remove_stale(lock: Path) -> None:
+    """Remove a stale lock unless it changed meanwhile (another process took it over)."""
+    try:
+        text = lock.read_text()
+        if lock_holder(lock) is None and lock.read_text() == text:
+            lock.unlink(missing_ok=True)
+    except OSError:
+        pass
+
+
+def _hand_over(lock: Path, token: str, pid: int) -> None:
+    """Rewrite ``lock`` (held with ``token``) to name process ``pid``, atomically."""
+    tmp = lock.with_name(f".{lock.name}.{os.getpid()}.tmp")
+    try:
+        if lock.read_text().split()[-1:] != [token]:
+            return  # the compiler has already finished and released it
+        tmp.write_text(lock_text(pid, token))
+        os.replace(tmp, lock)
+    except OSError as err:
+        log.info("codegen: cannot hand %s over to pid %d: %s", lock, pid, err)
 
 
 def _release_lock(lock: Path, token: str | None) -> None:
     """Remove ``lock`` if it still holds ``token`` (a stale-lock takeover keeps its own)."""
     try:
-        if token is None or lock.read_text().strip() == token:
+        text = lock.read_text().split()
+        if token is None or (text and text[-1] == token):
             lock.unlink(missing_ok=True)
     except FileNotFoundError:
         pass
@@ -507,20 +725,30 @@ def cache_summary(cache_dir: Path | None = None) -> dict:
 
 
 def clear_cache(cache_dir: Path | None = None) -> int:
-    """Delete the cache's libraries, sources and markers; returns the number of files removed.
-    A compilation in progress (a fresh lock) keeps its lock and source."""
+    """Delete the cache's libraries, sources, records, markers and quarantine; returns the
+    number of files removed. A compilation in progress (a live lock) keeps its lock and source.
+    ConfigError (one line) if the cache cannot be written (read-only)."""
+    from .errors import ConfigError
+
     cache = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
     if not cache.is_dir():
         return 0
     busy = {f.stem for f in _fresh_locks(cache)}
     removed = 0
-    for f in cache.iterdir():
-        if f.is_file() and f.stem not in busy:
-            f.unlink(missing_ok=True)
-            removed += 1
-        elif f.is_dir() and f.name.startswith(".") and not any(
-                f.name.startswith(f".nlp{stem[4:]}.") for stem in busy):
-            shutil.rmtree(f, ignore_errors=True)  # work folders, except a running compile's
+    try:
+        for f in cache.iterdir():
+            if f.is_file() and f.stem not in busy:
+                f.unlink(missing_ok=True)
+                removed += 1
+            elif f.is_dir() and f.name == QUARANTINE_DIR:
+                shutil.rmtree(f)
+            elif f.is_dir() and f.name.startswith(".") and not any(
+                    f.name.startswith(f".nlp{stem[4:]}.") for stem in busy):
+                shutil.rmtree(f, ignore_errors=True)  # work folders, except a running compile's
+    except OSError as err:
+        raise ConfigError(f"{cache}: cannot clear the codegen cache ({err.strerror or err}; "
+                          f"removed {removed} files): is it read-only? Set $CYCLEOPT_CACHE to "
+                          "another folder") from err
     return removed
 
 

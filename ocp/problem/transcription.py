@@ -502,7 +502,8 @@ class TranscribedProblem:
             except ModelError as err:
                 log.warning("%s; using the interpreted NLP", err)
                 return None
-        lib = codegen.nlp_library(self.oracle)
+        # reliability (issue 15): verified (size, sha256, key) and trial-loaded, else quarantined
+        lib = codegen.load_nlp_library(self.oracle)
         if lib is None:
             codegen.compile_nlp_in_background(self.oracle)
         else:

@@ -98,9 +98,10 @@ def test_second_call_hits_cache(robot, tmp_path):
         assert _close(fc(np.ones(robot.n_dof)), f(np.ones(robot.n_dof)))
     assert codegen.STATS["compilations"] == before["compilations"] + 1
     assert codegen.STATS["cache_hits"] == before["cache_hits"] + 2
-    # only finished files are left (no temporaries), the library and its source
+    # only finished files are left (no temporaries), the library, its source and its record
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert len(names) == 2 and names[0].endswith(".c") and names[1].endswith(".so"), names
+    assert len(names) == 3 and names[0].endswith(".c") and names[1].endswith(".so") \
+        and names[2] == names[1] + ".json", names
 
 
 @needs_cc
@@ -127,7 +128,7 @@ def test_concurrent_compiles_are_safe(tmp_path):
     xv = np.linspace(-1, 1, 4)
     for fc in fns:
         assert _close(fc(xv), f(xv))
-    assert sorted(p.suffix for p in tmp_path.iterdir()) == [".c", ".so"]
+    assert sorted(p.suffix for p in tmp_path.iterdir()) == [".c", ".json", ".so"]
 
 
 @needs_cc
