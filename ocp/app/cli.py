@@ -42,25 +42,31 @@ def _cmd_model(args) -> int:
 
 def _cmd_solve(args) -> int:
     from ocp.app.job import load_job
+    from ocp.app.outdir import OutputFolderBusy, clear_outputs_atomically, staged_outputs
     from ocp.app.pipeline import run_job
 
     from models.errors import ConfigError
-
-    from ocp.app.export import clear_outputs
 
     _out_dir(args.out)
     try:
         job = load_job(args.job)
     except ConfigError:
         if args.out:  # bad input: no earlier table in the output folder survives as a result
-            clear_outputs(args.out)
+            clear_outputs_atomically(args.out)
         raise
     out = Path(args.out) if args.out else Path("results") / job.name
+    # the new result is written beside the old one and swapped in at the end (ocp.app.outdir):
+    # a kill at any moment leaves the previous complete set or the new one; the folder's lock
+    # refuses a second run into it
     try:
-        summary = run_job(job, out)
-    except ConfigError:
-        clear_outputs(out)
+        with staged_outputs(out) as stage:
+            summary = run_job(job, stage)
+    except OutputFolderBusy:
         raise
+    except ConfigError:  # bad input: no old result survives
+        clear_outputs_atomically(out)
+        raise
+
     def fmt(v):
         return "n/a" if v is None else f"{v:.4f}"
 
