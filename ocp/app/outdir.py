@@ -212,3 +212,17 @@ def clear_outputs_atomically(out) -> None:
     except OutputFolderBusy as err:  # another run's folder: not ours to clear
         log.warning("%s", err)
 
+
+
+@contextlib.contextmanager
+def staged_outputs_lock(out):
+    """Only the lock of ``out`` (``OutputFolderBusy`` if a live run holds it), for writers that
+    manage their own files (a study's case records and tables)."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    lk = lock_path(out.resolve() if out.is_symlink() else out)
+    _take(lk)
+    try:
+        yield out
+    finally:
+        _release(lk)

@@ -655,7 +655,15 @@ def _local_runner(tasks: list[tuple[str, dict]], source: str, workers: int):
                              initializer=_worker_init)
     clean = False
     try:
-        futs = {ex.submit(run_case, job, source): digest for digest, job in tasks}
+        # the workers start with SIGINT ignored (inherited through exec): a Ctrl-C while they
+        # import goes to this process only, not as a traceback from each of them
+        import signal
+
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            futs = {ex.submit(run_case, job, source): digest for digest, job in tasks}
+        finally:
+            signal.signal(signal.SIGINT, previous)
         for fut in as_completed(futs):
             try:
                 yield futs[fut], fut.result()
@@ -729,21 +737,87 @@ def case_file(out: Path, digest: str) -> Path:
     return Path(out) / CASES_DIR / f"{digest}.json"
 
 
+def _finite(v, *, positive=False, nonneg=False) -> bool:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        return False
+    return (not positive or v > 0) and (not nonneg or v >= 0)
+
+
+def record_problem(rec, digest: str) -> str | None:
+    """Why a stored case record cannot be trusted (shape, types, ranges), or None.
+
+    A solved record needs a summary mapping and a positive finite ``cycle_time_s``; every
+    number is finite (ratios, times >= 0), ``nlp_built`` and ``iterations`` integers >= 0."""
+    if not isinstance(rec, dict):
+        return f"a {type(rec).__name__}, expected a mapping"
+    if rec.get("digest") != digest:
+        return "digest differs from the file name"
+    status = rec.get("status")
+    if status not in STATUSES:
+        return f"status = {short(status)}, expected one of {', '.join(STATUSES)}"
+    missing = [k for k in RESULT_COLUMNS if k not in rec]
+    if missing:
+        return f"missing {', '.join(missing[:4])}{', ...' if len(missing) > 4 else ''}"
+    if not isinstance(rec.get("reason"), str):
+        return f"reason = {short(rec.get('reason'))}, expected a string"
+    for k in ("cycle_time_s", "ocp_cycle_time_s"):
+        v = rec.get(k)
+        if (v is not None or (status == "solved" and k == "cycle_time_s")) \
+                and not _finite(v, positive=True):
+            return f"{k} = {short(v)}, expected a positive finite number"
+    for k in ("solve_time_s", "setup_time_s", "case_wall_s", *VERIFICATION_COLUMNS):
+        v = rec.get(k)
+        if v is not None and not _finite(v, nonneg=True):
+            return f"{k} = {short(v)}, expected a finite number >= 0"
+    for k in ("iterations", "nlp_built"):
+        v = rec.get(k)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 0):
+            return f"{k} = {short(v)}, expected an integer >= 0"
+    if status == "solved" and not isinstance(rec.get("summary"), dict):
+        return "solved without a summary mapping"
+    if rec.get("summary") is not None and not isinstance(rec.get("summary"), dict):
+        return f"summary = {short(rec.get('summary'))}, expected a mapping"
+    for k in ("finished_at", "worker"):
+        if rec.get(k) is not None and not isinstance(rec.get(k), str):
+            return f"{k} = {short(rec.get(k))}, expected a string"
+    return None
+
+
 def read_record(out: Path, digest: str) -> dict | None:
-    """The stored record of a finished case, or None (missing or unreadable: run it again)."""
+    """The stored record of a finished case, or None (missing, unreadable or not a valid
+    record: reported in one line and run again). ConfigError if the case path is a folder."""
     p = case_file(out, digest)
+    if p.is_dir():
+        raise ConfigError(f"{p}: is a folder, expected a case record (a JSON file); move it "
+                          "away to run the case again")
     try:
         rec = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    except FileNotFoundError:
         return None
-    if not isinstance(rec, dict) or rec.get("digest") != digest or rec.get("status") not in \
-            STATUSES:
+    except (OSError, ValueError) as exc:
+        log.warning("%s: unreadable case record (%s); running the case again", p,
+                    type(exc).__name__)
+        return None
+    why = record_problem(rec, digest)
+    if why is not None:
+        log.warning("%s: not a valid case record (%s); running the case again", p, why)
         return None
     return rec
 
 
+def _check_cases_dir(out: Path) -> None:
+    """The case folder's own problems: ConfigError, one line."""
+    cases = Path(out) / CASES_DIR
+    if Path(out).exists() and not Path(out).is_dir():
+        raise ConfigError(f"{out}: is a file, expected the study's output folder")
+    if cases.exists() and not cases.is_dir():
+        raise ConfigError(f"{cases}: is a file, expected the folder of case records; move it "
+                          "away")
+
+
 def finished(study: Study, out) -> dict[str, dict]:
     """digest -> stored record, for the study's cases already finished in ``out``."""
+    _check_cases_dir(Path(out))
     got = {}
     for c in study.cases:
         if c.digest not in got:
@@ -761,9 +835,19 @@ def run_study(study: Study, out, *, workers: int | None = None, scheduler: str |
     ``on_progress`` is called with ``{"phase": "start"|"case"|"end", "total", "done", "failed",
     "running", "skipped", "workers"}`` (``total``/``done`` count the cases to run this time).
     """
-    from ocp.app.export import atomic_write, summary_json
+    from ocp.app.outdir import staged_outputs_lock
 
     out = Path(out)
+    _check_cases_dir(out)
+    with staged_outputs_lock(out):  # a second study on this folder refuses, naming this pid
+        return _run_study(study, out, workers=workers, scheduler=scheduler,
+                          retry_failed=retry_failed, on_progress=on_progress)
+
+
+def _run_study(study: Study, out: Path, *, workers, scheduler, retry_failed,
+               on_progress) -> dict:
+    from ocp.app.export import atomic_write, summary_json
+
     t0 = time.perf_counter()
     started = _now()
     records = finished(study, out)
