@@ -26,12 +26,14 @@ failure (``write_failure``) removes ``summary.json``, every ``setpoints*`` table
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import logging
 import math
 import os
 import secrets
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +51,10 @@ log = logging.getLogger(__name__)
 SETPOINT_FIELDS = ("position", "velocity", "acceleration", "effort")
 TOOL_COLUMNS = ("tool_x", "tool_y", "tool_z")
 RETIMED_FILE = "retimed.npz"
+#: in summary.json (under "files") and in retimed.npz: which job and which table they belong to
+DIGEST_KEYS = ("job_digest", "table_digest")
+_DAMAGED = (KeyError, ValueError, EOFError, TypeError, IndexError, AttributeError,
+            zipfile.BadZipFile)
 SUMMARY_FILE = "summary.json"
 FORMATS = ("csv", "json", "npz")
 
@@ -286,7 +292,7 @@ def _motion_of(retimed) -> RetimedMotion | None:
 
 
 def retimed_npz(robot: Robot, motion: RetimedMotion | None, settings: dict,
-                ocp_pieces: QuarticPieces | None = None) -> bytes:
+                ocp_pieces: QuarticPieces | None = None, digests: dict | None = None) -> bytes:
     """retimed.npz: the TOPP-RA motion and/or the OCP's own motion (when the table is the OCP
     sampled at the cycle), the robot, the smoothing settings and the start/target joints."""
     if motion is None and ocp_pieces is None:
@@ -302,7 +308,8 @@ def retimed_npz(robot: Robot, motion: RetimedMotion | None, settings: dict,
     np.savez(buf, **arrays,
              robot_json=np.array(json.dumps(robot_to_dict(robot))),
              settings_json=np.array(json.dumps(_jsonable(settings))),
-             start_q=start_q, target_q=target_q)
+             start_q=start_q, target_q=target_q,
+             **{k: np.array(str(v)) for k, v in (digests or {}).items()})
     return buf.getvalue()
 
 
@@ -318,8 +325,13 @@ def read_retimed(path) -> tuple[Robot, RetimedMotion | None, dict, np.ndarray, n
             start_q, target_q = np.array(z["start_q"]), np.array(z["target_q"])
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc})") from exc
-    except (KeyError, ValueError) as exc:
-        raise ConfigError(f"{path}: not a cycleopt retimed.npz ({exc!r})") from exc
+    except ConfigError:
+        raise
+    except _DAMAGED as exc:  # truncated, empty, not a zip, wrong arrays
+        raise ConfigError(f"{path}: damaged or not a cycleopt retimed.npz "
+                          f"({type(exc).__name__}: {str(exc)[:120]})") from exc
+    if not isinstance(settings, dict):
+        raise ConfigError(f"{path}: damaged (settings_json is not a mapping)")
     return robot, motion, settings, start_q, target_q
 
 
@@ -328,8 +340,36 @@ def read_ocp_pieces(path) -> QuarticPieces | None:
     try:
         with np.load(Path(path)) as z:
             return QuarticPieces.from_arrays(z)
-    except (OSError, KeyError, ValueError) as exc:
-        raise ConfigError(f"{path}: not a cycleopt retimed.npz ({exc!r})") from exc
+    except (OSError, *_DAMAGED) as exc:
+        raise ConfigError(f"{path}: damaged or not a cycleopt retimed.npz "
+                          f"({type(exc).__name__}: {str(exc)[:120]})") from exc
+
+
+def read_digests(path) -> dict:
+    """``job_digest`` and ``table_digest`` stored in a retimed.npz ({} if none: an older
+    version's file)."""
+    try:
+        with np.load(Path(path)) as z:
+            return {k: str(z[k]) for k in DIGEST_KEYS if k in z}
+    except (OSError, *_DAMAGED) as exc:
+        raise ConfigError(f"{path}: damaged or not a cycleopt retimed.npz "
+                          f"({type(exc).__name__}: {str(exc)[:120]})") from exc
+
+
+def table_digest(csv_bytes: bytes) -> str:
+    """sha256 (hex, 32 characters) of a setpoints.csv's bytes."""
+    return hashlib.sha256(csv_bytes).hexdigest()[:32]
+
+
+def job_digest(summary: dict) -> str:
+    """``summary["job_digest"]`` if the caller set it (the job's ``Job.digest``), else a hash
+    of the summary fields that name the job and its move."""
+    if summary.get("job_digest"):
+        return str(summary["job_digest"])
+    keys = ("job", "source", "robot", "law", "intervals", "scheme", "degree", "torque_scale",
+            "cycle_s", "start_joints", "target_position")
+    text = json.dumps({k: _jsonable(summary.get(k)) for k in keys}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -381,11 +421,15 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
         cycle = float(traj.time[1] - traj.time[0])
     contents = {"setpoints.csv": setpoints_csv(robot, traj).encode(),
                 "setpoints.json": setpoints_json(robot, traj, cycle).encode()}
+    # which job and table these files are: reexport refuses a folder whose files disagree
+    digests = {"job_digest": job_digest(summary),
+               "table_digest": table_digest(contents["setpoints.csv"])}
+    summary = {**summary, "files": {**(summary.get("files") or {}), **digests}}
     motion = _motion_of(retimed)
     if motion is not None or ocp_pieces is not None:
         st = dict(settings or {})
         st.setdefault("cycle", cycle)
-        contents[RETIMED_FILE] = retimed_npz(robot, motion, st, ocp_pieces)
+        contents[RETIMED_FILE] = retimed_npz(robot, motion, st, ocp_pieces, digests)
     summary_bytes = summary_json(summary).encode()
     pairs = []
     try:
@@ -443,6 +487,25 @@ def clear_outputs(out_dir) -> list[Path]:
 # ------------------------------------------------------------------------------------------------
 # re-export
 # ------------------------------------------------------------------------------------------------
+def _check_belong_together(d: Path, summary: dict, rp: Path) -> None:
+    """ConfigError unless summary.json, retimed.npz (and setpoints.csv, if present) carry the
+    same job and table digests (written together by ``write_outputs``)."""
+    files = summary.get("files") if isinstance(summary.get("files"), dict) else {}
+    stored = read_digests(rp)
+    if not all(files.get(k) for k in DIGEST_KEYS) or not all(stored.get(k) for k in DIGEST_KEYS):
+        raise ConfigError(f"{d}: summary.json or {rp.name} carries no job/table digest (written "
+                          "by an older version, or not by cycleopt); solve the job again")
+    for k in DIGEST_KEYS:
+        if files[k] != stored[k]:
+            raise ConfigError(f"{d}: summary.json and {rp.name} belong to different "
+                              f"{k.split('_')[0]}s ({k} {files[k][:12]} vs {stored[k][:12]}); "
+                              "solve the job again")
+    csv_path = d / "setpoints.csv"
+    if csv_path.is_file() and table_digest(csv_path.read_bytes()) != files["table_digest"]:
+        raise ConfigError(f"{csv_path}: is not the table summary.json describes (its digest "
+                          "differs); solve the job again")
+
+
 def _cycle_tag(cycle: float) -> str:
     return f"{cycle:.12g}"
 
@@ -475,8 +538,11 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
         raise ConfigError(f"{sp}: missing; {d} is not the output of a solved job")
     try:
         summary = json.loads(sp.read_text())
-    except ValueError as exc:
-        raise ConfigError(f"{sp}: not valid JSON ({exc})") from exc
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{sp}: not valid JSON ({str(exc)[:120]})") from exc
+    if not isinstance(summary, dict):
+        raise ConfigError(f"{sp}: a JSON {type(summary).__name__}, expected the mapping of a "
+                          "job's summary")
     if summary.get("status") != "solved":
         raise ConfigError(f"{sp}: status = {summary.get('status')!r}, expected 'solved'; "
                           "only a solved job can be exported")
@@ -484,6 +550,7 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
     if not rp.is_file():
         raise ConfigError(f"{rp}: missing; solve the job again to export it at another cycle")
     robot, motion, settings, start_q, target_q = read_retimed(rp)
+    _check_belong_together(d, summary, rp)
     stored_cycle = settings.get("cycle")
     if cycle is None:
         if stored_cycle is None:
@@ -501,9 +568,18 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
     if settings.get("timing") == "ptp":  # the point-to-point table's own end joints
         start_q = np.asarray(settings["ptp_start_q"], float)
         target_q = np.asarray(settings["ptp_target_q"], float)
+    same_cycle = stored_cycle is not None and float(cycle) == float(stored_cycle)
+    if summary.get("profile_timing") == "law (OCP)" and settings.get("timing") != "law" \
+            and not (same_cycle and (d / "setpoints.csv").is_file()):
+        # the table keeps the law's timing (accel_decel, postprocess.timing: law) but only the
+        # TOPP-RA motion is stored: a re-made table would have TOPP-RA's timing, not the job's
+        raise ConfigError(
+            f"{d}: the table keeps the accel_decel law's timing (profile_timing 'law (OCP)', "
+            f"{summary.get('cycle_time_s')} s) and {rp.name} holds only the TOPP-RA motion; "
+            + ("solve the job again with postprocess.cycle = {cycle}" if not same_cycle else
+               "setpoints.csv is missing: solve the job again").format(cycle=cycle))
     table = None
-    if stored_cycle is not None and float(cycle) == float(stored_cycle) \
-            and (d / "setpoints.csv").is_file():
+    if same_cycle and (d / "setpoints.csv").is_file():
         names, table = read_setpoints_csv(d / "setpoints.csv")
         if names != list(robot.joint_names):
             raise ConfigError(f"{d / 'setpoints.csv'}: joints {names}, robot has "
