@@ -95,6 +95,19 @@ class MinTimeProblem:
                 bool(np.any(self.v0 != 0)), tuple(self.torque_speed_slope > 0),
                 tuple(self.jerk_mask))
 
+    def check_not_empty(self, source: str | None = None, tol: float = 1e-9) -> None:
+        """Reject a move that goes nowhere: the target is the start (gripper within ``tol``
+        [m] per metre of reach, the target joints if given equal, at rest). README: a zero-length
+        move is bad input, not a table."""
+        src = source or self.source
+        gap = float(np.linalg.norm(self.p_target - self.p_start))
+        same_q = self.q_target is None or bool(np.all(np.abs(self.q_target - self.q_start)
+                                                      <= tol))
+        if gap <= tol * length_scale(self.robot) and same_q and not np.any(self.v0 != 0):
+            raise ConfigError(f"{src}: target = start: the move is empty (the gripper is "
+                              f"already at {np.round(self.p_target, 6).tolist()}); nothing to "
+                              "optimise", src)
+
     def check_feasible(self, source: str | None = None) -> None:
         """Reject, before solving, a job whose start or target pose the drives cannot hold."""
         src = source or self.source
@@ -111,6 +124,7 @@ class MinTimeProblem:
                     f"gravity, its effort limit (x torque_scale) is {lim[i]:.1f}")
         if problems:
             raise ConfigError(problems, src)
+        self.check_not_empty(src)
         self.check_initial_velocity(src)
         self.check_law_path(src)
         self.check_orientation(src)
@@ -160,6 +174,7 @@ class MinTimeProblem:
         fractions = np.linspace(0.0, 1.0, samples)[1:] if line else np.array([1.0])
         p0, p1 = self.p_start, self.p_target
         q = self.q_start
+        pos_tol = pos_tol * length_scale(self.robot)  # [m] per metre of reach (at least 1 m)
         for f in fractions:
             point = p0 + f * (p1 - p0)
             q_new, dist = inverse_kinematics(self.robot, point, seed=q, rotation=r0)
@@ -193,6 +208,7 @@ class MinTimeProblem:
         qs = follow_path(self.robot, self.q_start, pts, iterations=20)
         gaps = np.linalg.norm(self.robot.tool_position(qs) - pts, axis=1)
         worst = (0.0, None)
+        tol = tol * length_scale(self.robot)  # [m] per metre of reach (at least 1 m)
         for k in np.flatnonzero(gaps > tol):
             _, dist = inverse_kinematics(self.robot, pts[k], seed=qs[k])
             if dist > worst[0]:
@@ -207,15 +223,24 @@ class MinTimeProblem:
                 src)
 
 
+def length_scale(robot: Robot) -> float:
+    """The robot's size for length tolerances: its reach [m], at least 1 (so a tolerance given
+    for a metre-sized arm holds as is there, and grows with an arm given in millimetres)."""
+    return max(1.0, float(robot.reach()))
+
+
 def resolve_endpoint(robot: Robot, endpoint, label: str, source: str, seed=None,
                      tol: float = 1e-6):
-    """(q, p) of a job endpoint; IK for a position. Unreachable -> ConfigError with the gap."""
+    """(q, p) of a job endpoint; IK for a position. Unreachable -> ConfigError with the gap.
+
+    ``tol`` [m] is per metre of the robot's reach (``length_scale``): IK ends at a relative
+    precision, so an arm a thousand times larger misses by a thousand times more."""
     if endpoint.joints is not None:
         q = np.asarray(endpoint.joints, dtype=float)
         return q, robot.tool_position(q)
     p = np.asarray(endpoint.position, dtype=float)
     q, dist = inverse_kinematics(robot, p, seed=seed)
-    if dist > tol:
+    if dist > tol * length_scale(robot):
         raise ConfigError(
             f"{source}: {label}.position = {p.tolist()} is unreachable: it lies {dist:.4f} m "
             f"outside the workspace of {robot.name} (within the joint limits); the nearest "

@@ -237,21 +237,41 @@ def fir_window(ref: _Reference, jerk: np.ndarray, cycle: float) -> float:
 # ------------------------------------------------------------------------------------------------
 # path deviation
 # ------------------------------------------------------------------------------------------------
-def _nearest_on_polyline(X: np.ndarray, Y: np.ndarray, chunk: int = 64):
-    """For each row of X (K, d): nearest point on the polyline Y (L, d); returns (K, d)."""
+def _nearest_on_polyline(X: np.ndarray, Y: np.ndarray, chunk: int = 4096):
+    """For each row of X (K, d): nearest point on the polyline Y (L, d); returns (K, d).
+
+    Exact, in about (K + L) log L: the nearest vertex bounds the distance from above (U), and
+    only segments whose midpoint lies within U + (the longest half-segment) can hold a nearer
+    point (KD-tree ball query on the midpoints); those candidates are projected onto exactly.
+    A table of a long motion (10^5 rows against 10^4 path points) no longer costs rows x points.
+    """
+    from scipy.spatial import cKDTree
+
+    X = np.asarray(X, float)
+    Y = np.asarray(Y, float)
     if Y.shape[0] == 1:
         return np.repeat(Y, X.shape[0], axis=0)
     a, b = Y[:-1], Y[1:]
     ab = b - a
     ab2 = np.maximum(np.einsum("ld,ld->l", ab, ab), 1e-300)
+    reach = 0.5 * np.sqrt(ab2).max() * (1 + 1e-9) + 1e-12
+    upper, _ = cKDTree(Y).query(X)
+    mids = cKDTree(0.5 * (a + b))
     out = np.empty_like(X)
     for i in range(0, X.shape[0], chunk):
         x = X[i:i + chunk]
-        tt = np.clip(np.einsum("kld,ld->kl", x[:, None, :] - a[None], ab) / ab2, 0.0, 1.0)
-        p = a[None] + tt[..., None] * ab[None]
-        d2 = np.einsum("kld,kld->kl", x[:, None, :] - p, x[:, None, :] - p)
-        best = np.argmin(d2, axis=1)
-        out[i:i + chunk] = p[np.arange(x.shape[0]), best]
+        cand = mids.query_ball_point(x, upper[i:i + chunk] + reach)
+        counts = np.fromiter((len(c) for c in cand), int, len(cand))
+        seg = np.fromiter((j for c in cand for j in c), int, int(counts.sum()))
+        row = np.repeat(np.arange(x.shape[0]), counts)
+        d = x[row] - a[seg]
+        tt = np.clip(np.einsum("md,md->m", d, ab[seg]) / ab2[seg], 0.0, 1.0)
+        p = a[seg] + tt[:, None] * ab[seg]
+        d2 = np.einsum("md,md->m", x[row] - p, x[row] - p)
+        # per row, the candidate of least distance (rows are contiguous blocks in `row`)
+        order = np.lexsort((d2, row))
+        first = np.searchsorted(row[order], np.arange(x.shape[0]))
+        out[i:i + chunk] = p[order[first]]
     return out
 
 

@@ -1,0 +1,114 @@
+"""Issue 15 §7: extreme but valid robots and moves.
+
+Before the fix: the paper arm with velocity/acceleration/jerk limits x 0.001 (a ~570 s motion)
+did not finish in 150 s (smooth._nearest_on_polyline cost rows x path points; now ~34 s in all,
+the search 0.5 s for 137 500 rows x 8000 points); the arm in millimetres refused a reachable
+target as "0.0000 m outside the workspace"; a move whose target is its start "solved" as a
+12 ms table.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from models.errors import ConfigError
+from models.loader import robot_from_dict
+from models.validate import read_yaml
+from ocp.app.job import Endpoint
+from ocp.problem.min_time import resolve_endpoint
+from ocp.profile.smooth import _nearest_on_polyline
+
+from .conftest import JOB, ROBOT
+
+Q_START = np.array([0.0, 3.14, 4.71, 0.0, 0.0, 3.14])
+
+
+def _brute(X, Y):
+    """Nearest point on the polyline by projecting onto every segment (the reference)."""
+    a, b = Y[:-1], Y[1:]
+    ab = b - a
+    ab2 = np.maximum((ab * ab).sum(1), 1e-300)
+    out = np.empty_like(X)
+    for i, x in enumerate(X):
+        t = np.clip(((x - a) * ab).sum(1) / ab2, 0, 1)
+        p = a + t[:, None] * ab
+        out[i] = p[np.argmin(((x - p) ** 2).sum(1))]
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_nearest_on_polyline_equals_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    d = (3, 6)[seed % 2]
+    L = (2, 7, 400)[seed % 3]
+    steps = rng.normal(size=(L, d)) * rng.uniform(0.001, 3, (L, 1))  # uneven segments
+    steps[rng.integers(0, L, L // 5 + 1)] = 0.0  # repeated points
+    Y = np.cumsum(steps, axis=0)
+    X = np.vstack([Y[rng.integers(0, L, 300)] + rng.normal(size=(300, d)) * 0.3,
+                   rng.normal(size=(50, d)) * 30])
+    got, ref = _nearest_on_polyline(X, Y), _brute(X, Y)
+    dist_got = np.linalg.norm(X - got, axis=1)
+    dist_ref = np.linalg.norm(X - ref, axis=1)
+    assert np.max(np.abs(dist_got - dist_ref)) < 1e-9, f"seed {seed}"
+
+
+def _mm_robot():
+    """The paper arm in millimetres (lengths and prismatic limits x 1000)."""
+    d = read_yaml(ROBOT)
+    for j in d["joints"]:
+        for k in ("a", "b"):
+            if k in j:
+                j[k] = j[k] * 1000
+        if j["type"].startswith("prismatic"):
+            lim = j["limits"]
+            lim["position"] = [x * 1000 for x in lim["position"]]
+            for k in ("velocity", "acceleration", "jerk"):
+                lim[k] *= 1000
+    return robot_from_dict(d, "paper-mm")
+
+
+def test_millimetre_arm_reaches_a_reachable_target():
+    robot = _mm_robot()
+    q_known = np.array([0.3, 2.5, 4.0, 0.2, 100.0, 2.0])
+    p = robot.tool_position(q_known)  # reachable by construction
+    q, _ = resolve_endpoint(robot, Endpoint(position=p), "target", "mm", seed=Q_START)
+    assert np.linalg.norm(robot.tool_position(q) - p) < 1e-6 * robot.reach()
+    with pytest.raises(ConfigError, match="unreachable"):  # still refuses what is not
+        resolve_endpoint(robot, Endpoint(position=p * 3), "target", "mm", seed=Q_START)
+
+
+def _empty_job(tmp_path, target):
+    text = JOB.read_text().replace("robots/paper_6dof.yaml", str(ROBOT))
+    text = text.replace("target: {position: [0.35, -0.25, 0.75]}", f"target: {target}")
+    path = tmp_path / "job.yaml"
+    path.write_text(text + "plots: false\n")
+    return path
+
+
+def test_zero_length_move_is_bad_input(tmp_path, cli):
+    from models import load_robot
+
+    p = load_robot(ROBOT).tool_position(Q_START)
+    for target in (f"{{joints: {Q_START.tolist()}}}",
+                   f"{{position: [{float(p[0])!r}, {float(p[1])!r}, {float(p[2])!r}]}}"):
+        rc, lines, _ = cli("solve", _empty_job(tmp_path, target), "--out", tmp_path / "out")
+        assert rc == 2 and len(lines) == 1 and "the move is empty" in lines[0], lines
+
+
+@pytest.mark.slow
+def test_slow_limits_finish(tmp_path, cli):
+    """Velocity, acceleration and jerk limits x 0.001: a ~570 s motion (137 000 rows)."""
+    import re
+
+    text = ROBOT.read_text()
+    text = re.sub(r"\b(velocity|acceleration|jerk): ([0-9.]+)",
+                  lambda m: f"{m.group(1)}: {float(m.group(2)) * 0.001!r}", text)
+    robot = tmp_path / "slow.yaml"
+    robot.write_text(text)
+    job = tmp_path / "job.yaml"
+    job.write_text(JOB.read_text().replace("robots/paper_6dof.yaml", str(robot))
+                   + "plots: false\n")
+    rc, lines, seconds = cli("solve", job, "--out", tmp_path / "out")
+    assert rc == 0, lines
+    print(f"slow-limits job: {seconds:.1f} s")
