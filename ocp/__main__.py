@@ -1,5 +1,11 @@
 """``python -m ocp ...`` is ``cycleopt ...``."""
 
-from ocp.app.cli import main
+import sys
+
+try:
+    from ocp.app.cli import main
+except KeyboardInterrupt:  # Ctrl-C while the first modules are imported
+    print("interrupted", file=sys.stderr)
+    raise SystemExit(130) from None
 
 raise SystemExit(main())

@@ -13,8 +13,8 @@ import logging
 import sys
 from pathlib import Path
 
-from models.errors import ConfigError, CycleoptError
-
+# no cycleopt/numpy/casadi import at module level: the console script imports this module
+# before main() runs, and a Ctrl-C during those imports must still be one line, exit 130
 log = logging.getLogger("cycleopt")
 
 
@@ -110,6 +110,7 @@ def _progress_bar(quiet: bool):
 
 
 def _cmd_study(args) -> int:
+    from models.errors import ConfigError
     from ocp.app.study import StudyInterrupted, finished, load_study, run_study, variant_label
 
     _out_dir(args.out)
@@ -200,6 +201,8 @@ class _Parser(argparse.ArgumentParser):
 
 def _out_dir(value: str | None) -> None:
     """--out must be a folder (or not exist yet): ConfigError, exit 2, for a file."""
+    from models.errors import ConfigError
+
     if value is not None and Path(value).exists() and not Path(value).is_dir():
         raise ConfigError(f"--out {value}: is a file, expected a folder for the outputs")
 
@@ -241,12 +244,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # also while the modules are imported
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     if args.debug:
         for name in ("models", "ocp", "cycleopt"):
             logging.getLogger(name).setLevel(logging.DEBUG)
+    from models.errors import ConfigError, CycleoptError
+
     try:
         import os
 

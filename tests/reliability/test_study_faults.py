@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -145,7 +146,10 @@ def _interrupt(study_file, out, after_s):
     time.sleep(after_s)
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
     out_, err = proc.communicate(timeout=120)
-    return proc.returncode, [ln for ln in err.splitlines() if ln.strip()]
+    assert "Traceback" not in err, err
+    # the start line ("N cases: ... to run on 2 local workers") is the study's own report
+    return proc.returncode, [ln for ln in err.splitlines()
+                             if ln.strip() and not re.match(r"\d+ cases: ", ln)]
 
 
 @pytest.mark.parametrize("after_s", [1.5])
