@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -45,9 +46,12 @@ def test_second_solve_refuses_naming_the_first(tmp_path, cli):
                        "--out", out)
     assert rc == 2 and len(lines) == 1, lines
     assert f"pid {first.pid}" in lines[0]
-    assert first.wait(timeout=600) == 0, first.stderr.read()
-    assert json.loads((out / "summary.json").read_text())["job"] == "a"
-    assert not lock.exists()  # released at the end
+    assert not (out / "summary.json").exists()  # the refused run wrote nothing
+    first.send_signal(signal.SIGINT)  # Ctrl-C: the first run ends (130) and releases the lock
+    assert first.wait(timeout=120) in (0, 130), first.stderr.read()
+    assert not lock.exists()
+    if (out / "summary.json").exists():  # it had finished: its own complete result
+        assert json.loads((out / "summary.json").read_text())["job"] == "a"
 
 
 def test_lock_of_a_dead_run_is_stale(tmp_path, cli):

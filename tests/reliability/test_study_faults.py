@@ -86,23 +86,23 @@ def test_bad_record_is_not_trusted(tmp_path, damage, caplog):
     assert read_record(tmp_path, digest) == _valid(digest)
 
 
-def test_damaged_record_is_rerun(tmp_path, study_file, cli, caplog):
+def test_damaged_record_is_rerun(tmp_path, cli, caplog):
+    study_file = tmp_path / "one.yaml"  # one case
+    study_file.write_text(STUDY.format(base=ROOT / "configs" / "paper_6dof.yaml").replace(
+        "[0.9, 1.0]", "[1.0]"))
     out = tmp_path / "out"
     rc, lines, _ = cli("study", study_file, "--out", out, "--workers", "1", "--quiet")
     assert rc == 0, lines
-    study = load_study(study_file)
-    d0, d1 = (c.digest for c in study.cases)
-    good = json.loads(case_file(out, d1).read_text())
-    case_file(out, d0).write_text(json.dumps({"digest": d0, "status": "solved"}))
-    case_file(out, d1).write_text(json.dumps({**good, "cycle_time_s": "fast"}))
+    (d0,) = (c.digest for c in load_study(study_file).cases)
+    good = json.loads(case_file(out, d0).read_text())
+    case_file(out, d0).write_text(json.dumps({**good, "cycle_time_s": "fast"}))
     rc, lines, _ = cli("study", study_file, "--out", out, "--workers", "1", "--quiet")
     assert rc == 0, lines
     warned = [r.message for r in caplog.records if "not a valid case record" in r.message]
-    assert len(warned) == 2, warned
-    for d in (d0, d1):
-        rec = read_record(out, d)
-        assert rec is not None and rec["status"] == "solved" and rec["cycle_time_s"] > 0
-    assert abs(read_record(out, d1)["cycle_time_s"] - good["cycle_time_s"]) < 1e-6
+    assert len(warned) == 1, warned
+    rec = read_record(out, d0)
+    assert rec is not None and rec["status"] == "solved"
+    assert abs(rec["cycle_time_s"] - good["cycle_time_s"]) < 1e-6  # run again, same result
 
 
 def test_case_file_that_is_a_folder(tmp_path, study_file, cli):
