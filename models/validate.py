@@ -36,7 +36,8 @@ def short(value, limit: int = 60) -> str:
     """A repr of ``value`` of at most ``limit`` characters, built in bounded time and memory
     (only the first items of the first levels are visited: a value may be huge, e.g. an alias
     bomb or an integer of a million digits)."""
-    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 200:
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 13000:
+        # beyond Python's int-to-str limit (4300 digits), and costly to print: say its size
         return f"<an integer of about {int(value.bit_length() * 0.30103)} digits>"
     try:
         text = _SHORT.repr(value)
