@@ -23,7 +23,8 @@ MAX_DEPTH = 64  # nested mappings/lists (the deepest legitimate file is ~6)
 MAX_NODES = 200_000  # values after alias expansion (a "billion laughs" file is ~1e9)
 # Every number in a robot, job or study file: finite and at most this in magnitude (SI units:
 # nothing on a robot comes near); a number that must be > 0 (a limit, a mass, a scale) is at
-# least MIN_POSITIVE, so that scaling by it or by its inverse stays finite.
+# least MIN_POSITIVE, so that scaling by it or by its inverse stays finite (``tiny_ok``: a
+# tolerance, which may be as small as the user likes).
 MAX_MAGNITUDE = 1e9
 MIN_POSITIVE = 1e-9
 
@@ -84,7 +85,7 @@ class Checker:
 
     # ----- scalars ---------------------------------------------------------------------------
     def number(self, value, path: str, *, positive=False, nonneg=False, integer=False,
-               default=_MISSING, maximum=None, why_max=""):
+               default=_MISSING, maximum=None, why_max="", tiny_ok=False):
         if value is _MISSING or value is None:
             if default is not _MISSING:
                 return default
@@ -119,7 +120,7 @@ class Checker:
         if abs(as_float) > MAX_MAGNITUDE:
             self.fail(path, value, f"expected a magnitude of at most {MAX_MAGNITUDE:g} (SI units)")
             return None
-        if positive and as_float < MIN_POSITIVE:
+        if positive and not tiny_ok and as_float < MIN_POSITIVE:
             self.fail(path, value, f"expected at least {MIN_POSITIVE:g} (SI units)")
             return None
         return int(value) if integer else float(value)

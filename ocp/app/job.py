@@ -245,7 +245,8 @@ def job_from_dict(data: dict, source: str) -> Job:
         "name": chk.string(sv.get("name"), "solver.name", SOLVERS, default="ipopt"),
         "max_iter": chk.number(sv.get("max_iter"), "solver.max_iter", positive=True,
                                integer=True, default=3000),
-        "tol": chk.number(sv.get("tol"), "solver.tol", positive=True, default=1e-8),
+        "tol": chk.number(sv.get("tol"), "solver.tol", positive=True, default=1e-8,
+                          tiny_ok=True),
         "print_level": chk.number(sv.get("print_level"), "solver.print_level", nonneg=True,
                                   integer=True, default=0),
         "max_cpu_time": chk.number(sv.get("max_cpu_time"), "solver.max_cpu_time",
@@ -267,9 +268,9 @@ def job_from_dict(data: dict, source: str) -> Job:
             chk.fail("postprocess.cycle", cycle, why)
     timing = chk.string(pp.get("timing"), "postprocess.timing", TIMINGS, default="law")
     path_tol = chk.number(pp.get("path_tolerance"), "postprocess.path_tolerance", positive=True,
-                          default=0.005)
+                          default=0.005, tiny_ok=True)
     ori_tol = chk.number(pp.get("orientation_tolerance"), "postprocess.orientation_tolerance",
-                         positive=True, default=0.01)
+                         positive=True, default=0.01, tiny_ok=True)
     compare = raw.get("compare", []) or []
     if not isinstance(compare, list):
         chk.fail("compare", compare, f"expected a list of strategies ({', '.join(COMPARE)})")
