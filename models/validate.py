@@ -22,10 +22,11 @@ MAX_FILE_BYTES = 1 << 20  # 1 MiB
 MAX_DEPTH = 64  # nested mappings/lists (the deepest legitimate file is ~6)
 MAX_NODES = 200_000  # values after alias expansion (a "billion laughs" file is ~1e9)
 # Every number in a robot, job or study file: finite and at most this in magnitude (SI units:
-# nothing on a robot comes near); a number that must be > 0 (a limit, a mass, a scale) is at
+# far inside the double range, so products of a few such numbers stay finite; 1e12 is a common
+# "no limit"); a number that must be > 0 (a limit, a mass, a scale) is at
 # least MIN_POSITIVE, so that scaling by it or by its inverse stays finite (``tiny_ok``: a
 # tolerance, which may be as small as the user likes).
-MAX_MAGNITUDE = 1e9
+MAX_MAGNITUDE = 1e15
 MIN_POSITIVE = 1e-9
 
 _SHORT = reprlib.Repr()
