@@ -13,8 +13,8 @@ import logging
 import sys
 from pathlib import Path
 
-from models.errors import ConfigError, CycleoptError
-
+# no cycleopt/numpy/casadi import at module level: the console script imports this module
+# before main() runs, and a Ctrl-C during those imports must still be one line, exit 130
 log = logging.getLogger("cycleopt")
 
 
@@ -72,18 +72,17 @@ def _cmd_convert(args) -> int:
 
 def _cmd_solve(args) -> int:
     from ocp.app.job import load_job
+    from ocp.app.outdir import OutputFolderBusy, clear_outputs_atomically, staged_outputs
     from ocp.app.pipeline import run_job
 
     from models.errors import ConfigError
-
-    from ocp.app.export import clear_outputs
 
     _out_dir(args.out)
     try:
         job = load_job(args.job)
     except ConfigError:
         if args.out:  # bad input: no earlier table in the output folder survives as a result
-            clear_outputs(args.out)
+            clear_outputs_atomically(args.out)
         raise
     out = Path(args.out) if args.out else Path("results") / job.name
     # One job solves each NLP structure once or twice: if the NLP runs interpreted (first run
@@ -95,11 +94,19 @@ def _cmd_solve(args) -> int:
         from ocp.app.plots import prestart_plot_workers
 
         prestart_plot_workers()  # they import matplotlib while this process solves
+
+    # the new result is written beside the old one and swapped in at the end (ocp.app.outdir):
+    # a kill at any moment leaves the previous complete set or the new one; the folder's lock
+    # refuses a second run into it
     try:
-        summary = run_job(job, out)
-    except ConfigError:
-        clear_outputs(out)
+        with staged_outputs(out) as stage:
+            summary = run_job(job, stage)
+    except OutputFolderBusy:
         raise
+    except ConfigError:  # bad input: no old result survives
+        clear_outputs_atomically(out)
+        raise
+
     def fmt(v):
         return "n/a" if v is None else f"{v:.4f}"
 
@@ -148,6 +155,7 @@ def _progress_bar(quiet: bool):
 
 
 def _cmd_study(args) -> int:
+    from models.errors import ConfigError
     from ocp.app.study import StudyInterrupted, finished, load_study, run_study, variant_label
 
     _out_dir(args.out)
@@ -264,6 +272,8 @@ class _Parser(argparse.ArgumentParser):
 
 def _out_dir(value: str | None) -> None:
     """--out must be a folder (or not exist yet): ConfigError, exit 2, for a file."""
+    from models.errors import ConfigError
+
     if value is not None and Path(value).exists() and not Path(value).is_dir():
         raise ConfigError(f"--out {value}: is a file, expected a folder for the outputs")
 
@@ -317,12 +327,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # also while the modules are imported
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     if args.debug:
         for name in ("models", "ocp", "cycleopt"):
             logging.getLogger(name).setLevel(logging.DEBUG)
+    from models.errors import ConfigError, CycleoptError
+
     try:
         import os
 

@@ -392,7 +392,8 @@ def _cycle_file(job: Job, ctxs) -> dict[str, bytes]:
 
     from ocp.profile.trajectory import QuarticPieces
 
-    arrays = {"job_json": np.array(json.dumps(job.raw, default=str))}
+    arrays = {"job_json": np.array(json.dumps(job.raw, default=str)),
+              "job_digest": np.array(job.digest)}
     for k, ctx in enumerate(ctxs):
         pieces = ctx.res.trajectory.interpolant
         if not isinstance(pieces, QuarticPieces):
@@ -426,6 +427,11 @@ def reexport_cycle(directory: Path, cycle: float | None, fmt: str, summary: dict
     except (OSError, ValueError, KeyError) as exc:
         raise ConfigError(f"{path}: missing or damaged ({type(exc).__name__}); a Radau cycle "
                           "stores no motion: solve the job again") from exc
+    stored = str(z["job_digest"]) if "job_digest" in z else None
+    if stored != (summary.get("files") or {}).get("job_digest"):
+        raise ConfigError(f"{path}: its job ({stored}) is not the one summary.json describes "
+                          f"({(summary.get('files') or {}).get('job_digest')}): the folder mixes "
+                          "two runs; solve the job again")
     if cycle is not None:
         raw.setdefault("postprocess", {})["cycle"] = float(cycle)
     job = job_from_dict(raw, str(summary.get("source", path)))

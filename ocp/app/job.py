@@ -22,7 +22,7 @@ from models.errors import ConfigError
 from models.loader import read_robot_file
 from models.robot import Robot
 from models.urdf import resolve_paths
-from models.validate import Checker, inertia_problem, read_yaml
+from models.validate import Checker, inertia_problem, read_yaml, short
 
 LAWS = ("constant_acceleration", "accel_decel", "free", "path")
 SCHEMES = ("radau", "hermite_simpson")
@@ -39,6 +39,9 @@ POST_KEYS = ("cycle", "timing", "path_tolerance", "orientation_tolerance")
 PAYLOAD_KEYS = ("mass", "com", "inertia")
 VERIFY_KEYS = ("simulate",)
 MIN_CYCLE = 1e-5  # s: the finest controller cycle accepted (100 kHz)
+# transcription.intervals: the NLP grows linearly with the mesh (millions of intervals reached
+# 24 GB before the kernel killed it); the examples use 50. README "Input limits".
+MAX_INTERVALS = 5000
 TIMINGS = ("law", "fastest")
 
 
@@ -166,7 +169,7 @@ def read_job_dict(path) -> dict:
         rpath = (path.parent / robot).resolve()
         if not rpath.is_file():
             what = "is a directory" if rpath.is_dir() else "not found"
-            raise ConfigError(f"{path}: robot: {robot!r}: robot file {rpath} {what} (the path "
+            raise ConfigError(f"{path}: robot: {short(robot)}: robot file {rpath} {what} (the path "
                               f"is relative to the job file's folder)")
         # a robot file may name a URDF (or be one): its paths are made absolute here
         data["robot"] = read_robot_file(rpath)
@@ -265,7 +268,8 @@ def job_from_dict(data: dict, source: str) -> Job:
               for k in LIMIT_KEYS}
     tr = section("transcription", TRANSCRIPTION_KEYS)
     intervals = chk.number(tr.get("intervals"), "transcription.intervals", positive=True,
-                           integer=True, default=50)
+                           integer=True, default=50, maximum=MAX_INTERVALS,
+                           why_max=" (the NLP grows with the mesh; README: Input limits)")
     scheme = chk.string(tr.get("scheme"), "transcription.scheme", SCHEMES, default="hermite_simpson")
     ocp_jerk = tr.get("jerk", True)
     if not isinstance(ocp_jerk, bool):
@@ -285,7 +289,8 @@ def job_from_dict(data: dict, source: str) -> Job:
         "name": chk.string(sv.get("name"), "solver.name", SOLVERS, default="ipopt"),
         "max_iter": chk.number(sv.get("max_iter"), "solver.max_iter", positive=True,
                                integer=True, default=3000),
-        "tol": chk.number(sv.get("tol"), "solver.tol", positive=True, default=1e-8),
+        "tol": chk.number(sv.get("tol"), "solver.tol", positive=True, default=1e-8,
+                          tiny_ok=True),
         "print_level": chk.number(sv.get("print_level"), "solver.print_level", nonneg=True,
                                   integer=True, default=0),
         "max_cpu_time": chk.number(sv.get("max_cpu_time"), "solver.max_cpu_time",
@@ -307,9 +312,9 @@ def job_from_dict(data: dict, source: str) -> Job:
             chk.fail("postprocess.cycle", cycle, why)
     timing = chk.string(pp.get("timing"), "postprocess.timing", TIMINGS, default="law")
     path_tol = chk.number(pp.get("path_tolerance"), "postprocess.path_tolerance", positive=True,
-                          default=0.005)
+                          default=0.005, tiny_ok=True)
     ori_tol = chk.number(pp.get("orientation_tolerance"), "postprocess.orientation_tolerance",
-                         positive=True, default=0.01)
+                         positive=True, default=0.01, tiny_ok=True)
     compare = raw.get("compare", []) or []
     if not isinstance(compare, list):
         chk.fail("compare", compare, f"expected a list of strategies ({', '.join(COMPARE)})")

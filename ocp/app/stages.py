@@ -102,7 +102,9 @@ def job_summary(job: Job, problem: MinTimeProblem) -> dict:
            "target_position": problem.p_target.tolist(), "versions": versions(),
            # the payload (already folded into the robot's last link) and the robot file's gaps
            # (massless links, no effort or acceleration limits), as `cycleopt model` prints them
-           "payload": job.payload}
+           "payload": job.payload,
+           # which job these results are (export refuses a folder whose files disagree)
+           "job_digest": job.digest}
     notes = getattr(job.robot, "notes", None)
     if notes:
         out["robot_notes"] = list(notes)
