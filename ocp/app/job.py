@@ -207,6 +207,8 @@ def _endpoint(chk: Checker, value, path: str, n: int, robot: Robot | None) -> En
 
 
 def job_from_dict(data: dict, source: str) -> Job:
+    """Validate a resolved job mapping (robot file read into ``robot``); every problem in it
+    is collected and raised as one ConfigError. The sections are read in file order."""
     raw = copy.deepcopy(data)
     robot_src = raw.pop("_robot_source", None)
     chk = Checker(source)
@@ -221,17 +223,8 @@ def job_from_dict(data: dict, source: str) -> Job:
     name = chk.string(raw.get("name"), "name")
     if name is not None and (("/" in name) or name.startswith(".")):
         chk.fail("name", name, "must not contain '/' or start with '.' (used as a folder name)")
-    robot = None
-    rdata = raw.get("robot")
-    if isinstance(rdata, dict):
-        try:
-            robot = load_robot(rdata, source=robot_src or f"{source}: robot")
-        except ConfigError as exc:
-            chk.problems.extend(exc.problems)
-    elif "robot" in raw:
-        chk.fail("robot", rdata, "expected a robot file path or a robot mapping")
+    robot = _job_robot(chk, raw, robot_src or f"{source}: robot")
     n = robot.n_dof if robot is not None else None
-
     start = target = None
     if n is not None:
         start = _endpoint(chk, raw.get("start"), "start", n, robot) if "start" in raw else None
@@ -241,7 +234,55 @@ def job_from_dict(data: dict, source: str) -> Job:
         from ocp.app.moves import parse_moves
 
         moves = parse_moves(chk, raw.get("moves"), _endpoint, _payload, n, robot)
+    law, v0, keep = _law_section(chk, raw)
+    scales = {k: chk.number(_section(chk, raw, "limits", LIMIT_KEYS).get(k), f"limits.{k}",
+                            positive=True, default=1.0) for k in LIMIT_KEYS}
+    tr = _transcription_section(chk, raw, law, moves)
+    solver = _solver_section(chk, raw, is_cycle)
+    post = _postprocess_section(chk, raw, robot, scales)
+    compare = _compare_section(chk, raw, is_cycle)
+    plots = raw.get("plots", True)
+    if not isinstance(plots, bool):
+        chk.fail("plots", plots, "expected true or false")
+    simulate = _section(chk, raw, "verify", VERIFY_KEYS).get("simulate", False)
+    if not isinstance(simulate, bool):
+        chk.fail("verify.simulate", simulate, "expected true or false")
+    payload = _payload(chk, raw.get("payload"))
+    chk.raise_if()
+    if payload is not None and robot is not None:
+        # payload: numbers of the last link (theta), never the geometry: no NLP is rebuilt
+        robot = robot.with_payload(payload["mass"], payload["com"], payload["inertia"])
+    return Job(
+        name=name, source=source, robot=robot, start=start, target=target, law=law,
+        initial_velocity=v0, keep_orientation=keep,
+        torque_scale=scales["torque_scale"], velocity_scale=scales["velocity_scale"],
+        acceleration_scale=scales["acceleration_scale"], jerk_scale=scales["jerk_scale"],
+        solver=solver, compare=list(compare), plots=bool(plots), simulate=simulate is True,
+        raw=raw, payload=payload, moves=moves, **tr, **post)
 
+
+def _section(chk: Checker, raw: dict, key: str, allowed) -> dict:
+    """An optional mapping section ({} if absent, null or not a mapping)."""
+    d = raw.get(key, {})
+    if d is None:
+        return {}
+    return d if chk.mapping(d, key, allowed) is not None else {}
+
+
+def _job_robot(chk: Checker, raw: dict, source: str):
+    rdata = raw.get("robot")
+    if isinstance(rdata, dict):
+        try:
+            return load_robot(rdata, source=source)
+        except ConfigError as exc:
+            chk.problems.extend(exc.problems)
+    elif "robot" in raw:
+        chk.fail("robot", rdata, "expected a robot file path or a robot mapping")
+    return None
+
+
+def _law_section(chk: Checker, raw: dict):
+    """(law type, initial velocity (3,), keep orientation) of a one-move job's ``law``."""
     law_d = raw.get("law")
     law, v0, keep = None, np.zeros(3), False
     if "law" in raw and chk.mapping(law_d, "law", LAW_KEYS, required=("type",)) is not None:
@@ -256,17 +297,11 @@ def job_from_dict(data: dict, source: str) -> Job:
         orient = chk.string(law_d.get("orientation"), "law.orientation", ("keep", "free"),
                             default="free")
         keep = orient == "keep"
+    return law, v0, keep
 
-    def section(key, allowed):
-        d = raw.get(key, {})
-        if d is None:
-            return {}
-        return d if chk.mapping(d, key, allowed) is not None else {}
 
-    lim = section("limits", LIMIT_KEYS)
-    scales = {k: chk.number(lim.get(k), f"limits.{k}", positive=True, default=1.0)
-              for k in LIMIT_KEYS}
-    tr = section("transcription", TRANSCRIPTION_KEYS)
+def _transcription_section(chk: Checker, raw: dict, law, moves) -> dict:
+    tr = _section(chk, raw, "transcription", TRANSCRIPTION_KEYS)
     intervals = chk.number(tr.get("intervals"), "transcription.intervals", positive=True,
                            integer=True, default=50, maximum=MAX_INTERVALS,
                            why_max=" (the NLP grows with the mesh; README: Input limits)")
@@ -284,7 +319,12 @@ def job_from_dict(data: dict, source: str) -> Job:
         if mv.law == "accel_decel" and (mv.intervals or intervals or 2) < 2:
             chk.fail(f"moves[{i}].intervals", mv.intervals or intervals,
                      "accel_decel needs at least 2 intervals")
-    sv = section("solver", SOLVER_KEYS)
+    return {"intervals": intervals, "scheme": scheme, "degree": degree,
+            "ocp_jerk": bool(ocp_jerk)}
+
+
+def _solver_section(chk: Checker, raw: dict, is_cycle: bool) -> dict:
+    sv = _section(chk, raw, "solver", SOLVER_KEYS)
     solver = {
         "name": chk.string(sv.get("name"), "solver.name", SOLVERS, default="ipopt"),
         "max_iter": chk.number(sv.get("max_iter"), "solver.max_iter", positive=True,
@@ -302,7 +342,14 @@ def job_from_dict(data: dict, source: str) -> Job:
     if not (solver["codegen"] is None or isinstance(solver["codegen"], bool)
             or solver["codegen"] in ("auto", "on", "off")):
         chk.fail("solver.codegen", solver["codegen"], "expected auto, true (on) or false (off)")
-    pp = section("postprocess", POST_KEYS)
+    if is_cycle and solver["name"] == "fatrop":
+        chk.fail("solver.name", "fatrop", "a work cycle (moves) is solved by ipopt; fatrop "
+                 "takes a job of one move")
+    return solver
+
+
+def _postprocess_section(chk: Checker, raw: dict, robot, scales: dict) -> dict:
+    pp = _section(chk, raw, "postprocess", POST_KEYS)
     cycle = chk.number(pp.get("cycle"), "postprocess.cycle", positive=True, default=0.004)
     if robot is not None and cycle is not None and all(
             isinstance(scales.get(k), (int, float)) and scales[k] > 0
@@ -315,44 +362,27 @@ def job_from_dict(data: dict, source: str) -> Job:
                           default=0.005, tiny_ok=True)
     ori_tol = chk.number(pp.get("orientation_tolerance"), "postprocess.orientation_tolerance",
                          positive=True, default=0.01, tiny_ok=True)
+    return {"cycle": cycle, "timing": timing or "law", "path_tolerance": path_tol or 0.005,
+            "orientation_tolerance": ori_tol or 0.01}
+
+
+def _compare_section(chk: Checker, raw: dict, is_cycle: bool) -> list:
     compare = raw.get("compare", []) or []
     if not isinstance(compare, list):
         chk.fail("compare", compare, f"expected a list of strategies ({', '.join(COMPARE)})")
-        compare = []
-    else:
-        for i, c in enumerate(compare):
-            if c not in COMPARE:
-                chk.fail(f"compare[{i}]", c, f"expected one of {', '.join(COMPARE)}")
-        if len(set(map(str, compare))) != len(compare):
-            chk.fail("compare", compare, "lists a strategy twice")
-        compare = [c for c in compare if c in COMPARE]
-        for i, c in enumerate(compare):
-            allowed = CYCLE_COMPARE if is_cycle else tuple(s for s in COMPARE if s != "stops")
-            if c not in allowed:
-                chk.fail(f"compare[{i}]", c, f"expected one of {', '.join(allowed)} for "
-                         f"{'a cycle (moves)' if is_cycle else 'a job of one move'}")
-    plots = raw.get("plots", True)
-    if not isinstance(plots, bool):
-        chk.fail("plots", plots, "expected true or false")
-    simulate = section("verify", VERIFY_KEYS).get("simulate", False)
-    if not isinstance(simulate, bool):
-        chk.fail("verify.simulate", simulate, "expected true or false")
-    payload = _payload(chk, raw.get("payload"))
-    chk.raise_if()
-    if payload is not None and robot is not None:
-        # payload: numbers of the last link (theta), never the geometry: no NLP is rebuilt
-        robot = robot.with_payload(payload["mass"], payload["com"], payload["inertia"])
-    return Job(
-        name=name, source=source, robot=robot, start=start, target=target, law=law,
-        initial_velocity=v0, keep_orientation=keep,
-        torque_scale=scales["torque_scale"], velocity_scale=scales["velocity_scale"],
-        acceleration_scale=scales["acceleration_scale"], jerk_scale=scales["jerk_scale"],
-        intervals=intervals, scheme=scheme, degree=degree, solver=solver, cycle=cycle,
-        ocp_jerk=bool(ocp_jerk), timing=timing or "law",
-        path_tolerance=path_tol or 0.005, orientation_tolerance=ori_tol or 0.01,
-        compare=list(compare), plots=bool(plots), simulate=simulate is True,
-        raw=raw, payload=payload, moves=moves,
-    )
+        return []
+    for i, c in enumerate(compare):
+        if c not in COMPARE:
+            chk.fail(f"compare[{i}]", c, f"expected one of {', '.join(COMPARE)}")
+    if len(set(map(str, compare))) != len(compare):
+        chk.fail("compare", compare, "lists a strategy twice")
+    compare = [c for c in compare if c in COMPARE]
+    allowed = CYCLE_COMPARE if is_cycle else tuple(s for s in COMPARE if s != "stops")
+    for i, c in enumerate(compare):
+        if c not in allowed:
+            chk.fail(f"compare[{i}]", c, f"expected one of {', '.join(allowed)} for "
+                     f"{'a cycle (moves)' if is_cycle else 'a job of one move'}")
+    return compare
 
 
 def _payload(chk: Checker, value, path: str = "payload") -> dict | None:

@@ -234,6 +234,8 @@ def test_study_sweeps_a_moves_payload_and_sizes_a_line_by_the_cycle(tmp_path):
      r"cycle\.yaml: target = .*no top-level target"),
     ([{"target": "home"}], {}, r"moves\[0\]\.target = 'home'"),
     ([{"target": {"joints": [1.0]}, "pause": 1}], {}, r"moves\[0\]\.pause.*unknown key"),
+    ([{"target": {"joints": [1.0]}}], {"solver": {"name": "fatrop"}},
+     r"solver\.name = 'fatrop'.*solved by ipopt"),
 ])
 def test_bad_cycles_are_one_line_config_errors(moves, extra, key):
     with pytest.raises(ConfigError, match=key):
