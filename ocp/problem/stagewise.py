@@ -19,7 +19,8 @@ difference). Acceleration continuity is a stage-local equality ``a0_k = a_prev_k
 phase switch, where the HS mesh also has two controls. The phase durations (and the law's
 constant accelerations) are states with identity dynamics.
 
-Stage k, ``x_k = [q, z, qd/v_ref, zd/v_ref_z, a_prev/a_ref (channels), T_hat (P), A (P, accel_decel) |
+Stage k, ``x_k = [q, z, qd/v_ref, zd/v_ref_z, a_prev/a_ref (channels), T_hat (P),
+A (P, accel_decel) |
 w (3, constant_acceleration)]``, ``u_k = [a0, am, a1] / a_ref`` per channel. Path constraints
 of stage k: acceleration continuity, efforts (and torque-speed lines) at the node and the
 midpoint, the midpoint's position and velocity limits, the law (position and velocity at the
@@ -32,6 +33,7 @@ from __future__ import annotations
 
 import logging
 import time
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -63,14 +65,23 @@ class StagewiseProblem(TranscribedProblem):
         if method.scheme != "hermite_simpson":
             raise ValueError("the stage-wise (fatrop) transcription is Hermite-Simpson only")
         t0 = time.perf_counter()
+        self._stage_structure(problem, method, solver)
+        c = self._stage_symbols(problem)
+        g, eq, kinds = self._stage_rows(problem, c)
+        self._stage_solver(c, g, eq, kinds, solver)
+        self.setup_time = time.perf_counter() - t0
+        log.info("built stage-wise NLP (%s): %d variables, %d constraints in %.2f s",
+                 self.solver_name, c.w.numel(), self.ng, self.setup_time)
+
+    def _stage_structure(self, problem: MinTimeProblem, method: Collocation, solver: dict):
+        """The mesh, the law's channels and the stage layouts x_k, u_k (module docstring)."""
         self.method = method
         self.structure = problem.structure_key()
         self.solver_opts = dict(solver)
-        robot = problem.robot
-        n = self.n = robot.n_dof
+        n = self.n = problem.robot.n_dof
         P = self.n_phases = problem.n_phases
         nint = method.intervals
-        intervals = [nint // 2, nint - nint // 2] if P == 2 else [nint]
+        intervals = self.intervals = [nint // 2, nint - nint // 2] if P == 2 else [nint]
         self.dmat = None
         self.mesh = Mesh(P, intervals, np.array([0.0, 0.5, 1.0]), "hermite_simpson")
         self.law = law = problem.law
@@ -79,70 +90,70 @@ class StagewiseProblem(TranscribedProblem):
         self.v0_nonzero = bool(np.any(problem.v0 != 0))
         self.ts_mask = problem.torque_speed_slope > 0
         nz = self.nz = {"free": 0, "path": 1, "accel_decel": 1, "constant_acceleration": 3}[law]
-        m = self.m = n + nz
+        self.m = n + nz
         na = self.na = n + (1 if law == "path" else 0)  # channels with a quadratic acceleration
-        ng_law = {"accel_decel": P, "constant_acceleration": 3}.get(law, 0)
-        N = self.N = nint
-        phase_of = [k for k, nk in enumerate(intervals) for _ in range(nk)]
-        self.phase_of = phase_of
-        switch = {intervals[0]} if P == 2 else set()  # stage where the second phase starts
-
-        # stage layout
+        self.ng_law = {"accel_decel": P, "constant_acceleration": 3}.get(law, 0)
+        self.N = nint
+        self.phase_of = [k for k, nk in enumerate(intervals) for _ in range(nk)]
+        self.switch = {intervals[0]} if P == 2 else set()  # stage where phase 2 starts
         xs = self.xl = Layout()
-        xs.add("y", m)
-        xs.add("yd", m)
+        xs.add("y", self.m)
+        xs.add("yd", self.m)
         xs.add("ap", na)
         xs.add("T", P)
-        if ng_law:
-            xs.add("g", ng_law)
+        if self.ng_law:
+            xs.add("g", self.ng_law)
         us = self.ul = Layout()
-        us.add("a0", na)
-        us.add("am", na)
-        us.add("a1", na)
-        nx, nu = xs.size, us.size
-        self.nx, self.nu = nx, nu
-        X = [ca.MX.sym(f"x{k}", nx) for k in range(N + 1)]
-        U = [ca.MX.sym(f"u{k}", nu) for k in range(N)]
+        for name in ("a0", "am", "a1"):
+            us.add(name, na)
+        self.nx, self.nu = xs.size, us.size
+
+    def _stage_symbols(self, problem: MinTimeProblem) -> SimpleNamespace:
+        """The stage variables (ordered x_0, u_0, ..., x_N), the parameters (as the
+        collocation transcription: same ``parameters()``) and the per-point SX functions."""
+        n, N, robot = self.n, self.N, problem.robot
+        X = [ca.MX.sym(f"x{k}", self.nx) for k in range(N + 1)]
+        U = [ca.MX.sym(f"u{k}", self.nu) for k in range(N)]
         parts = []
         for k in range(N):
             parts += [X[k], U[k]]
         parts.append(X[N])
-        w = ca.vertcat(*parts)
-
-        # parameters: as the collocation transcription (same ``parameters()``)
-        self.par = par = parameter_layout(n, m)
-        p = ca.MX.sym("p", par.size)
-        pv = par.unpack(p)
+        self.par = parameter_layout(n, self.m)
+        p = ca.MX.sym("p", self.par.size)
+        pv = self.par.unpack(p)
         col = ca.vec
-        theta = col(pv["theta"])
-        p0, pT, v0 = col(pv["p0"]), col(pv["pT"]), col(pv["v0"])
-        t_ref, l_ref = pv["T_ref"][0], pv["L_ref"][0]
-        vr, ar, tr = col(pv["v_ref"]), col(pv["a_ref"]), col(pv["tau_ref"])
-        kts = col(pv["ts_k"])
-        ach = ar[0:na]  # acceleration scales of the quadratic channels
-
-        # per-point functions (SX)
+        c = SimpleNamespace(X=X, U=U, w=ca.vertcat(*parts), p=p, pv=pv,
+                            theta=col(pv["theta"]), p0=col(pv["p0"]), pT=col(pv["pT"]),
+                            v0=col(pv["v0"]), t_ref=pv["T_ref"][0], l_ref=pv["L_ref"][0],
+                            vr=col(pv["v_ref"]), ar=col(pv["a_ref"]), tr=col(pv["tau_ref"]),
+                            kts=col(pv["ts_k"]))
+        c.ach = c.ar[0:self.na]  # acceleration scales of the quadratic channels
         qs, qds = ca.SX.sym("q", n), ca.SX.sym("qd", n)
         pose = tool_pose(robot.geometry, qs)
         basis = motion_basis(robot)
         self.law_rank = basis.shape[1]
-        bt = ca.DM(basis.T)
+        c.bt = ca.DM(basis.T)
         p_sym, r_sym = pose[0:3, 3], pose[0:3, 0:3]
         self.pose_fn = ca.Function("pose", [qs], [p_sym, ca.vec(r_sym)])
-        pos_fn = ca.Function("p", [qs], [p_sym])
-        vel_fn = ca.Function("v", [qs, qds], [ca.jtimes(p_sym, qs, qds)])
+        c.pos_fn = ca.Function("p", [qs], [p_sym])
+        c.vel_fn = ca.Function("v", [qs, qds], [ca.jtimes(p_sym, qs, qds)])
         rdot = ca.reshape(ca.jtimes(ca.vec(r_sym), qs, qds), 3, 3)
         wm = ca.mtimes(r_sym.T, rdot)
         r0s = ca.SX.sym("R0", 3, 3)
         mm = ca.mtimes(r0s.T, r_sym)
-        ori_fn = ca.Function("ori", [qs, qds, r0s],
-                             [ca.vertcat(mm[2, 1] - mm[1, 2], mm[0, 2] - mm[2, 0],
-                                         mm[1, 0] - mm[0, 1]),
-                              ca.vertcat(wm[2, 1], wm[0, 2], wm[1, 0])])
-        idyn = robot.parametric_functions["inverse_dynamics"]
-        lim = robot.limits
-        lo, hi = lim.position_lower, lim.position_upper
+        c.ori_fn = ca.Function("ori", [qs, qds, r0s],
+                               [ca.vertcat(mm[2, 1] - mm[1, 2], mm[0, 2] - mm[2, 0],
+                                           mm[1, 0] - mm[0, 1]),
+                                ca.vertcat(wm[2, 1], wm[0, 2], wm[1, 0])])
+        c.idyn = robot.parametric_functions["inverse_dynamics"]
+        c.lo, c.hi = robot.limits.position_lower, robot.limits.position_upper
+        c.jerk_mask = problem.jerk_mask
+        c.ts_idx = np.flatnonzero(self.ts_mask).tolist()
+        return c
 
+    def _stage_rows(self, problem: MinTimeProblem, c):
+        """The rows stage by stage, in fatrop's block layout: stage k's gap-closing rows, then
+        its path constraints. Returns (rows, equality flags, kinds)."""
         g, eq, kinds = [], [], []
         stage: list = []  # this stage's path constraints, written after its gap
 
@@ -150,7 +161,6 @@ class StagewiseProblem(TranscribedProblem):
             stage.append((ca.vec(expr), kind, lb, ub))
 
         def flush(gap=None):
-            # fatrop's block layout: stage k's gap-closing rows, then its path constraints
             items = ([(gap, "eq", None, None)] if gap is not None else []) + stage
             for e, kind, lb, ub in items:
                 g.append(e)
@@ -158,105 +168,110 @@ class StagewiseProblem(TranscribedProblem):
                 eq.extend([kind == "eq"] * e.numel())
             stage.clear()
 
-        def unpack(xk):
-            return xs.unpack(xk)
-
-        def actual(xv):
-            y = col(xv["y"])
-            yd = col(xv["yd"]) * vr
-            return y, yd
-
-        def zacc(xv, uv, which, ph):
-            """(m,) accelerations of all channels at 'a0' | 'am' | 'a1' (actual units)."""
-            a = col(uv[which]) * ach
-            if law == "accel_decel":
-                return ca.vertcat(a, col(xv["g"])[ph] * ar[n])
-            if law == "constant_acceleration":
-                return ca.vertcat(a, col(xv["g"]))
-            return a
-
-        ts_idx = np.flatnonzero(self.ts_mask).tolist()
-
-        def efforts(qq, vv, aa):
-            """Effort rows (and torque-speed lines) of one point."""
-            tau = idyn(qq, vv, aa, theta)
-            add(tau / tr, "effort")
-            for s1 in (1, -1) if ts_idx else ():
-                for s2 in (1, -1):
-                    add((s1 * tau[ts_idx] + s2 * vv[ts_idx] * kts[ts_idx]) / tr[ts_idx], "ts")
-
-        v_scale = l_ref / t_ref
-        last = N
+        n, N, col = self.n, self.N, ca.vec
         for k in range(N + 1):
-            xv = unpack(X[k])
-            y, yd = actual(xv)
-            q, qd = y[0:n], yd[0:n]
+            xv = self.xl.unpack(c.X[k])
+            y, yd = col(xv["y"]), col(xv["yd"]) * c.vr
             if k < N:
-                uv = us.unpack(U[k])
-                # acceleration continuity (not at the start, not at the phase switch)
-                if 0 < k and k not in switch:
-                    add(col(uv["a0"]) - col(xv["ap"]), "eq")
-                ph = phase_of[k]
-                a0, am, a1 = (zacc(xv, uv, s, ph) for s in ("a0", "am", "a1"))
-                h = col(xv["T"])[ph] * t_ref / intervals[ph]
-                y_m = y + h / 2 * yd + h**2 / 96 * (7 * a0 + 6 * am - a1)
-                yd_m = yd + h / 24 * (5 * a0 + 8 * am - a1)
-                y_1 = y + h * yd + h**2 / 6 * (a0 + 2 * am)
-                yd_1 = yd + h / 6 * (a0 + 4 * am + a1)
-                # efforts at the node (a0) and the midpoint (am)
-                efforts(q, qd, a0[0:n])
-                efforts(y_m[0:n], yd_m[0:n], am[0:n])
-                if np.any(problem.jerk_mask):  # jerk at both ends of the interval
-                    jx = np.flatnonzero(problem.jerk_mask).tolist()
-                    jl = col(pv["j_lim"])[jx]
-                    c0 = -3 * a0[jx] + 4 * am[jx] - a1[jx]
-                    c1 = a0[jx] - 4 * am[jx] + 3 * a1[jx]
-                    for c in (c0, c1):
-                        add((c - jl * h) / ar[jx], "le0")
-                        add((c + jl * h) / ar[jx], "ge0")
-                # the midpoint's position and velocity limits (bounds at the nodes)
-                add(y_m[0:n], "box", lo, hi)
-                add(yd_m[0:n] / vr[0:n], "box", -np.ones(n), np.ones(n))
-            if k == N or k in switch:
+                uv = self.ul.unpack(c.U[k])
+                y_1, yd_1 = self._interval_rows(c, k, xv, uv, y, yd, add)
+            if k == N or k in self.switch:
                 # the end (of the motion, or of the first phase): the previous interval's end
                 # acceleration (at the switch the next phase starts with its own, above)
-                efforts(q, qd, col(xv["ap"])[0:n] * ach[0:n])
-            # the law at the interval ends (nodes k >= 1)
-            if k >= 1 and law != "free":
-                z, zd = y[n:], yd[n:]
-                if law in ("path", "accel_decel"):
-                    where, speed = p0 + (pT - p0) * z, (pT - p0) * zd
-                else:
-                    where, speed = z, zd
-                if not (k == last and self.target_joints):
-                    add(ca.mtimes(bt, pos_fn(q) - where) / l_ref, "eq")
-                if k != last or law == "constant_acceleration":
-                    add(ca.mtimes(bt, vel_fn(q, qd) - speed) / v_scale, "eq")
-            elif k == last and law == "free" and not self.target_joints:
-                add(ca.mtimes(bt, pos_fn(q) - pT) / l_ref, "eq")
-            if k == 0 and law == "constant_acceleration" and self.v0_nonzero:
-                add(ca.mtimes(bt, vel_fn(q, qd) - v0) / ca.fmax(ca.norm_2(v0), 1e-3), "eq")
-            if self.keep_orientation and k >= 1:
-                r0 = ca.reshape(col(pv["R0"]), 3, 3)
-                o_pos, o_vel = ori_fn(q, qd, r0)
-                if not (k == last and self.target_joints):
-                    add(o_pos, "eq")
-                if k != last or law == "constant_acceleration":
-                    add(o_vel, "eq")
+                self._efforts(c, y[0:n], yd[0:n], col(xv["ap"])[0:n] * c.ach[0:n], add)
+            self._node_rows(c, k, y, yd, add)
             if k < N:  # the gap to the next stage
-                nxt = [y_1, yd_1 / vr, col(uv["a1"]), col(xv["T"])]
-                if ng_law:
+                nxt = [y_1, yd_1 / c.vr, col(uv["a1"]), col(xv["T"])]
+                if self.ng_law:
                     nxt.append(col(xv["g"]))
-                flush(X[k + 1] - ca.vertcat(*nxt))
+                flush(c.X[k + 1] - ca.vertcat(*nxt))
             else:
                 flush()
+        return g, eq, kinds
+
+    def _zacc(self, c, xv, uv, which, ph):
+        """(m,) accelerations of all channels at 'a0' | 'am' | 'a1' (actual units)."""
+        a = ca.vec(uv[which]) * c.ach
+        if self.law == "accel_decel":
+            return ca.vertcat(a, ca.vec(xv["g"])[ph] * c.ar[self.n])
+        if self.law == "constant_acceleration":
+            return ca.vertcat(a, ca.vec(xv["g"]))
+        return a
+
+    def _efforts(self, c, qq, vv, aa, add) -> None:
+        """Effort rows (and torque-speed lines) of one point."""
+        tau = c.idyn(qq, vv, aa, c.theta)
+        add(tau / c.tr, "effort")
+        idx = c.ts_idx
+        for s1 in (1, -1) if idx else ():
+            for s2 in (1, -1):
+                add((s1 * tau[idx] + s2 * vv[idx] * c.kts[idx]) / c.tr[idx], "ts")
+
+    def _interval_rows(self, c, k: int, xv, uv, y, yd, add):
+        """Stage k's interval: acceleration continuity, efforts at the node and the midpoint,
+        jerk at both ends, the midpoint's limits. Returns the end state (y(h), yd(h))."""
+        n, col = self.n, ca.vec
+        # acceleration continuity (not at the start, not at the phase switch)
+        if 0 < k and k not in self.switch:
+            add(col(uv["a0"]) - col(xv["ap"]), "eq")
+        ph = self.phase_of[k]
+        a0, am, a1 = (self._zacc(c, xv, uv, s, ph) for s in ("a0", "am", "a1"))
+        h = col(xv["T"])[ph] * c.t_ref / self.intervals[ph]
+        y_m = y + h / 2 * yd + h**2 / 96 * (7 * a0 + 6 * am - a1)
+        yd_m = yd + h / 24 * (5 * a0 + 8 * am - a1)
+        y_1 = y + h * yd + h**2 / 6 * (a0 + 2 * am)
+        yd_1 = yd + h / 6 * (a0 + 4 * am + a1)
+        self._efforts(c, y[0:n], yd[0:n], a0[0:n], add)
+        self._efforts(c, y_m[0:n], yd_m[0:n], am[0:n], add)
+        if np.any(c.jerk_mask):  # jerk at both ends of the interval
+            jx = np.flatnonzero(c.jerk_mask).tolist()
+            jl = col(c.pv["j_lim"])[jx]
+            c0 = -3 * a0[jx] + 4 * am[jx] - a1[jx]
+            c1 = a0[jx] - 4 * am[jx] + 3 * a1[jx]
+            for cc in (c0, c1):
+                add((cc - jl * h) / c.ar[jx], "le0")
+                add((cc + jl * h) / c.ar[jx], "ge0")
+        # the midpoint's position and velocity limits (bounds at the nodes)
+        add(y_m[0:n], "box", c.lo, c.hi)
+        add(yd_m[0:n] / c.vr[0:n], "box", -np.ones(n), np.ones(n))
+        return y_1, yd_1
+
+    def _node_rows(self, c, k: int, y, yd, add) -> None:
+        """The law at the interval ends (nodes k >= 1), the initial velocity of
+        constant_acceleration, and the kept orientation."""
+        n, law, last, col = self.n, self.law, self.N, ca.vec
+        q, qd = y[0:n], yd[0:n]
+        v_scale = c.l_ref / c.t_ref
+        if k >= 1 and law != "free":
+            z, zd = y[n:], yd[n:]
+            if law in ("path", "accel_decel"):
+                where, speed = c.p0 + (c.pT - c.p0) * z, (c.pT - c.p0) * zd
+            else:
+                where, speed = z, zd
+            if not (k == last and self.target_joints):
+                add(ca.mtimes(c.bt, c.pos_fn(q) - where) / c.l_ref, "eq")
+            if k != last or law == "constant_acceleration":
+                add(ca.mtimes(c.bt, c.vel_fn(q, qd) - speed) / v_scale, "eq")
+        elif k == last and law == "free" and not self.target_joints:
+            add(ca.mtimes(c.bt, c.pos_fn(q) - c.pT) / c.l_ref, "eq")
+        if k == 0 and law == "constant_acceleration" and self.v0_nonzero:
+            add(ca.mtimes(c.bt, c.vel_fn(q, qd) - c.v0) / ca.fmax(ca.norm_2(c.v0), 1e-3), "eq")
+        if self.keep_orientation and k >= 1:
+            r0 = ca.reshape(col(c.pv["R0"]), 3, 3)
+            o_pos, o_vel = c.ori_fn(q, qd, r0)
+            if not (k == last and self.target_joints):
+                add(o_pos, "eq")
+            if k != last or law == "constant_acceleration":
+                add(o_vel, "eq")
+
+    def _stage_solver(self, c, g, eq, kinds, solver: dict) -> None:
         gexpr = ca.vertcat(*g)
         self.g_kinds = kinds
         self.ng = gexpr.numel()
-        x0v = unpack(X[0])
-        u_all = ca.vertcat(*[U[k] for k in range(N)])
-        objective = ca.sum1(col(x0v["T"])) + REGULARISATION * ca.sumsqr(u_all) / u_all.numel()
-        nlp = {"x": w, "p": p, "f": objective, "g": gexpr}
+        x0v = self.xl.unpack(c.X[0])
+        u_all = ca.vertcat(*c.U)
+        objective = ca.sum1(ca.vec(x0v["T"])) + REGULARISATION * ca.sumsqr(u_all) / u_all.numel()
+        nlp = {"x": c.w, "p": c.p, "f": objective, "g": gexpr}
         self.compiled = False
         name = solver.get("name", "fatrop")
         opts = {"print_time": False, "expand": True}
@@ -273,9 +288,6 @@ class StagewiseProblem(TranscribedProblem):
                          "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes"})
         self.solver_name = name
         self.solver = ca.nlpsol("mintime_stagewise", name, nlp, opts)
-        self.setup_time = time.perf_counter() - t0
-        log.info("built stage-wise NLP (%s): %d variables, %d constraints in %.2f s", name,
-                 w.numel(), self.ng, self.setup_time)
 
     # ----- numbers of one problem --------------------------------------------------------
     def _stage_bounds(self, problem, t_ref):
