@@ -243,16 +243,25 @@ def test_bad_cycles_are_one_line_config_errors(moves, extra, key):
 
 
 def test_cycle_job_file_through_the_cli(tmp_path, root):
+    """The example cycle (at a coarse mesh: test_jobs solves it at its own) through the CLI:
+    exit 0, five moves, the move column."""
+    import json
     import subprocess
     import sys
 
+    import yaml
+
+    from ocp.app.job import read_job_dict
+
+    data = read_job_dict(root / "configs" / "paper_6dof_cycle.yaml")
+    data["transcription"] = {"intervals": 8}
+    data["plots"] = False
+    job = tmp_path / "cycle.yaml"
+    job.write_text(yaml.safe_dump(data))
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "ocp", "solve", str(root / "configs" / "paper_6dof_cycle.yaml"),
-           "--out", str(out)]
+    cmd = [sys.executable, "-m", "ocp", "solve", str(job), "--out", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=root, timeout=900)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    import json
-
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "solved" and len(s["moves"]) == 5
     header = (out / "setpoints.csv").read_text().splitlines()[0].split(",")
