@@ -36,7 +36,7 @@ log = logging.getLogger(__name__)
 
 #: Names in an output folder that belong to a result (replaced by each run); anything else in
 #: the folder is the user's and moves into the new set.
-OUTPUT_NAMES = ("summary.json", "retimed.npz", "plots", "report.html")
+OUTPUT_NAMES = ("summary.json", "retimed.npz", "plots", "report.html", "ocp.npz", "cycle.npz")
 OUTPUT_PREFIXES = ("setpoints",)
 _COMPLETE = ".complete"
 _RENAME_EXCHANGE = 2
@@ -159,11 +159,37 @@ def _release(lock: Path) -> None:
         pass
 
 
+def _carry_user_files(out: Path, stage: Path) -> None:
+    """Hard-link (copy where links are not possible) the user's own entries of ``out`` into
+    ``stage`` before the swap, so that they are in the new set from the instant it appears: a
+    kill between the swap and the removal of the old set then loses nothing."""
+    for entry in out.iterdir():
+        target = stage / entry.name
+        if _is_output(entry.name) or os.path.lexists(target):
+            continue
+        try:
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.copytree(entry, target, symlinks=True, copy_function=_link_or_copy)
+            else:
+                _link_or_copy(entry, target)
+        except OSError as err:
+            log.warning("cannot carry %s into the new result: %s", entry, err)
+
+
+def _link_or_copy(src, dst) -> None:
+    try:
+        os.link(src, dst, follow_symlinks=False)
+    except OSError:
+        shutil.copy2(src, dst, follow_symlinks=False)
+
+
 def commit(stage: Path, out: Path) -> None:
     """Swap ``stage`` in as ``out`` (see the module docstring)."""
     if not os.path.lexists(out):
         os.replace(stage, out)
         return
+    if out.is_dir():
+        _carry_user_files(out, stage)
     if _exchange(stage, out):
         _salvage(stage, out)  # stage now holds the previous set
         return

@@ -432,7 +432,9 @@ def job_report_html(directory) -> str:
     intervals, share, where = limiting_of(f)
     title = f"cycleopt job {s.get('job', f.path.name)}"
     body = [f"<h1>{esc(title)}</h1>",
-            f'<p class="note">{esc(f.path)}; written from the folder\'s files '
+            # no folder path: a run writes its result in a staging folder that is then swapped
+            # in, and a page rewritten later (cycleopt report) must be the same page
+            '<p class="note">written from the job folder\'s files '
             "(summary.json, setpoints, retimed.npz, ocp.npz); zoom, pan and hover in every "
             "plot, double-click to reset.</p>",
             "<h2>Summary</h2>", _summary_section(f, share, where)]
