@@ -299,10 +299,30 @@ def verify_cycle(job: Job, setup: CycleSetup, ctxs, table: Trajectory, move_of_r
             ver["ok"] = False
             ver.setdefault("violations", []).insert(0, error)
         worst = max(worst, fig["law_residual_m"] if ctx.problem.law != "free" else 0.0)
-        moves.append(fig)
+        moves.append({"move": k, "name": job.moves[k].name, **fig,
+                      **_move_ratios(ctx.problem.robot, table, rows, job.torque_scale)})
     ver["law_residual_m"] = worst
+    ver["moves"] = moves  # the figures of each move's rows (its own payload's efforts)
     ver["vias"] = _via_misses(job, setup, table, ver)
     return ver
+
+
+def _move_ratios(robot, table: Trajectory, rows, effort_scale: float) -> dict:
+    """Largest |effort| / limit (inverse dynamics with the move's robot), |velocity| / limit
+    and |acceleration| / limit over a move's rows."""
+    from ocp.profile.tables import effort_limits
+
+    if not rows.size:
+        return {}
+    lim = robot.limits
+    q, qd, qdd = table.position[rows], table.velocity[rows], table.acceleration[rows]
+    tau = np.reshape(robot.inverse_dynamics(q, qd, qdd), q.shape)
+    acc = np.where(np.isfinite(lim.acceleration), lim.acceleration, np.inf)
+    return {"rows": int(rows.size),
+            "max_torque_ratio": float(np.max(np.abs(tau) / effort_limits(robot, qd,
+                                                                         effort_scale))),
+            "max_velocity_ratio": float(np.max(np.abs(qd) / lim.velocity)),
+            "max_acceleration_ratio": float(np.max(np.abs(qdd) / acc))}
 
 
 def _via_misses(job: Job, setup: CycleSetup, table: Trajectory, ver: dict) -> list[dict]:

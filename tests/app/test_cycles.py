@@ -164,6 +164,10 @@ def test_every_row_carries_its_moves_payload(tmp_path):
     assert np.max(np.abs(eff - mass * acc)) <= 1e-9 * np.max(np.abs(mass * acc))
     assert np.max(np.abs(acc[move == 1])) > 0.5 * A_MAX  # the loaded move really moves
     assert [m["payload_kg"] for m in s["moves"]] == [0.0, 3.0]
+    # the per-move figures: move 1's effort ratio is its own payload's (5 kg x its acceleration)
+    per = s["verification"]["moves"]
+    assert per[1]["max_torque_ratio"] == pytest.approx(
+        np.max(np.abs(5.0 * acc[move == 1])) / 1000.0, rel=1e-9)
 
 
 def test_cycle_reexports_at_another_cycle(tmp_path):
