@@ -24,18 +24,16 @@ from ocp.app.candidates import (
     table_summary,
 )
 from ocp.app.job import Job
-from ocp.app.stages import (  # noqa: F401  (build_problem, versions: part of this module's API)
+from ocp.app.stages import (  # noqa: F401  (build_problem: part of this module's API)
     build_problem,
     check_ocp,
     failed,
     job_summary,
     path_hint,
     solve_ocp,
-    versions,
 )
 
 log = logging.getLogger(__name__)
-_versions = versions  # the name older callers import
 
 
 def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = None) -> dict:

@@ -1003,7 +1003,7 @@ def write_tables(study: Study, out: Path, records: dict, *, skipped: int, wall: 
                  plots: bool = True) -> dict:
     """study.csv, study.json, line.csv and plots/ from the records (digest -> record)."""
     from ocp.app.export import atomic_write, summary_json
-    from ocp.app.pipeline import _versions
+    from ocp.app.stages import versions as _versions
 
     rows = []
     for c in study.cases:
