@@ -235,8 +235,9 @@ def job_from_dict(data: dict, source: str) -> Job:
 
         moves = parse_moves(chk, raw.get("moves"), _endpoint, _payload, n, robot)
     law, v0, keep = _law_section(chk, raw)
-    scales = {k: chk.number(_section(chk, raw, "limits", LIMIT_KEYS).get(k), f"limits.{k}",
-                            positive=True, default=1.0) for k in LIMIT_KEYS}
+    lim = _section(chk, raw, "limits", LIMIT_KEYS)
+    scales = {k: chk.number(lim.get(k), f"limits.{k}", positive=True, default=1.0)
+              for k in LIMIT_KEYS}
     tr = _transcription_section(chk, raw, law, moves)
     solver = _solver_section(chk, raw, is_cycle)
     post = _postprocess_section(chk, raw, robot, scales)
