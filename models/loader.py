@@ -89,78 +89,96 @@ def robot_from_dict(data: dict, src: str, base_dir=None) -> Robot:
         chk.raise_if()
     name = chk.string(data.get("name"), "name")
     gravity = chk.vector(data.get("gravity"), "gravity", 3, default=[0.0, 0.0, -9.81])
-    tool = data.get("tool")
+    offset, tool_rpy = _tool(chk, data.get("tool"))
+    joints = data.get("joints")
+    if not isinstance(joints, list) or not joints:
+        if "joints" in data:
+            chk.fail("joints", joints, "expected a non-empty list of joints")
+        chk.raise_if()
+    rows, seen = [], {}
+    for i, jd in enumerate(joints):
+        row = _joint(chk, jd, f"joints[{i}]", i, seen)
+        if row is not None:
+            rows.append(row)
+    chk.raise_if()
+    robot = _robot(name, rows, gravity, offset, tool_rpy, src)
+    robot.notes = notes + model_gaps(robot, skip=notes)
+    return robot
+
+
+def _tool(chk: Checker, tool):
+    """(offset (3,), rpy (3,)) of the ``tool`` mapping (zeros where absent)."""
     if tool is None:  # absent or null; any other non-mapping (0, [], "") is an error below
         tool = {}
     offset, tool_rpy = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
     if chk.mapping(tool, "tool", TOOL_KEYS) is not None:
         offset = chk.vector(tool.get("offset"), "tool.offset", 3, default=[0.0, 0.0, 0.0])
         tool_rpy = chk.vector(tool.get("rpy"), "tool.rpy", 3, default=[0.0, 0.0, 0.0])
-    joints = data.get("joints")
-    if not isinstance(joints, list) or not joints:
-        if "joints" in data:
-            chk.fail("joints", joints, "expected a non-empty list of joints")
-        chk.raise_if()
+    return offset, tool_rpy
 
-    rows = []
-    seen = {}
-    for i, jd in enumerate(joints):
-        p = f"joints[{i}]"
-        if chk.mapping(jd, p, JOINT_KEYS, required=("name", "type", "limits", "link")) is None:
-            continue
-        jname = chk.string(jd.get("name"), f"{p}.name")
-        label = f"(joint {jname}) " if jname else ""
-        if jname is not None:
-            if jname in seen:
-                chk.fail(f"{p}.name", jname, f"duplicate joint name (also joints[{seen[jname]}])")
-            seen[jname] = i
-        jtype = chk.string(jd.get("type"), f"{p}.type", JOINT_TYPES) if "type" in jd else None
-        geo = {k: chk.number(jd.get(k), f"{p}.{k}", default=0.0) for k in ("alpha", "beta", "a", "b")}
-        geo["origin"] = _origin(chk, jd.get("origin"), f"{p}.origin")
-        armature = chk.number(jd.get("armature"), f"{p}.armature", nonneg=True, default=0.0)
 
-        lim = jd.get("limits")
-        lims = {}
-        if "limits" in jd and chk.mapping(lim, f"{p}.limits", LIMIT_KEYS,
-                                          required=("position", "velocity", "effort")) is not None:
-            pos = lim.get("position")
-            if pos != [-math.inf, math.inf]:  # [-.inf, .inf]: a continuous joint
-                pos = chk.vector(pos, f"{p}.limits.position", 2)
-            if pos is not None and not pos[0] < pos[1]:
-                chk.fail(f"{p}.limits.position", lim.get("position"),
-                         f"{label}expected [lower, upper] with lower < upper")
-                pos = None
-            lims["position"] = pos
-            lims["velocity"] = chk.number(lim.get("velocity"), f"{p}.limits.velocity",
-                                          positive=True)
-            # .inf: no effort limit (a URDF's effort 0); 'cycleopt model' warns
-            lims["effort"] = _effort(chk, lim.get("effort"), f"{p}.limits.effort")
-            for key in ("acceleration", "jerk", "effort_at_max_velocity"):
-                lims[key] = chk.number(lim.get(key), f"{p}.limits.{key}", positive=True,
-                                       default=None)
-            if (lims.get("effort_at_max_velocity") is not None and lims.get("effort") is not None
-                    and lims["effort_at_max_velocity"] > lims["effort"]):
-                chk.fail(f"{p}.limits.effort_at_max_velocity", lim.get("effort_at_max_velocity"),
-                         f"{label}must be <= limits.effort ({lims['effort']})")
+def _joint(chk: Checker, jd, p: str, i: int, seen: dict):
+    """(name, type, geometry, armature, limits, Link) of ``joints[i]``, or None if it is not
+    a mapping (problems collected in ``chk``)."""
+    if chk.mapping(jd, p, JOINT_KEYS, required=("name", "type", "limits", "link")) is None:
+        return None
+    jname = chk.string(jd.get("name"), f"{p}.name")
+    label = f"(joint {jname}) " if jname else ""
+    if jname is not None:
+        if jname in seen:
+            chk.fail(f"{p}.name", jname, f"duplicate joint name (also joints[{seen[jname]}])")
+        seen[jname] = i
+    jtype = chk.string(jd.get("type"), f"{p}.type", JOINT_TYPES) if "type" in jd else None
+    geo = {k: chk.number(jd.get(k), f"{p}.{k}", default=0.0) for k in ("alpha", "beta", "a", "b")}
+    geo["origin"] = _origin(chk, jd.get("origin"), f"{p}.origin")
+    armature = chk.number(jd.get("armature"), f"{p}.armature", nonneg=True, default=0.0)
+    lims = _joint_limits(chk, jd, p, label) if "limits" in jd else {}
+    lk = _link(chk, jd.get("link"), f"{p}.link", label) if "link" in jd else None
+    return jname, jtype, geo, armature, lims, lk
 
-        link = jd.get("link")
-        lk = None
-        if "link" in jd and chk.mapping(link, f"{p}.link", LINK_KEYS, required=("mass",)) is not None:
-            # 0 is a massless link (a URDF link without <inertial>); 'cycleopt model' warns
-            mass = chk.number(link.get("mass"), f"{p}.link.mass", nonneg=True) \
-                if "mass" in link else None
-            com = chk.vector(link.get("com"), f"{p}.link.com", 3, default=[0.0, 0.0, 0.0])
-            inertia = chk.vector(link.get("inertia"), f"{p}.link.inertia", 6,
-                                 default=[0.0] * 6)
-            if inertia is not None:
-                _check_inertia(chk, inertia, f"{p}.link.inertia", label)
-            if mass is not None and com is not None and inertia is not None:
-                lk = Link(mass, np.array(com), np.array(inertia))
-        rows.append((jname, jtype, geo, armature, lims, lk))
 
-    chk.raise_if()
-    n = len(rows)
+def _joint_limits(chk: Checker, jd: dict, p: str, label: str) -> dict:
+    lim = jd.get("limits")
+    lims = {}
+    if chk.mapping(lim, f"{p}.limits", LIMIT_KEYS,
+                   required=("position", "velocity", "effort")) is None:
+        return lims
+    pos = lim.get("position")
+    if pos != [-math.inf, math.inf]:  # [-.inf, .inf]: a continuous joint
+        pos = chk.vector(pos, f"{p}.limits.position", 2)
+    if pos is not None and not pos[0] < pos[1]:
+        chk.fail(f"{p}.limits.position", lim.get("position"),
+                 f"{label}expected [lower, upper] with lower < upper")
+        pos = None
+    lims["position"] = pos
+    lims["velocity"] = chk.number(lim.get("velocity"), f"{p}.limits.velocity", positive=True)
+    # .inf: no effort limit (a URDF's effort 0); 'cycleopt model' warns
+    lims["effort"] = _effort(chk, lim.get("effort"), f"{p}.limits.effort")
+    for key in ("acceleration", "jerk", "effort_at_max_velocity"):
+        lims[key] = chk.number(lim.get(key), f"{p}.limits.{key}", positive=True, default=None)
+    if (lims.get("effort_at_max_velocity") is not None and lims.get("effort") is not None
+            and lims["effort_at_max_velocity"] > lims["effort"]):
+        chk.fail(f"{p}.limits.effort_at_max_velocity", lim.get("effort_at_max_velocity"),
+                 f"{label}must be <= limits.effort ({lims['effort']})")
+    return lims
 
+
+def _link(chk: Checker, link, path: str, label: str) -> Link | None:
+    if chk.mapping(link, path, LINK_KEYS, required=("mass",)) is None:
+        return None
+    # 0 is a massless link (a URDF link without <inertial>); 'cycleopt model' warns
+    mass = chk.number(link.get("mass"), f"{path}.mass", nonneg=True) if "mass" in link else None
+    com = chk.vector(link.get("com"), f"{path}.com", 3, default=[0.0, 0.0, 0.0])
+    inertia = chk.vector(link.get("inertia"), f"{path}.inertia", 6, default=[0.0] * 6)
+    if inertia is not None:
+        _check_inertia(chk, inertia, f"{path}.inertia", label)
+    if mass is None or com is None or inertia is None:
+        return None
+    return Link(mass, np.array(com), np.array(inertia))
+
+
+def _robot(name, rows, gravity, offset, tool_rpy, src) -> Robot:
+    """The Robot of validated joint rows."""
     def arr(key, default=np.inf):
         return np.array([r[4][key] if r[4].get(key) is not None else default for r in rows])
 
@@ -173,7 +191,7 @@ def robot_from_dict(data: dict, src: str, base_dir=None) -> Robot:
         effort=arr("effort"),
         effort_at_max_velocity=arr("effort_at_max_velocity", default=np.nan),
     )
-    robot = Robot(
+    return Robot(
         name=name,
         joint_names=[r[0] for r in rows],
         joint_types=[r[1] for r in rows],
@@ -190,9 +208,6 @@ def robot_from_dict(data: dict, src: str, base_dir=None) -> Robot:
         origin=np.array([r[2]["origin"] for r in rows], dtype=float),
         tool_rpy=np.array(tool_rpy, dtype=float),
     )
-    assert robot.n_dof == n
-    robot.notes = notes + model_gaps(robot, skip=notes)
-    return robot
 
 
 def model_gaps(robot: Robot, skip=()) -> list[str]:
