@@ -586,26 +586,10 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
     Raises ConfigError for a missing directory, a job that is not solved, missing files, a bad
     format or cycle.
     """
-    from ocp.profile.smooth import DEFAULT_MARGINS, executable_profile, smooth
-
     d = Path(directory)
     if fmt not in FORMATS:
         raise ConfigError(f"export: format = {fmt!r}, expected one of {', '.join(FORMATS)}")
-    if not d.is_dir():
-        raise ConfigError(f"{d}: no such result directory")
-    sp = d / SUMMARY_FILE
-    if not sp.is_file():
-        raise ConfigError(f"{sp}: missing; {d} is not the output of a solved job")
-    try:
-        summary = json.loads(sp.read_text())
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"{sp}: not valid JSON ({str(exc)[:120]})") from exc
-    if not isinstance(summary, dict):
-        raise ConfigError(f"{sp}: a JSON {type(summary).__name__}, expected the mapping of a "
-                          "job's summary")
-    if summary.get("status") != "solved":
-        raise ConfigError(f"{sp}: status = {summary.get('status')!r}, expected 'solved'; "
-                          "only a solved job can be exported")
+    summary = solved_summary(d)
     rp = d / RETIMED_FILE
     if not rp.is_file():
         raise ConfigError(f"{rp}: missing; solve the job again to export it at another cycle")
@@ -623,12 +607,58 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
     why = cycle_problem(robot, float(cycle))  # the stored robot has the job's scaled limits
     if why:
         raise ConfigError(f"export: --cycle = {cycle}, {why}")
-    effort_scale = float(settings.get("effort_scale") or 1.0)
-
     if settings.get("timing") == "ptp":  # the point-to-point table's own end joints
         start_q = np.asarray(settings["ptp_start_q"], float)
         target_q = np.asarray(settings["ptp_target_q"], float)
     same_cycle = stored_cycle is not None and float(cycle) == float(stored_cycle)
+    _refuse_lost_law_timing(d, summary, settings, rp, cycle, same_cycle)
+    table, jerk_override = _table_again(d, robot, motion, settings, rp, cycle, same_cycle,
+                                        start_q, target_q)
+    from ocp.profile.tables import clamp_to_limits
+
+    table = clamp_to_limits(robot, table)
+    report = verify_table(robot, table, cycle, start_q=start_q, target_q=target_q,
+                          effort_scale=float(settings.get("effort_scale") or 1.0),
+                          jerk_limit=jerk_override if jerk_override is not None else
+                          jerk_limits(robot, settings.get("default_jerk"))[0])
+    if not report["ok"]:
+        raise VerificationError(f"{d}: the table at cycle {cycle} s fails verification: "
+                                + "; ".join(report["violations"][:5]), report=report)
+    path = d / f"setpoints_{_cycle_tag(cycle)}.{fmt}"
+    if fmt == "csv":
+        data = setpoints_csv(robot, table).encode()
+    elif fmt == "json":
+        data = setpoints_json(robot, table, cycle).encode()
+    else:
+        data = setpoints_npz(robot, table)
+    atomic_write(path, data)
+    log.info("export: wrote %s (%d rows)", path, table.time.size)
+    return path
+
+
+def solved_summary(d: Path) -> dict:
+    """The summary.json of a solved job's folder; ConfigError (one line) for a missing folder
+    or file, bad JSON, a summary that is no mapping, or a job that did not solve."""
+    if not d.is_dir():
+        raise ConfigError(f"{d}: no such result directory")
+    sp = d / SUMMARY_FILE
+    if not sp.is_file():
+        raise ConfigError(f"{sp}: missing; {d} is not the output of a solved job")
+    try:
+        summary = json.loads(sp.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{sp}: not valid JSON ({str(exc)[:120]})") from exc
+    if not isinstance(summary, dict):
+        raise ConfigError(f"{sp}: a JSON {type(summary).__name__}, expected the mapping of a "
+                          "job's summary")
+    if summary.get("status") != "solved":
+        raise ConfigError(f"{sp}: status = {summary.get('status')!r}, expected 'solved'; "
+                          "only a solved job can be exported")
+    return summary
+
+
+def _refuse_lost_law_timing(d: Path, summary: dict, settings: dict, rp: Path, cycle: float,
+                            same_cycle: bool) -> None:
     if summary.get("profile_timing") == "law (OCP)" and settings.get("timing") != "law" \
             and not (same_cycle and (d / "setpoints.csv").is_file()):
         # the table keeps the law's timing (accel_decel, postprocess.timing: law) but only the
@@ -638,6 +668,15 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
             f"{summary.get('cycle_time_s')} s) and {rp.name} holds only the TOPP-RA motion; "
             + ("solve the job again with postprocess.cycle = {cycle}" if not same_cycle else
                "setpoints.csv is missing: solve the job again").format(cycle=cycle))
+
+
+def _table_again(d: Path, robot, motion, settings: dict, rp: Path, cycle: float,
+                 same_cycle: bool, start_q, target_q):
+    """(table at ``cycle``, jerk limits to check it against or None), made the way the job's
+    table was (module docstring of ``reexport``)."""
+    from ocp.profile.smooth import DEFAULT_MARGINS, executable_profile, smooth
+
+    effort_scale = float(settings.get("effort_scale") or 1.0)
     table = None
     if same_cycle and (d / "setpoints.csv").is_file():
         names, table = read_setpoints_csv(d / "setpoints.csv")
@@ -691,24 +730,5 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
                                           margins=margins, **kwargs)
                 res = prof.smoothed
         table = res.trajectory
-    from ocp.profile.tables import clamp_to_limits
-
-    table = clamp_to_limits(robot, table)
-    report = verify_table(robot, table, cycle, start_q=start_q, target_q=target_q,
-                          effort_scale=effort_scale,
-                          jerk_limit=jerk_override if jerk_override is not None else
-                          jerk_limits(robot, settings.get("default_jerk"))[0])
-    if not report["ok"]:
-        raise VerificationError(f"{d}: the table at cycle {cycle} s fails verification: "
-                                + "; ".join(report["violations"][:5]), report=report)
-    path = d / f"setpoints_{_cycle_tag(cycle)}.{fmt}"
-    if fmt == "csv":
-        data = setpoints_csv(robot, table).encode()
-    elif fmt == "json":
-        data = setpoints_json(robot, table, cycle).encode()
-    else:
-        data = setpoints_npz(robot, table)
-    atomic_write(path, data)
-    log.info("export: wrote %s (%d rows)", path, table.time.size)
-    return path
+    return table, jerk_override
 
