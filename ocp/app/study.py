@@ -449,14 +449,26 @@ def load_study(path) -> Study:
     base_rel = data.get("base")
     base_doc = None
     if isinstance(base_rel, str) and base_rel.strip():
-        base_path = path.parent / base_rel
         try:
-            base_doc = read_job_dict(base_path)
+            base_doc = read_job_dict(path.parent / base_rel)
         except ConfigError as exc:
             chk.fail("base", base_rel, f"cannot be read: {exc}")
     elif "base" in data:
         chk.fail("base", base_rel, "expected a job file path (relative to the study file)")
     sets = _overrides(chk, data.get("set"), "set")
+    axes = _study_axes(chk, data, mode)
+    line = _line(chk, data["line"], [a.tokens for a in axes]) if "line" in data else None
+    chk.raise_if()
+    base = _based(chk, base_doc, sets, axes, line, path.parent, base_rel)
+    chk.raise_if()
+    study = Study(name=name, source=src, base=str(base_rel), mode=mode, axes=axes, line=line,
+                  plots=plots)
+    _expand_cases(study, base, path.parent, src)
+    return study
+
+
+def _study_axes(chk: Checker, data: dict, mode) -> list:
+    """The validated ``axes`` (distinct keys and names; equal lengths in mode zip)."""
     axes_spec = data.get("axes", [])
     axes: list[Axis] = []
     if axes_spec is None:
@@ -472,7 +484,6 @@ def load_study(path) -> Study:
             elif any(a.name == ax.name for a in axes):
                 chk.fail(f"axes[{i}].name", ax.name, "is the name of an earlier axis too")
             axes.append(ax)
-    line = _line(chk, data["line"], [a.tokens for a in axes]) if "line" in data else None
     if not axes_spec and "line" not in data:
         chk.fail("axes", axes_spec, "expected at least one axis (or a line: with operations)")
     if mode == "zip" and axes:
@@ -481,44 +492,48 @@ def load_study(path) -> Study:
             if len(a.values) != n0:
                 chk.fail(f"axes[{i}]", a.key, f"has {len(a.values)} values but axes[0] "
                          f"({axes[0].key}) has {n0}: mode zip needs axes of equal length")
-    chk.raise_if()
+    return axes
 
-    # the base job with the study's overrides; every key path must name something in it
+
+def _based(chk: Checker, base_doc: dict, sets, axes, line, folder: Path, base_rel) -> dict:
+    """The base job with the study's overrides; every key path must name something in it."""
     base = copy.deepcopy(base_doc)
     for key, tokens, value in sets:
         try:
-            assign(base, tokens, value, path.parent)
+            assign(base, tokens, value, folder)
         except (_PathError, ConfigError) as exc:
             chk.fail(f"set.{key}", value, f"names nothing in the base job {base_rel}: {exc}")
     probe = copy.deepcopy(base)
     for i, ax in enumerate(axes):
         try:
-            assign(copy.deepcopy(probe), ax.tokens, ax.values[0], path.parent)
+            assign(copy.deepcopy(probe), ax.tokens, ax.values[0], folder)
         except (_PathError, ConfigError) as exc:
             chk.fail(f"axes[{i}].key", ax.key, f"names nothing in the base job {base_rel}: {exc}")
     for op in line.operations if line else []:
         for key, tokens, value in op.overrides:
             try:
-                assign(copy.deepcopy(probe), tokens, value, path.parent)
+                assign(copy.deepcopy(probe), tokens, value, folder)
             except (_PathError, ConfigError) as exc:
                 chk.fail(f"line.operations[{op.name}].set.{key}", value,
                          f"names nothing in the base job {base_rel}: {exc}")
-    chk.raise_if()
+    return base
 
-    if mode == "grid":
+
+def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> None:
+    """study.variants and study.cases: every combination (grid) or pairing (zip) of the axes,
+    times the line's operations, each validated as a job; ConfigError listing the problems
+    with the cases they occur in."""
+    axes, line = study.axes, study.line
+    if study.mode == "grid":
         n_var = math.prod(len(a.values) for a in axes) if axes else 1
-    else:
-        n_var = len(axes[0].values) if axes else 1
-    n_cases = n_var * (len(line.operations) if line else 1)
-    if n_cases > MAX_CASES:
-        raise ConfigError(f"{src}: axes = {n_cases} cases, more than {MAX_CASES}", src)
-    if mode == "grid":
         combos = itertools.product(*[range(len(a.values)) for a in axes])
     else:
+        n_var = len(axes[0].values) if axes else 1
         combos = ((k,) * len(axes) for k in range(n_var))
-    study = Study(name=name, source=src, base=str(base_rel), mode=mode, axes=axes, line=line,
-                  plots=plots)
     ops = line.operations if line else [None]
+    n_cases = n_var * len(ops)
+    if n_cases > MAX_CASES:
+        raise ConfigError(f"{src}: axes = {n_cases} cases, more than {MAX_CASES}", src)
     problems: dict[str, list[int]] = {}
     robot_files: dict = {}
     for v, combo in enumerate(combos):
@@ -529,25 +544,14 @@ def load_study(path) -> Study:
                 extra.update(a.coords[k])
         study.variants.append(values)
         for oi, op in enumerate(ops):
-            doc = copy.deepcopy(base)
             index = v * len(ops) + oi
             try:
-                for a, k in zip(axes, combo):
-                    if a.tokens == ("robot",) and isinstance(a.values[k], str):
-                        if a.values[k] not in robot_files:
-                            robot_files[a.values[k]] = read_robot_file(path.parent / a.values[k])
-                        doc["robot"] = copy.deepcopy(robot_files[a.values[k]])
-                    else:
-                        assign(doc, a.tokens, a.values[k], path.parent)
-                for key, tokens, value in op.overrides if op else []:
-                    assign(doc, tokens, value, path.parent)
+                doc = _case_doc(base, axes, combo, op, folder, robot_files)
+                job = job_from_dict(doc, src)
             except _PathError as exc:  # an earlier value changed the shape (e.g. a robot file)
                 problems.setdefault(f"{src}: a key path names nothing in this case: {exc}",
                                     []).append(index)
                 continue
-            doc.pop("_robot_source", None)
-            try:
-                job = job_from_dict(doc, src)
             except ConfigError as exc:
                 for p in exc.problems:
                     problems.setdefault(p, []).append(index)
@@ -562,7 +566,23 @@ def load_study(path) -> Study:
             which = ", ".join(map(str, idx[:5])) + (", ..." if len(idx) > 5 else "")
             lines.append(f"{p} (case{'s' if len(idx) > 1 else ''} {which})")
         raise ConfigError(lines, src)
-    return study
+
+
+def _case_doc(base: dict, axes, combo, op, folder: Path, robot_files: dict) -> dict:
+    """One case's job mapping: the base with the axes' values and the operation's overrides
+    (a robot axis value is a robot file, read once)."""
+    doc = copy.deepcopy(base)
+    for a, k in zip(axes, combo):
+        if a.tokens == ("robot",) and isinstance(a.values[k], str):
+            if a.values[k] not in robot_files:
+                robot_files[a.values[k]] = read_robot_file(folder / a.values[k])
+            doc["robot"] = copy.deepcopy(robot_files[a.values[k]])
+        else:
+            assign(doc, a.tokens, a.values[k], folder)
+    for key, tokens, value in op.overrides if op else []:
+        assign(doc, tokens, value, folder)
+    doc.pop("_robot_source", None)
+    return doc
 
 
 def _group(job) -> str:
