@@ -50,7 +50,7 @@ def _child(job: str, out: str, result: str) -> int:
     import ocp.app.export as export
     import ocp.app.pipeline as pipeline
     import ocp.app.plots as plots
-    import ocp.problem.verify as verify
+    import ocp.app.report as report
 
     spent: dict[str, float] = {}
 
@@ -67,11 +67,12 @@ def _child(job: str, out: str, result: str) -> int:
 
     timed(pipeline, "run_job", "run_job")
     timed(pipeline, "build_problem", "build_problem")
-    timed(pipeline, "solve_problem", "solve_problem")
-    timed(verify, "verify_ocp", "ocp_check")
+    timed(pipeline, "solve_ocp", "solve_problem")
+    timed(pipeline, "check_ocp", "ocp_check")
     timed(export, "write_outputs", "writing")
     timed(plots, "start_job_plots", "plots_start")
     timed(plots.JobPlots, "wait", "plots_wait")
+    timed(report, "write_job_report", "report")
     import ocp.app.job as jobmod
     timed(jobmod, "load_job", "load_job")
     rc = cli.main(["solve", job, "--out", out])
@@ -110,8 +111,9 @@ def _run_once(job: Path, cache: Path, out: Path) -> dict:
         "solve": solve_all - setup,
         "OCP check": s.get("ocp_check", 0.0),
         "tables": run_job - s.get("build_problem", 0.0) - solve_all - s.get("ocp_check", 0.0)
-        - s.get("writing", 0.0) - plots,
+        - s.get("writing", 0.0) - plots - s.get("report", 0.0),
         "writing": s.get("writing", 0.0),
+        "report.html": s.get("report", 0.0),
         "plots (wait)": plots,
         "other (CLI)": (r["t_end"] - r["t_imports"]) - s.get("load_job", 0.0) - run_job,
         "exit": wall - (r["t_end"] - t0),
