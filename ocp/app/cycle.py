@@ -146,15 +146,18 @@ def run_cycle(job: Job, out: Path, *, write: bool = True, plots: bool | None = N
         write_outputs(out, setup.problems[0].robot, table, summary,
                       settings={"cycle": float(job.cycle), "timing": "cycle"},
                       move_index=move_of_row, extra=_cycle_file(job, ctxs))
-        if job.plots if plots is None else plots:
-            _write_plots(out, job, setup, ctxs, table, move_of_row, summary["moves"])
-        # hook (issue 14): ocp.npz + report.html, never raises (failure logged, recorded)
+        drawing = (_start_plots(out, job, setup, ctxs, table, summary["moves"])
+                   if (job.plots if plots is None else plots) else None)
+        # hook (issue 14): ocp.npz + report.html while the figures are drawn; never raises
+        # (failure logged, recorded)
         dwells = [m["dwell_s"] for m in summary["moves"]]
         report_error = write_job_report(out, ocp=_joined(ctxs, dwells)[0],
                                         robot=setup.problems[0].robot,
                                         settings={"effort_scale": float(job.torque_scale)})
         if report_error:
             summary["report_error"] = report_error
+        if drawing is not None:
+            drawing.wait()
     return summary
 
 
@@ -376,10 +379,10 @@ def _job_payload_kg(job: Job) -> float:
     return float(payload["mass"]) if payload else 0.0
 
 
-def _write_plots(out: Path, job: Job, setup: CycleSetup, ctxs, table, move_of_row,
-                 moves: list[dict]) -> None:
-    """The job figures of the cycle's table over its moves' OCP motions (joined, without the
-    dwells), with the moves' boundaries on the time axes and the vias (tolerance zones) in 3-D."""
+def _start_plots(out: Path, job: Job, setup: CycleSetup, ctxs, table, moves: list[dict]):
+    """Start the job figures of the cycle's table over its moves' OCP motions (joined, without
+    the dwells), with the moves' boundaries on the time axes and the vias (tolerance zones) in
+    3-D; returns the handle to wait on (None without the plots module)."""
     try:
         from ocp.app.plots import start_job_plots
 
@@ -393,12 +396,13 @@ def _write_plots(out: Path, job: Job, setup: CycleSetup, ctxs, table, move_of_ro
                  "vias": [{"point": setup.problems[k].p_target.tolist(),
                            "tolerance": mv.tolerance}
                           for k, mv in enumerate(job.moves) if mv.via]}
-        start_job_plots(out, setup.problems[0].robot, traj, table,
-                        effort_scale=job.torque_scale, law_points=points,
-                        title=f"{job.name} (cycle of {len(job.moves)} moves)",
-                        marks=marks).wait()
+        return start_job_plots(out, setup.problems[0].robot, traj, table,
+                               effort_scale=job.torque_scale, law_points=points,
+                               title=f"{job.name} (cycle of {len(job.moves)} moves)",
+                               marks=marks)
     except ImportError:
         log.warning("plots skipped")
+        return None
 
 
 # ------------------------------------------------------------------------------------------------

@@ -97,19 +97,22 @@ def write_job(out: Path, ctx: TableContext, chosen: Candidate, summary: dict,
     write_outputs(out, robot, chosen.table, summary,
                   retimed=prof.retimed if prof is not None else None, settings=settings,
                   ocp_pieces=chosen.ocp_pieces)
-    if plots:
-        _write_plots(out, ctx, chosen, summary)
-    # hook (issue 14, report engineer): ocp.npz + report.html from the folder's files; never
-    # raises, a failure is logged and recorded (summary.json is not rewritten)
+    # the figures are drawn by worker processes while this one writes ocp.npz + report.html
+    # (issue 14: from the folder's files; never raises, a failure is logged and recorded,
+    # summary.json is not rewritten); the command returns when both are complete
+    drawing = _start_plots(out, ctx, chosen, summary) if plots else None
     from ocp.app.report import write_job_report
 
     report_error = write_job_report(out, ocp=ctx.res.trajectory, robot=robot,
                                     settings={"effort_scale": float(job.torque_scale)})
     if report_error:
         summary["report_error"] = report_error
+    if drawing is not None:
+        drawing.wait()
 
 
-def _write_plots(out: Path, ctx: TableContext, chosen: Candidate, summary: dict) -> None:
+def _start_plots(out: Path, ctx: TableContext, chosen: Candidate, summary: dict):
+    """The job figures being drawn (a ``JobPlots`` handle to wait on), or None."""
     from ocp.problem.verify import law_points
 
     job, problem, res = ctx.job, ctx.problem, ctx.res
@@ -125,11 +128,12 @@ def _write_plots(out: Path, ctx: TableContext, chosen: Candidate, summary: dict)
         if problem.law == "path":
             lp = problem.p_start + np.outer(np.linspace(0, 1, 50),
                                             problem.p_target - problem.p_start)
-        start_job_plots(out, problem.robot, res.trajectory, chosen.table,
-                        effort_scale=job.torque_scale, law_points=lp,
-                        title=f"{job.name} ({job.law})").wait()
+        return start_job_plots(out, problem.robot, res.trajectory, chosen.table,
+                               effort_scale=job.torque_scale, law_points=lp,
+                               title=f"{job.name} ({job.law})")
     except ImportError:  # plots module not available
         log.warning("plots skipped")
+        return None
 
 
 def _compare(job: Job, summary: dict) -> None:

@@ -10,8 +10,8 @@ n      number of joints (``robot.n_dof``)
 M      number of samples of the input trajectory
 s      path parameter in [0, 1]: the chord length of the samples in the velocity-weighted joint
        metric ``|dq|_W = sqrt(sum_j (dq_j / v_max_j)^2)``, normalised to 1 at the end
-q(s)   the geometric path, a C2 cubic spline (scipy ``CubicSpline``, not-a-knot) through every
-       input sample: q(s_m) = traj.position[m] exactly
+q(s)   the geometric path, a C2 cubic spline (``ocp.profile.spline.CubicSpline``, not-a-knot,
+       scipy's pieces without importing scipy.interpolate) through every input sample: q(s_m) = traj.position[m] exactly
 N      number of TOPP-RA intervals; grid s_0 = 0 < s_1 < ... < s_N = 1
 x_i    squared path speed (ds/dt)^2 at s_i; u_i the constant path acceleration on [s_i, s_i+1]
        ("ParametrizeConstAccel": x is linear in s on an interval, s(t) quadratic in t)
@@ -53,6 +53,7 @@ import numpy as np
 from models.errors import ConfigError, SolveError
 from models.robot import Robot
 
+from ocp.profile.spline import CubicSpline
 from ocp.profile.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -62,11 +63,13 @@ def _toppra():
     """The ``toppra`` package, imported on first use (not with this module: a job that never
     retimes, and every module importing this one, skips its import).
 
-    toppra imports ``matplotlib.pyplot`` at the top of ``toppra.algorithm`` (for its debugging
-    plots only, never called here): half of toppra's 1 s import. While toppra is imported,
-    ``matplotlib`` and ``matplotlib.pyplot`` are placeholder modules that import the real ones
-    the first time toppra touches an attribute of them; afterwards they are taken out of
-    ``sys.modules`` again, so every other import of matplotlib gets the real package.
+    toppra imports modules at its top that it uses only in code never called here:
+    ``matplotlib.pyplot`` (debugging plots), ``scipy.interpolate`` (its own path classes; the
+    path here is ``ocp.profile.spline.CubicSpline``) and ``scipy.sparse`` (the ECOS solver):
+    0.9 of its 1 s import, on the critical path of every ``cycleopt solve`` (issue 13). While
+    toppra is imported they are placeholder modules that import the real ones the first time
+    toppra touches them (``_DeferredModule``, ``_DeferredNames``); afterwards they are taken
+    out of ``sys.modules`` again, so every other import gets the real package.
     """
     import sys
 
@@ -75,9 +78,10 @@ def _toppra():
 
         return toppra
     stubs = {}
-    for name in ("matplotlib", "matplotlib.pyplot"):
+    for name, kind in (("matplotlib", _DeferredModule), ("matplotlib.pyplot", _DeferredModule),
+                       ("scipy.interpolate", _DeferredNames), ("scipy.sparse", _DeferredModule)):
         if name not in sys.modules:
-            stubs[name] = sys.modules[name] = _DeferredModule(name)
+            stubs[name] = sys.modules[name] = kind(name)
     if "matplotlib.pyplot" in stubs and "matplotlib" in stubs:
         # ``import matplotlib.pyplot as plt`` reads the attribute off the parent package
         setattr(stubs["matplotlib"], "pyplot", stubs["matplotlib.pyplot"])
@@ -116,6 +120,38 @@ class _DeferredModule(type(logging)):
         if sys.modules.get(self.__name__) is self:
             del sys.modules[self.__name__]
         return getattr(importlib.import_module(self.__name__), attr)
+
+
+class _DeferredNames(type(logging)):
+    """A module object for ``from module import name``: each name is a ``_DeferredName``."""
+
+    __spec__ = None
+
+    def __getattr__(self, attr):
+        if attr.startswith("__"):
+            raise AttributeError(attr)
+        return _DeferredName(self.__name__, attr)
+
+
+class _DeferredName:
+    """A module's attribute, imported when it is first called or one of its attributes read."""
+
+    def __init__(self, module: str, name: str):
+        self._where = (module, name)
+
+    def _real(self):
+        import importlib
+
+        module, name = self._where
+        return getattr(importlib.import_module(module), name)
+
+    def __call__(self, *args, **kwargs):
+        return self._real()(*args, **kwargs)
+
+    def __getattr__(self, attr):
+        if attr == "_where":
+            raise AttributeError(attr)
+        return getattr(self._real(), attr)
 
 
 DENSE_TOL = 1e-3                 # relative excess allowed by the dense check
@@ -160,11 +196,10 @@ def path_parameter(robot: Robot, position: np.ndarray) -> tuple[np.ndarray, np.n
     return s, idx
 
 
-def geometric_path(s_knots: np.ndarray, q_knots: np.ndarray):
-    """The C2 cubic spline q(s) through (s_knots, q_knots) (not-a-knot ends), a
-    ``toppra.SplineInterpolator``."""
-    return _toppra().SplineInterpolator(np.asarray(s_knots, float), np.asarray(q_knots, float),
-                                     bc_type="not-a-knot")
+def geometric_path(s_knots: np.ndarray, q_knots: np.ndarray) -> CubicSpline:
+    """The C2 cubic spline q(s) through (s_knots, q_knots) (not-a-knot ends); TOPP-RA takes it
+    as its geometric path (``path(s, order)``, ``dof``, ``path_interval``)."""
+    return CubicSpline(s_knots, q_knots)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -183,7 +218,7 @@ class RetimedMotion:
     q_knots: np.ndarray
     grid: np.ndarray
     x: np.ndarray
-    path: object = field(init=False, repr=False)  # toppra.SplineInterpolator
+    path: CubicSpline = field(init=False, repr=False)
     t_grid: np.ndarray = field(init=False, repr=False)     # (N+1,) time at each grid point
     u: np.ndarray = field(init=False, repr=False)          # (N,) path acceleration per interval
 

@@ -237,16 +237,22 @@ def fir_window(ref: _Reference, jerk: np.ndarray, cycle: float) -> float:
 # ------------------------------------------------------------------------------------------------
 # path deviation
 # ------------------------------------------------------------------------------------------------
-def _nearest_on_polyline(X: np.ndarray, Y: np.ndarray, chunk: int = 4096):
+# Below this many (row, segment) pairs every segment is projected onto (numpy only): a
+# typical table (300 rows, 2000 path points) takes ~20 ms that way, less than importing
+# scipy.spatial (~0.35 s, on the whole command's critical path, issue 13).
+BRUTE_PAIRS = 4_000_000
+
+
+def _nearest_on_polyline(X: np.ndarray, Y: np.ndarray, chunk: int = 4096,
+                         brute_pairs: int = BRUTE_PAIRS):
     """For each row of X (K, d): nearest point on the polyline Y (L, d); returns (K, d).
 
-    Exact, in about (K + L) log L: the nearest vertex bounds the distance from above (U), and
-    only segments whose midpoint lies within U + (the longest half-segment) can hold a nearer
-    point (KD-tree ball query on the midpoints); those candidates are projected onto exactly.
-    A table of a long motion (10^5 rows against 10^4 path points) no longer costs rows x points.
+    Small problems (K x L <= ``brute_pairs``): every segment, in row blocks. Large ones exact
+    in about (K + L) log L: the nearest vertex bounds the distance from above (U), and only
+    segments whose midpoint lies within U + (the longest half-segment) can hold a nearer point
+    (KD-tree ball query on the midpoints); those candidates are projected onto exactly. A
+    table of a long motion (10^5 rows against 10^4 path points) no longer costs rows x points.
     """
-    from scipy.spatial import cKDTree
-
     X = np.asarray(X, float)
     Y = np.asarray(Y, float)
     if Y.shape[0] == 1:
@@ -254,6 +260,10 @@ def _nearest_on_polyline(X: np.ndarray, Y: np.ndarray, chunk: int = 4096):
     a, b = Y[:-1], Y[1:]
     ab = b - a
     ab2 = np.maximum(np.einsum("ld,ld->l", ab, ab), 1e-300)
+    if X.shape[0] * a.shape[0] <= brute_pairs:
+        return _nearest_every_segment(X, a, ab, ab2)
+    from scipy.spatial import cKDTree
+
     reach = 0.5 * np.sqrt(ab2).max() * (1 + 1e-9) + 1e-12
     upper, _ = cKDTree(Y).query(X)
     mids = cKDTree(0.5 * (a + b))
@@ -272,6 +282,19 @@ def _nearest_on_polyline(X: np.ndarray, Y: np.ndarray, chunk: int = 4096):
         order = np.lexsort((d2, row))
         first = np.searchsorted(row[order], np.arange(x.shape[0]))
         out[i:i + chunk] = p[order[first]]
+    return out
+
+
+def _nearest_every_segment(X, a, ab, ab2, block_pairs: int = 250_000):
+    """``_nearest_on_polyline`` by projecting every row onto every segment (a, a + ab)."""
+    out = np.empty_like(X)
+    step = max(1, block_pairs // a.shape[0])
+    for i in range(0, X.shape[0], step):
+        x = X[i:i + step, None, :]  # (k, 1, d) against the segments (L-1, d)
+        t = np.clip(np.einsum("kld,ld->kl", x - a, ab) / ab2, 0.0, 1.0)
+        p = a + t[..., None] * ab
+        d2 = np.einsum("kld,kld->kl", x - p, x - p)
+        out[i:i + step] = p[np.arange(p.shape[0]), d2.argmin(axis=1)]
     return out
 
 

@@ -37,8 +37,9 @@ def _brute(X, Y):
     return out
 
 
+@pytest.mark.parametrize("brute_pairs", [0, 10**9], ids=["kd-tree", "every-segment"])
 @pytest.mark.parametrize("seed", range(6))
-def test_nearest_on_polyline_equals_brute_force(seed):
+def test_nearest_on_polyline_equals_brute_force(seed, brute_pairs):
     rng = np.random.default_rng(seed)
     d = (3, 6)[seed % 2]
     L = (2, 7, 400)[seed % 3]
@@ -47,7 +48,7 @@ def test_nearest_on_polyline_equals_brute_force(seed):
     Y = np.cumsum(steps, axis=0)
     X = np.vstack([Y[rng.integers(0, L, 300)] + rng.normal(size=(300, d)) * 0.3,
                    rng.normal(size=(50, d)) * 30])
-    got, ref = _nearest_on_polyline(X, Y), _brute(X, Y)
+    got, ref = _nearest_on_polyline(X, Y, brute_pairs=brute_pairs), _brute(X, Y)
     dist_got = np.linalg.norm(X - got, axis=1)
     dist_ref = np.linalg.norm(X - ref, axis=1)
     assert np.max(np.abs(dist_got - dist_ref)) < 1e-9, f"seed {seed}"
