@@ -423,8 +423,8 @@ class _JointInfo:
 #: processes with about equal drawing time (measured, results/bench/process.md).
 JOB_FIGURES = ("joint_positions", "joint_velocities", "joint_accelerations", "joint_jerks",
                "efforts", "gripper_xyz", "gripper_path_3d")
-JOB_FIGURE_GROUPS = (("joint_velocities", "joint_accelerations", "gripper_xyz"),
-                     ("efforts", "joint_jerks", "gripper_path_3d", "joint_positions"))
+JOB_FIGURE_GROUPS = (("joint_jerks", "joint_positions", "gripper_xyz"),
+                     ("joint_velocities", "joint_accelerations", "efforts", "gripper_path_3d"))
 
 
 def _plain(traj: Trajectory | None) -> Trajectory | None:
@@ -542,8 +542,7 @@ def _worker_main(conn) -> None:
     what it is sent: ``(out_dir, data, names)`` -> ``("ok", [paths])`` or ``("error", text)``;
     ``None`` ends it."""
     try:
-        _mpl()
-        import mpl_toolkits.mplot3d  # noqa: F401
+        _warm_up()
         msg = conn.recv()
     except (EOFError, OSError, ImportError):
         return
@@ -556,6 +555,27 @@ def _worker_main(conn) -> None:
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
     finally:
         conn.close()
+
+
+def _warm_up() -> None:
+    """Import matplotlib and draw two throw-away figures (2-D and 3-D, text, a legend): the
+    first figure of a process pays font loading and caches, ~0.05-0.1 s taken off the job's
+    figures, which are drawn after the table is known (issue 13)."""
+    import io
+
+    _mpl()
+    import mpl_toolkits.mplot3d  # noqa: F401
+
+    fig = _new_figure((3, 2), layout=None)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.plot([0.0, 1.0], [0.0, 1.0], label="warm-up")
+    ax.set_xlabel("t [s]")
+    fig.legend(fontsize=7)
+    fig.suptitle("warm-up", fontsize=9)
+    fig.savefig(io.BytesIO(), dpi=DPI, format="png")
+    fig = _new_figure((3, 2), layout=None)
+    fig.add_subplot(1, 1, 1, projection="3d").plot([0.0, 1.0], [0.0, 1.0], [0.0, 1.0])
+    fig.savefig(io.BytesIO(), dpi=DPI, format="png")
 
 
 class _Worker:

@@ -101,6 +101,15 @@ def f32(a) -> np.ndarray:
     return np.asarray(a, dtype=np.float32)
 
 
+def typed(a) -> dict:
+    """A float32 series as a plotly.js typed array (what plotly's own figures write for numpy
+    arrays), for figures built as plain dicts without plotly's validation."""
+    import base64
+
+    data = np.ascontiguousarray(np.asarray(a, dtype="<f4"))
+    return {"dtype": "f4", "bdata": base64.b64encode(data.tobytes()).decode("ascii")}
+
+
 def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
     """(t, y) with at most ``max_points`` values: every value if few enough, else the
     minimum and the maximum of each of max_points / 2 bins, in time order."""

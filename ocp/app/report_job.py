@@ -31,6 +31,7 @@ from ocp.app.report_html import (
     kv_table,
     page,
     read_json,
+    typed,
 )
 from ocp.profile.trajectory import Trajectory
 
@@ -173,10 +174,10 @@ def _unit(f: JobFolder, quantity: str) -> str:
 # ------------------------------------------------------------------------------------------------
 # figures
 # ------------------------------------------------------------------------------------------------
-def table_figure(f: JobFolder, intervals: list):
+def table_figure(f: JobFolder, intervals: list) -> dict:
     """Positions, velocities, accelerations, jerks, efforts (table solid, OCP dashed, limits
-    dotted) and the limiting band, on one shared time axis."""
-    import plotly.graph_objects as go
+    dotted) and the limiting band, on one shared time axis; a figure dict (traces as plain
+    dicts: plotly's validation of ~150 traces was most of the report's time, issue 13)."""
     from plotly.subplots import make_subplots
 
     rows = len(QUANTITIES) + 1
@@ -186,46 +187,61 @@ def table_figure(f: JobFolder, intervals: list):
     fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.03,
                         subplot_titles=titles + ["what limits the cycle (within 1 %)"],
                         row_heights=[1] * len(QUANTITIES) + [0.8])
+    traces: list[dict] = []
     for r, q in enumerate(QUANTITIES, start=1):
-        for j, name in enumerate(f.names):
-            color = COLORS[j % len(COLORS)]
-            t, y = _series(f.table, q)
-            td, yd = decimate(t, y[:, j], points)
-            fig.add_trace(go.Scatter(x=f32(td), y=f32(yd), mode="lines", name=name,
-                                     legendgroup=name, showlegend=r == 1,
-                                     line={"color": color, "width": 1.6},
-                                     hovertemplate=f"{name} {q}: %{{y:.5g}}<br>t = %{{x:.4f}} s"
-                                     "<extra>table</extra>"), row=r, col=1)
-            if f.ocp is not None:
-                t, y = _series(f.ocp, q)
-                td, yd = decimate(t, y[:, j])
-                fig.add_trace(go.Scatter(x=f32(td), y=f32(yd), mode="lines",
-                                         name=f"{name} (OCP)", legendgroup=name,
-                                         showlegend=False,
-                                         line={"color": color, "width": 1, "dash": "dash"},
-                                         hovertemplate=f"{name} {q}: %{{y:.5g}}<br>"
-                                         "t = %{x:.4f} s<extra>OCP</extra>"), row=r, col=1)
-            lim = _limit_lines(f, q, j)
-            if lim is not None:
-                tl, hi, lo = lim
-                for bound in (hi, lo):
-                    td, yd = decimate(tl, bound)
-                    fig.add_trace(go.Scatter(x=f32(td), y=f32(yd), mode="lines",
-                                             legendgroup=name, showlegend=False,
-                                             name=f"{name} limit",
-                                             line={"color": color, "width": 1, "dash": "dot"},
-                                             hovertemplate=f"{name} {q} limit: %{{y:.5g}}"
-                                             "<extra></extra>"), row=r, col=1)
+        traces += _quantity_traces(f, q, _axes(r), points)
         if q == "jerk":  # the OCP's jerk spikes at its acceleration steps: scale to the table
             top = _jerk_range(f)
             if top > 0:
                 fig.update_yaxes(range=[-1.1 * top, 1.1 * top], row=r, col=1)
-    _band(fig, intervals, rows)
+    traces += _band(fig, intervals, rows)
     fig.update_xaxes(title_text="time [s]", row=rows, col=1)
     fig.update_layout(height=260 * len(QUANTITIES) + 260, hovermode="closest",
                       margin={"l": 60, "r": 20, "t": 40, "b": 40},
-                      legend={"title": "joints (click to hide)"})
-    return fig
+                      legend={"title": {"text": "joints (click to hide)"}})
+    out = fig.to_dict()
+    out["data"] = traces
+    return out
+
+
+def _axes(row: int) -> dict:
+    """The x and y axis references of subplot ``row`` (1-based) of a one-column grid."""
+    k = "" if row == 1 else str(row)
+    return {"xaxis": f"x{k}", "yaxis": f"y{k}"}
+
+
+def _line(t, y, **kw) -> dict:
+    return {"type": "scatter", "mode": "lines", "x": typed(t), "y": typed(y), **kw}
+
+
+def _quantity_traces(f: JobFolder, q: str, axes: dict, points: int) -> list[dict]:
+    """One quantity's subplot: per joint the table, the OCP and the limit lines."""
+    out = []
+    for j, name in enumerate(f.names):
+        color = COLORS[j % len(COLORS)]
+        t, y = _series(f.table, q)
+        out.append(_line(*decimate(t, y[:, j], points), name=name, legendgroup=name,
+                         showlegend=q == QUANTITIES[0],
+                         line={"color": color, "width": 1.6},
+                         hovertemplate=f"{name} {q}: %{{y:.5g}}<br>t = %{{x:.4f}} s"
+                         "<extra>table</extra>", **axes))
+        if f.ocp is not None:
+            t, y = _series(f.ocp, q)
+            out.append(_line(*decimate(t, y[:, j]), name=f"{name} (OCP)", legendgroup=name,
+                             showlegend=False,
+                             line={"color": color, "width": 1, "dash": "dash"},
+                             hovertemplate=f"{name} {q}: %{{y:.5g}}<br>"
+                             "t = %{x:.4f} s<extra>OCP</extra>", **axes))
+        lim = _limit_lines(f, q, j)
+        if lim is not None:
+            tl, hi, lo = lim
+            for bound in (hi, lo):
+                out.append(_line(*decimate(tl, bound), legendgroup=name, showlegend=False,
+                                 name=f"{name} limit",
+                                 line={"color": color, "width": 1, "dash": "dot"},
+                                 hovertemplate=f"{name} {q} limit: %{{y:.5g}}"
+                                 "<extra></extra>", **axes))
+    return out
 
 
 def _jerk_range(f: JobFolder) -> float:
@@ -237,27 +253,28 @@ def _jerk_range(f: JobFolder) -> float:
     return top
 
 
-def _band(fig, intervals: list, row: int) -> None:
-    import plotly.graph_objects as go
-
+def _band(fig, intervals: list, row: int) -> list[dict]:
+    """The limiting band's traces (subplot ``row``); sets its category axis on ``fig``."""
     labels = sorted({f"{iv['joint']} {iv['quantity']}" for iv in intervals})
     by_q: dict[str, list] = {}
     for iv in intervals:
         by_q.setdefault(iv["quantity"], []).append(iv)
+    out = []
     for q, ivs in by_q.items():
         width = np.array([max(iv["to_s"] - iv["from_s"], 1e-6) for iv in ivs])
-        fig.add_trace(go.Bar(
-            base=f32([iv["from_s"] for iv in ivs]), x=f32(width), orientation="h",
-            y=[f"{iv['joint']} {iv['quantity']}" for iv in ivs], name=f"binds: {q}",
-            marker={"color": BAND_COLORS.get(q, "#444")},
-            customdata=np.array([[iv["from_s"], iv["to_s"], iv["ratio"]] for iv in ivs]),
-            hovertemplate="%{y}<br>%{customdata[0]:.4f} s to %{customdata[1]:.4f} s<br>"
-            "ratio %{customdata[2]:.4f}<extra></extra>"), row=row, col=1)
+        out.append({
+            "type": "bar", "base": typed([iv["from_s"] for iv in ivs]), "x": typed(width),
+            "orientation": "h", "y": [f"{iv['joint']} {iv['quantity']}" for iv in ivs],
+            "name": f"binds: {q}", "marker": {"color": BAND_COLORS.get(q, "#444")},
+            "customdata": [[iv["from_s"], iv["to_s"], iv["ratio"]] for iv in ivs],
+            "hovertemplate": "%{y}<br>%{customdata[0]:.4f} s to %{customdata[1]:.4f} s<br>"
+            "ratio %{customdata[2]:.4f}<extra></extra>", **_axes(row)})
     if not labels:  # an empty band still shows its axis (and says why in the title)
-        fig.add_trace(go.Scatter(x=[0.0], y=["none"], mode="markers", name="no binding limit",
-                                 marker={"opacity": 0}), row=row, col=1)
+        out.append({"type": "scatter", "x": [0.0], "y": ["none"], "mode": "markers",
+                    "name": "no binding limit", "marker": {"opacity": 0}, **_axes(row)})
     fig.update_yaxes(categoryorder="array", categoryarray=labels, row=row, col=1)
     fig.update_layout(barmode="overlay")
+    return out
 
 
 def _frame_rows(n_rows: int) -> np.ndarray:
