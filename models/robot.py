@@ -78,6 +78,9 @@ def _functions_for(geom: Geometry) -> dict[str, ca.Function]:
     return build_functions(geom)
 
 
+_REACH: dict[tuple, float] = {}  # Robot.reach by (geometry, joint range, samples, seed)
+
+
 @dataclass
 class Robot:
     """A serial manipulator of the paper's transition matrices.
@@ -257,9 +260,14 @@ class Robot:
         return lo + (hi - lo) * rng.random((count, self.n_dof))
 
     def reach(self, samples: int = 20000, seed: int = 0) -> float:
-        """Largest distance of the gripper from the base origin over the joint range (sampled)."""
-        q = self.random_configurations(samples, np.random.default_rng(seed))
-        return float(np.max(np.linalg.norm(self.tool_position(q), axis=1)))
+        """Largest distance of the gripper from the base origin over the joint range (sampled).
+        Remembered per geometry and joint range (a job asks 3-4 times, ~20 ms each)."""
+        lo, hi = self.sampling_bounds()
+        key = (self.geometry, lo.tobytes(), hi.tobytes(), int(samples), int(seed))
+        if key not in _REACH:
+            q = self.random_configurations(samples, np.random.default_rng(seed))
+            _REACH[key] = float(np.max(np.linalg.norm(self.tool_position(q), axis=1)))
+        return _REACH[key]
 
     @property
     def total_mass(self) -> float:
