@@ -51,6 +51,7 @@ joint metric) and at the gripper (robot.tool_position, in mm).
 from __future__ import annotations
 
 import logging
+import sys
 import time as _time
 from dataclasses import dataclass, field
 
@@ -237,9 +238,10 @@ def fir_window(ref: _Reference, jerk: np.ndarray, cycle: float) -> float:
 # ------------------------------------------------------------------------------------------------
 # path deviation
 # ------------------------------------------------------------------------------------------------
-# Below this many (row, segment) pairs every segment is projected onto (numpy only): a
-# typical table (300 rows, 2000 path points) takes ~20 ms that way, less than importing
-# scipy.spatial (~0.35 s, on the whole command's critical path, issue 13).
+# Below this many (row, segment) pairs, and while scipy.spatial is not imported, every segment
+# is projected onto (numpy only): a typical table (300 rows, 2000 path points) takes ~35 ms
+# so, against 3 ms with a KD-tree plus ~0.3 s to import scipy.spatial, once per process, on
+# the whole command's critical path (issue 13). A study's worker imports it (many cases).
 BRUTE_PAIRS = 4_000_000
 
 
@@ -260,7 +262,7 @@ def _nearest_on_polyline(X: np.ndarray, Y: np.ndarray, chunk: int = 4096,
     a, b = Y[:-1], Y[1:]
     ab = b - a
     ab2 = np.maximum(np.einsum("ld,ld->l", ab, ab), 1e-300)
-    if X.shape[0] * a.shape[0] <= brute_pairs:
+    if X.shape[0] * a.shape[0] <= brute_pairs and "scipy.spatial" not in sys.modules:
         return _nearest_every_segment(X, a, ab, ab2)
     from scipy.spatial import cKDTree
 
@@ -286,15 +288,21 @@ def _nearest_on_polyline(X: np.ndarray, Y: np.ndarray, chunk: int = 4096,
 
 
 def _nearest_every_segment(X, a, ab, ab2, block_pairs: int = 250_000):
-    """``_nearest_on_polyline`` by projecting every row onto every segment (a, a + ab)."""
+    """``_nearest_on_polyline`` by projecting every row onto every segment (a, a + ab).
+
+    One coordinate at a time on (rows, segments) blocks: numpy is several times faster so
+    than reducing over a short last axis of (rows, segments, d)."""
     out = np.empty_like(X)
-    step = max(1, block_pairs // a.shape[0])
+    n_seg, dim = a.shape
+    step = max(1, block_pairs // n_seg)
     for i in range(0, X.shape[0], step):
-        x = X[i:i + step, None, :]  # (k, 1, d) against the segments (L-1, d)
-        t = np.clip(np.einsum("kld,ld->kl", x - a, ab) / ab2, 0.0, 1.0)
-        p = a + t[..., None] * ab
-        d2 = np.einsum("kld,kld->kl", x - p, x - p)
-        out[i:i + step] = p[np.arange(p.shape[0]), d2.argmin(axis=1)]
+        x = X[i:i + step]
+        diff = [x[:, j, None] - a[None, :, j] for j in range(dim)]
+        dot = sum(diff[j] * ab[:, j] for j in range(dim))
+        t = np.clip(dot / ab2, 0.0, 1.0)
+        d2 = sum((diff[j] - t * ab[:, j]) ** 2 for j in range(dim))
+        seg = d2.argmin(axis=1)
+        out[i:i + step] = a[seg] + t[np.arange(x.shape[0]), seg][:, None] * ab[seg]
     return out
 
 

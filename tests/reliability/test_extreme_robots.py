@@ -17,7 +17,7 @@ from models.loader import robot_from_dict
 from models.validate import read_yaml
 from ocp.app.job import Endpoint
 from ocp.problem.min_time import resolve_endpoint
-from ocp.profile.smooth import _nearest_on_polyline
+from ocp.profile.smooth import _nearest_every_segment, _nearest_on_polyline
 
 from .conftest import JOB, ROBOT
 
@@ -37,9 +37,15 @@ def _brute(X, Y):
     return out
 
 
-@pytest.mark.parametrize("brute_pairs", [0, 10**9], ids=["kd-tree", "every-segment"])
+def _every_segment(X, Y):
+    """smooth's numpy branch (used while scipy.spatial is not imported), called directly."""
+    a, ab = Y[:-1], np.diff(Y, axis=0)
+    return _nearest_every_segment(X, a, ab, np.maximum((ab * ab).sum(1), 1e-300))
+
+
+@pytest.mark.parametrize("way", ["kd-tree", "every-segment"])
 @pytest.mark.parametrize("seed", range(6))
-def test_nearest_on_polyline_equals_brute_force(seed, brute_pairs):
+def test_nearest_on_polyline_equals_brute_force(seed, way):
     rng = np.random.default_rng(seed)
     d = (3, 6)[seed % 2]
     L = (2, 7, 400)[seed % 3]
@@ -48,7 +54,8 @@ def test_nearest_on_polyline_equals_brute_force(seed, brute_pairs):
     Y = np.cumsum(steps, axis=0)
     X = np.vstack([Y[rng.integers(0, L, 300)] + rng.normal(size=(300, d)) * 0.3,
                    rng.normal(size=(50, d)) * 30])
-    got, ref = _nearest_on_polyline(X, Y, brute_pairs=brute_pairs), _brute(X, Y)
+    got = _nearest_on_polyline(X, Y, brute_pairs=0) if way == "kd-tree" else _every_segment(X, Y)
+    ref = _brute(X, Y)
     dist_got = np.linalg.norm(X - got, axis=1)
     dist_ref = np.linalg.norm(X - ref, axis=1)
     assert np.max(np.abs(dist_got - dist_ref)) < 1e-9, f"seed {seed}"
