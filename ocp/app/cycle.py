@@ -1,8 +1,14 @@
-"""A work cycle (job key ``moves``) end to end, with the same stages as one move:
+"""The stages of a work cycle (job key ``moves``) that a single move does not have, and the
+moves seen as one list by the pipeline (``ocp.app.pipeline.run_job``, the one pipeline):
 
     build the moves' problems -> solve them as one OCP -> check every move's OCP
       -> a table per stop-to-stop section -> stitch them with the dwells -> verify every row
       with its move's payload -> write
+
+A target + law job is a cycle of one stop move (``job_moves``): its problem is built by
+``stages.build_problem`` and, like every cycle of one move, solved as that move's own OCP
+(``stages.solve_ocp``, the single-move NLP: the same optimum as the cycle transcription of one
+phase, with its compiled cache and the free law's point-to-point reference).
 
 A section of one move gets the single-move table candidates (``ocp.app.candidates``); a
 section that flies by vias is the OCP's own motion over the section: sampled at the cycle when
@@ -14,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +29,14 @@ from models.errors import SolveError
 
 from ocp.app.candidates import Candidate, TableContext, choose, fallback, make_candidates
 from ocp.app.job import Job
-from ocp.app.stages import Solved, _fewer_directions_at, check_ocp, failed, job_summary
+from ocp.app.stages import (
+    OcpCheck,
+    Solved,
+    _fewer_directions_at,
+    build_problem,
+    check_ocp,
+    solve_ocp,
+)
 from ocp.problem.min_time import MinTimeProblem, resolve_endpoint
 from ocp.problem.transcription import Collocation
 from ocp.profile.trajectory import Trajectory
@@ -47,13 +59,29 @@ class CycleSetup:
     q_start: np.ndarray
 
 
+def job_moves(job: Job) -> list:
+    """The job's moves: its ``moves``, or for a target + law job the one stop move."""
+    from ocp.app.moves import Move
+
+    return job.moves or [Move(name=job.name, target=job.target, law=job.law)]
+
+
 def move_job(job: Job, k: int) -> Job:
     """The job as seen by move k's stages (its law)."""
+    if not job.is_cycle:
+        return job
     return dataclasses.replace(job, law=job.moves[k].law, moves=[])
 
 
 def build_cycle(job: Job) -> CycleSetup:
+    """Every move's problem (start joints, IK target, payload, mesh); ConfigError if a target
+    is unreachable or a law cannot be kept. A target + law job: ``stages.build_problem``."""
     from ocp.profile.tables import robot_with_scaled_limits
+
+    if not job.is_cycle:
+        problem, hint = build_problem(job)
+        return CycleSetup(job, [problem], [Collocation(job.intervals, job.scheme, job.degree)],
+                          [hint], problem.q_start)
 
     base = robot_with_scaled_limits(job.robot, velocity=job.velocity_scale,
                                     acceleration=job.acceleration_scale, jerk=job.jerk_scale)
@@ -87,78 +115,99 @@ def _robot_of(robot, payload: dict | None):
 
 
 # ------------------------------------------------------------------------------------------------
-# the pipeline
+# the stages over the moves (``ocp.app.pipeline.run_job`` runs them)
 # ------------------------------------------------------------------------------------------------
-def run_cycle(job: Job, out: Path, *, write: bool = True, plots: bool | None = None,
-              compare=None) -> dict:
-    """Run a work cycle; returns the summary (as ``pipeline.run_job``). ``compare(job,
-    summary)`` adds the job's ``compare:`` strategies (the pipeline passes its own)."""
+@dataclass
+class MovesSolved:
+    """What ``solve_moves`` returns: each move's ``Solved`` (its part of the OCP), the summary
+    keys of the solve, and (reason, hint) if it failed."""
+
+    moves: list[Solved]
+    summary: dict
+    failure: tuple[str, str] | None = None
+
+
+def solve_moves(job: Job, setup: CycleSetup) -> MovesSolved:
+    """One move: its own OCP (``stages.solve_ocp``); several: one OCP of all
+    (``ocp.problem.cycle.solve_cycle``), split into the moves' parts."""
+    if len(setup.problems) == 1:
+        mjob = move_job(job, 0)
+        solved = solve_ocp(mjob, setup.problems[0], setup.hints[0], method=setup.methods[0])
+        return MovesSolved([solved], solved.summary(mjob, setup.problems[0]),
+                           None if solved.ok else solved.failure(mjob))
     from ocp.problem.cycle import solve_cycle
 
-    t_start = time.perf_counter()
-    setup = build_cycle(job)
-    summary = job_summary(job, setup.problems[0])
-    summary.update({"law": "cycle", "target_position": setup.problems[-1].p_target.tolist()})
-
-    def fail(reason: str, **extra) -> dict:
-        return failed(summary, reason, t_start, out, write, **extra)
-
     res = solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
-    summary.update({"ocp_cycle_time_s": res.cycle_time, "ocp_durations_s":
-                    res.durations.tolist(), "solve_time_s": res.solve_time,
-                    "setup_time_s": res.setup_time, "iterations": res.iterations,
-                    "solver_status": res.status, "compiled_nlp": False})
-    if not res.success:
-        return fail(f"solver status {res.status}", hint="the cycle's OCP did not converge: "
-                    "raise solver.max_iter or change transcription.intervals")
-    checks, ctxs = [], []
-    for k, (prob, part) in enumerate(zip(setup.problems, res.parts)):
-        prob_k = dataclasses.replace(prob, q_start=part.q[0])  # where the move really starts
-        chk = check_ocp(move_job(job, k), prob_k, part)
-        checks.append(chk.figures)
+    summary = {"ocp_cycle_time_s": res.cycle_time, "ocp_durations_s": res.durations.tolist(),
+               "solve_time_s": res.solve_time, "setup_time_s": res.setup_time,
+               "iterations": res.iterations, "solver_status": res.status,
+               "compiled_nlp": False}
+    failure = None if res.success else (
+        f"solver status {res.status}", "the cycle's OCP did not converge: raise "
+        "solver.max_iter or change transcription.intervals")
+    return MovesSolved([Solved(part, m) for part, m in zip(res.parts, setup.methods)],
+                       summary, failure)
+
+
+def check_moves(job: Job, setup: CycleSetup, solved: MovesSolved):
+    """(table contexts, OCP check figures per move, (reason, hint) of the first move whose OCP
+    leaves its law's path, or None)."""
+    from ocp.app.stages import path_hint
+
+    ctxs, figures = [], []
+    for k, (prob, sol) in enumerate(zip(setup.problems, solved.moves)):
+        # where the move really starts (a cycle's later moves: the OCP's joints)
+        prob_k = dataclasses.replace(prob, q_start=sol.res.q[0]) if job.is_cycle else prob
+        mjob = move_job(job, k)
+        chk = check_ocp(mjob, prob_k, sol.res)
+        figures.append(chk.figures)
         if chk.path_error:
-            return fail(f"moves[{k}] ({job.moves[k].name}): {chk.path_error}",
-                        hint="raise transcription.intervals")
-        ctxs.append(TableContext(move_job(job, k), prob_k,
-                                 Solved(part, setup.methods[k]), chk))
-    summary["ocp_verification"] = checks
+            where = f"moves[{k}] ({job.moves[k].name}): " if job.is_cycle else ""
+            return ctxs, figures, (where + chk.path_error, path_hint(mjob))
+        ctxs.append(TableContext(mjob, prob_k, sol, chk))
+    return ctxs, figures, None
+
+
+def cycle_outputs(job: Job, setup: CycleSetup, ctxs, summary: dict):
+    """The table of a cycle's moves: sections stitched, every row verified with its move's
+    payload. Returns (table, move index per row, reason if it failed); fills ``summary``."""
     table, move_of_row, notes, reason = cycle_table(job, ctxs)
     summary.update(notes)
     if table is None:
-        return fail(reason)
+        return None, None, reason
     ver = verify_cycle(job, setup, ctxs, table, move_of_row)
     summary.update(_cycle_figures(job, table, move_of_row, ver))
     if not ver["ok"]:
-        return fail("the setpoint table failed row-by-row verification: "
-                    + "; ".join(ver.get("violations", [])[:3]))
-    # hook (issue 14, report engineer): what limits the cycle, and each move
-    from ocp.app.report import cycle_limiting, write_job_report
+        return table, move_of_row, ("the setpoint table failed row-by-row verification: "
+                                    + "; ".join(ver.get("violations", [])[:3]))
+    from ocp.app.report import cycle_limiting  # issue 14: what limits the cycle, each move
 
     summary.update(cycle_limiting(job, [c.problem for c in ctxs], [c.res for c in ctxs], table,
                                   move_of_row, summary["moves"]))
-    summary["status"] = "solved"
-    if job.compare and compare is not None:
-        compare(job, summary)
-    summary["wall_time_s"] = time.perf_counter() - t_start
-    if write:
-        from ocp.app.export import write_outputs
+    return table, move_of_row, None
 
-        write_outputs(out, setup.problems[0].robot, table, summary,
-                      settings={"cycle": float(job.cycle), "timing": "cycle"},
-                      move_index=move_of_row, extra=_cycle_file(job, ctxs))
-        drawing = (_start_plots(out, job, setup, ctxs, table, summary["moves"])
-                   if (job.plots if plots is None else plots) else None)
-        # hook (issue 14): ocp.npz + report.html while the figures are drawn; never raises
-        # (failure logged, recorded)
-        dwells = [m["dwell_s"] for m in summary["moves"]]
-        report_error = write_job_report(out, ocp=_joined(ctxs, dwells)[0],
-                                        robot=setup.problems[0].robot,
-                                        settings={"effort_scale": float(job.torque_scale)})
-        if report_error:
-            summary["report_error"] = report_error
-        if drawing is not None:
-            drawing.wait()
-    return summary
+
+def write_cycle(out: Path, job: Job, setup: CycleSetup, ctxs, table, move_of_row,
+                summary: dict, plots: bool) -> None:
+    """A solved cycle's files: the table with its ``move`` column, cycle.npz, summary.json
+    (atomically, summary last), then report.html while the figures are drawn."""
+    from ocp.app.export import write_outputs
+    from ocp.app.report import write_job_report
+
+    write_outputs(out, setup.problems[0].robot, table, summary,
+                  settings={"cycle": float(job.cycle), "timing": "cycle"},
+                  move_index=move_of_row, extra=_cycle_file(job, ctxs))
+    drawing = _start_plots(out, job, setup, ctxs, table, summary["moves"]) if plots else None
+    # hook (issue 14): ocp.npz + report.html while the figures are drawn; never raises
+    # (failure logged, recorded)
+    dwells = [m["dwell_s"] for m in summary["moves"]]
+    report_error = write_job_report(out, ocp=_joined(ctxs, dwells)[0],
+                                    robot=setup.problems[0].robot,
+                                    settings={"effort_scale": float(job.torque_scale)})
+    if report_error:
+        summary["report_error"] = report_error
+    if drawing is not None:
+        drawing.wait()
 
 
 # ------------------------------------------------------------------------------------------------
@@ -440,7 +489,7 @@ def reexport_cycle(directory: Path, cycle: float | None, fmt: str, summary: dict
     from ocp.app.export import (CYCLE_FILE, FORMATS, _cycle_tag, atomic_write, setpoints_csv,
                                 setpoints_json, setpoints_npz)
     from ocp.app.job import job_from_dict
-    from ocp.app.stages import OcpCheck, OCP_LIMIT_SLACK
+    from ocp.app.stages import OCP_LIMIT_SLACK
 
     if fmt not in FORMATS:
         raise ConfigError(f"export: format = {fmt!r}, expected one of {', '.join(FORMATS)}")

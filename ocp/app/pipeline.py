@@ -1,10 +1,18 @@
-"""One job, end to end, as the data-flow picture of DESIGN.md:
+"""Every job, end to end, as the data-flow picture of DESIGN.md. There is one pipeline: a
+target + law job is a work cycle of one stop move.
 
-    build the problem -> solve -> check the OCP -> make table candidates -> choose
-      -> (every row verified with the candidate) -> compare -> write
+    build the moves' problems -> solve (one OCP) -> check each move's OCP
+      -> table candidates per stop-to-stop section -> choose -> (every row verified)
+      -> compare -> write
 
-The stages before the table are in ``ocp.app.stages``, the ways of making the table and the
-rule that chooses in ``ocp.app.candidates``, the files in ``ocp.app.export``.
+One move: its section's chosen candidate is the table (every row verified with the
+candidate), with retimed.npz beside it for re-export. Several moves: the sections' tables are
+stitched with the dwells and every row verified again with its move's payload
+(``ocp.app.cycle``), the table has a ``move`` column and cycle.npz is beside it.
+
+The stages are in ``ocp.app.stages`` (build, solve, check one move) and ``ocp.app.cycle`` (the
+same over the moves, sections, stitching), the ways of making a table and the rule that
+chooses in ``ocp.app.candidates``, the files in ``ocp.app.export``.
 """
 
 from __future__ import annotations
@@ -23,14 +31,18 @@ from ocp.app.candidates import (
     make_candidates,
     table_summary,
 )
+from ocp.app.cycle import (
+    build_cycle,
+    check_moves,
+    cycle_outputs,
+    solve_moves,
+    write_cycle,
+)
 from ocp.app.job import Job
 from ocp.app.stages import (  # noqa: F401  (build_problem: part of this module's API)
     build_problem,
-    check_ocp,
     failed,
     job_summary,
-    path_hint,
-    solve_ocp,
 )
 
 log = logging.getLogger(__name__)
@@ -39,49 +51,64 @@ log = logging.getLogger(__name__)
 def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = None) -> dict:
     """Run one job; returns the summary. Bad input raises ConfigError before anything is
     written; a failed solve or verification writes summary.json with status "failed" only."""
-    if job.is_cycle:  # several moves: the same stages, per move and section (ocp.app.cycle)
-        from ocp.app.cycle import run_cycle
-
-        return run_cycle(job, out, write=write, plots=plots, compare=_compare)
     t_start = time.perf_counter()
-    problem, q_target_hint = build_problem(job)
-    summary = job_summary(job, problem)
+    setup = build_cycle(job)
+    summary = job_summary(job, setup.problems[0])
+    if job.is_cycle:
+        summary.update({"law": "cycle", "target_position": setup.problems[-1].p_target.tolist()})
 
     def fail(reason: str, **extra) -> dict:
         return failed(summary, reason, t_start, out, write, **extra)
 
-    solved = solve_ocp(job, problem, q_target_hint)
-    summary.update(solved.summary(job, problem))
-    if not solved.ok:
-        reason, hint = solved.failure(job)
+    solved = solve_moves(job, setup)
+    summary.update(solved.summary)
+    if solved.failure:
+        reason, hint = solved.failure
         return fail(reason, hint=hint)
 
-    check = check_ocp(job, problem, solved.res)
-    summary["ocp_verification"] = check.figures
-    if check.path_error:
-        return fail(check.path_error, hint=path_hint(job))
+    ctxs, checks, path_failure = check_moves(job, setup, solved)
+    summary["ocp_verification"] = checks if job.is_cycle else checks[0]
+    if path_failure:
+        reason, hint = path_failure
+        return fail(reason, hint=hint)
 
-    ctx = TableContext(job, problem, solved, check)
-    candidates = make_candidates(ctx)
-    chosen = choose(job, candidates)
-    reported = chosen or fallback(candidates)
-    summary.update(table_summary(ctx, reported, candidates))
-    if chosen is None:
-        return fail(reported.reason, **reported.fail_extra)
-
-    # hook (issue 14, report engineer): what limits the cycle -> summary limiting,
-    # limiting_share (ocp.app.report.job_limiting; never raises)
-    from ocp.app.report import job_limiting
-
-    summary.update(job_limiting(job, problem, solved.res, chosen.table,
-                                chosen.smoothed.jerk_limit if chosen.smoothed else None))
+    if job.is_cycle:
+        table, move_of_row, reason = cycle_outputs(job, setup, ctxs, summary)
+        extra = {}
+    else:
+        chosen, reason = _one_section(ctxs[0], summary)
+        extra = chosen.fail_extra if reason else {}
+    if reason:
+        return fail(reason, **extra)
     summary["status"] = "solved"
     if job.compare:
         _compare(job, summary)
     summary["wall_time_s"] = time.perf_counter() - t_start
     if write:
-        write_job(out, ctx, chosen, summary, job.plots if plots is None else plots)
+        draw = job.plots if plots is None else plots
+        if job.is_cycle:
+            write_cycle(out, job, setup, ctxs, table, move_of_row, summary, draw)
+        else:
+            write_job(out, ctxs[0], chosen, summary, draw)
     return summary
+
+
+def _one_section(ctx: TableContext, summary: dict) -> tuple[Candidate, str | None]:
+    """A job of one move: its section's candidates, the chosen one (or the fallback whose
+    reason fails the job) and what limits it; fills ``summary``."""
+    candidates = make_candidates(ctx)
+    chosen = choose(ctx.job, candidates)
+    reported = chosen or fallback(candidates)
+    summary.update(table_summary(ctx, reported, candidates))
+    if chosen is None:
+        return reported, reported.reason
+    # hook (issue 14, report engineer): what limits the cycle -> summary limiting,
+    # limiting_share (ocp.app.report.job_limiting; never raises)
+    from ocp.app.report import job_limiting
+
+    summary.update(job_limiting(ctx.job, ctx.problem, ctx.res, chosen.table,
+                                chosen.smoothed.jerk_limit if chosen.smoothed else None))
+    return chosen, None
 
 
 def write_job(out: Path, ctx: TableContext, chosen: Candidate, summary: dict,

@@ -164,10 +164,11 @@ class Solved:
         return f"solver status {self.res.status}", hint
 
 
-def solve_ocp(job: Job, problem: MinTimeProblem, q_target_hint) -> Solved:
-    """The OCP on the job's mesh (from an IK guess along the law; a coarser mesh only if that
-    fails); for the free law also the point-to-point reference (``_free_law_with_ptp``)."""
-    method = Collocation(job.intervals, job.scheme, job.degree)
+def solve_ocp(job: Job, problem: MinTimeProblem, q_target_hint, method=None) -> Solved:
+    """The OCP on the job's mesh (or ``method``; from an IK guess along the law, a coarser mesh
+    only if that fails); for the free law also the point-to-point reference
+    (``_free_law_with_ptp``)."""
+    method = method or Collocation(job.intervals, job.scheme, job.degree)
     res = solve_problem(problem, method, job.solver, q_end_hint=q_target_hint)
     ptp = None
     if job.law == "free" and not problem.keep_orientation and res.success:
