@@ -516,7 +516,9 @@ def reexport_cycle(directory: Path, cycle: float | None, fmt: str, summary: dict
         chk = OcpCheck(figures, float(figures.get("max_torque_ratio") or 0) <= OCP_LIMIT_SLACK
                        and float(figures.get("max_velocity_ratio") or 0) <= OCP_LIMIT_SLACK)
         prob_k = dataclasses.replace(prob, q_start=part.q[0])
-        ctxs.append(TableContext(move_job(job, k), prob_k, Solved(part, setup.methods[k]), chk))
+        ptp = _ptp_reference(job, prob_k, part) if len(setup.problems) == 1 else None
+        ctxs.append(TableContext(move_job(job, k), prob_k, Solved(part, setup.methods[k], ptp),
+                                 chk))
     table, move_of_row, _notes, reason = cycle_table(job, ctxs)
     if table is None:
         raise VerificationError(f"{directory}: no table at cycle {job.cycle}: {reason}")
@@ -531,6 +533,22 @@ def reexport_cycle(directory: Path, cycle: float | None, fmt: str, summary: dict
     out = Path(directory) / f"setpoints_{_cycle_tag(job.cycle)}.{fmt}"
     atomic_write(out, data)
     return out
+
+
+def _ptp_reference(job: Job, problem: MinTimeProblem, part):
+    """A cycle of one free move was solved with the point-to-point reference
+    (``stages.solve_ocp``), which may be its table: made again at the export's cycle."""
+    from ocp.profile.ptp import ptp_move
+
+    if problem.law != "free" or problem.keep_orientation:
+        return None
+    q_end = problem.q_target if problem.q_target is not None else part.q[-1]
+    try:
+        return ptp_move(problem.robot, problem.q_start, q_end, job.cycle,
+                        effort_scale=job.torque_scale)
+    except (SolveError, ValueError, RuntimeError) as exc:
+        log.info("point-to-point reference failed: %s", exc)
+        return None
 
 
 def _stored_part(z, k: int, robot):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +20,7 @@ from models.errors import ConfigError
 from ocp.app.job import job_from_dict
 from ocp.app.pipeline import run_job
 
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 A_MAX = 5.0
 CLOSED_FORM_REL = 2e-3  # OCP T vs the bang-bang closed form at 16 intervals per move
 
@@ -270,3 +272,56 @@ def test_cycle_job_file_through_the_cli(tmp_path, root):
     assert s["status"] == "solved" and len(s["moves"]) == 5
     header = (out / "setpoints.csv").read_text().splitlines()[0].split(",")
     assert header[-1] == "move"
+
+
+# ------------------------------------------------------------------------------------------------
+# one pipeline: a target + law job is a cycle of one stop move
+# ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("law", [{"type": "free"}, {"type": "accel_decel"}])
+def test_one_move_cycle_equals_its_target_and_law_job(tmp_path, law):
+    """`moves: [one stop move]` and `target` + `law` are the same job (DESIGN.md): the same
+    OCP optimum and the same verified table, for the free law (whose table may be the
+    point-to-point reference) and a straight-line law. Before the one pipeline, the one-move
+    cycle missed the point-to-point candidate (0.780 s against 0.776 s on the paper's free
+    move)."""
+    from ocp.app.job import read_job_dict
+
+    base = read_job_dict(CONFIGS / "paper_6dof.yaml")
+    base.update({"plots": False, "transcription": {"intervals": 20}})
+    single = dict(base, law=law)
+    cycle = {k: v for k, v in base.items() if k not in ("target", "law")}
+    cycle["moves"] = [{"name": "only", "target": base["target"], "law": law}]
+    a = run_job(job_from_dict(single, "single.yaml"), tmp_path / "a")
+    b = run_job(job_from_dict(cycle, "cycle.yaml"), tmp_path / "b")
+    assert a["status"] == b["status"] == "solved", (a.get("reason"), b.get("reason"))
+    assert abs(rel(b["ocp_cycle_time_s"], a["ocp_cycle_time_s"])) < 1e-9
+    assert b["cycle_time_s"] == pytest.approx(a["cycle_time_s"], abs=1e-12)
+    ta, tb = read_table(tmp_path / "a" / "setpoints.csv"), read_table(tmp_path / "b" /
+                                                                       "setpoints.csv")
+    assert len(ta) == len(tb)
+    qa = np.array([[float(v) for k, v in r.items() if k.endswith("_position")] for r in ta])
+    qb = np.array([[float(v) for k, v in r.items() if k.endswith("_position")] for r in tb])
+    assert np.abs(qa - qb).max() < 1e-9
+    assert "move" in tb[0] and "move" not in ta[0]  # the cycle's table names its moves
+
+
+def test_one_free_move_cycle_reexports_its_own_table(tmp_path):
+    """A one-move free cycle whose table is the point-to-point reference: `cycleopt export`
+    at the same controller cycle makes that table again (it re-derives the reference)."""
+    from ocp.app import cli
+    from ocp.app.job import read_job_dict
+
+    base = read_job_dict(CONFIGS / "paper_6dof_free.yaml")
+    cycle = {k: v for k, v in base.items() if k not in ("target", "law")}
+    cycle.update({"plots": False, "transcription": {"intervals": 20},
+                  "moves": [{"name": "only", "target": base["target"]}]})
+    s = run_job(job_from_dict(cycle, "cycle.yaml"), tmp_path)
+    assert s["status"] == "solved", s.get("reason")
+    assert cli.main(["export", str(tmp_path), "--cycle", str(s["cycle_s"])]) == 0
+    tag = f"{s['cycle_s']:g}"
+    solved, again = read_table(tmp_path / "setpoints.csv"), read_table(
+        tmp_path / f"setpoints_{tag}.csv")
+    assert len(solved) == len(again)
+    for r1, r2 in zip(solved, again):
+        for key in r1:
+            assert abs(float(r1[key]) - float(r2[key])) < 1e-9, key
