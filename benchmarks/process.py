@@ -66,9 +66,9 @@ def _child(job: str, out: str, result: str) -> int:
         setattr(mod, name, wrapper)
 
     timed(pipeline, "run_job", "run_job")
-    timed(pipeline, "build_problem", "build_problem")
-    timed(pipeline, "solve_ocp", "solve_problem")
-    timed(pipeline, "check_ocp", "ocp_check")
+    timed(pipeline, "build_cycle", "build_problem")
+    timed(pipeline, "solve_moves", "solve_problem")
+    timed(pipeline, "check_moves", "ocp_check")
     timed(export, "write_outputs", "writing")
     timed(plots, "start_job_plots", "plots_start")
     timed(plots.JobPlots, "wait", "plots_wait")
