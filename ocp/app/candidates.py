@@ -65,6 +65,9 @@ class TableContext:
     check: OcpCheck
     profile: ExecutableProfile | None = None
     made: list = field(default_factory=list)
+    #: a study case (``run_job(lean=True)``): skip the ways that cannot be chosen and the
+    #: smoothing figures no decision uses (path deviations, tracking error)
+    lean: bool = False
 
     @property
     def res(self):
@@ -159,7 +162,8 @@ def law_timed(ctx: TableContext) -> Candidate | None:
     for scale in dict.fromkeys((1.0, r * (1 + 1e-4), r * 1.003)):
         try:
             traj = res.trajectory if scale == 1.0 else time_scaled(res.trajectory, scale)
-            sm = smooth(robot, traj, job.cycle, effort_scale=job.torque_scale)
+            sm = smooth(robot, traj, job.cycle, effort_scale=job.torque_scale,
+                        diagnostics=not ctx.lean)
         except (SolveError, ValueError) as exc:
             log.info("law-timed smoothing failed (%s)", exc)
             continue
@@ -189,8 +193,9 @@ def toppra_ruckig(ctx: TableContext) -> Candidate:
     job, robot = ctx.job, ctx.problem.robot
     cand = Candidate(TOPPRA)
     try:
+        extra = {"diagnostics": False} if ctx.lean else {}  # study cases: figures no one reads
         ctx.profile = executable_profile(robot, ctx.res.trajectory, job.cycle,
-                                         effort_scale=job.torque_scale)
+                                         effort_scale=job.torque_scale, **extra)
     except SolveError as exc:
         cand.reason = f"post-processing failed: {exc}"
         cand.fail_extra = {"ocp_limits_held": ctx.check.limits_held}
@@ -280,8 +285,9 @@ def least_slowdown(ctx: TableContext, base, ratio: float, smooth_kwargs: dict,
 
     def attempt(scale):
         try:
+            kw = {"diagnostics": not ctx.lean, **smooth_kwargs}
             cand = smooth(problem.robot, time_scaled(base, scale), job.cycle,
-                          effort_scale=job.torque_scale, **smooth_kwargs)
+                          effort_scale=job.torque_scale, **kw)
         except (SolveError, ValueError) as exc:
             tried.append({"scale": scale, "status": str(exc)[:200]})
             return None, np.inf
@@ -347,8 +353,14 @@ def verify(ctx: TableContext, cand: Candidate) -> Candidate:
 
 
 def make_candidates(ctx: TableContext, makers: list[Maker] | None = None) -> list[Candidate]:
-    """Every applicable way's candidate, verified, in maker order."""
+    """Every applicable way's candidate, verified, in maker order. ``ctx.lean`` (study cases):
+    once a verified candidate keeps the law's timing where the job asks for it
+    (``law_timing_kept``: ``choose`` takes it whatever the later ways give), the later ways
+    are not made (they cost a TOPP-RA retiming and Ruckig passes per case)."""
     for maker in makers or MAKERS:
+        if ctx.lean and ctx.law_timing_kept():
+            log.debug("lean: %s skipped (the law's timing is kept)", maker.__name__)
+            continue
         cand = maker(ctx)
         if cand is not None:
             ctx.made.append(verify(ctx, cand))
@@ -424,10 +436,14 @@ def explain(ctx: TableContext, cand: Candidate) -> str:
                 f"own motion ({t_ocp:.4f} s), slowed to a whole number of controller cycles "
                 f"({t_table:.4f} s), is the table; " + other)
     if cand.name == "law (OCP)":
-        return (f"the executable profile keeps the law's timing ({t_ocp:.4f} s), made "
-                f"jerk-limited by Ruckig ({t_table:.4f} s); TOPP-RA along the same path "
-                f"(without the law's timing) would take {t_retimed:.4f} s before smoothing "
-                f"(postprocess.timing: fastest takes the faster verified table)")
+        text = (f"the executable profile keeps the law's timing ({t_ocp:.4f} s), made "
+                f"jerk-limited by Ruckig ({t_table:.4f} s); ")
+        if prof is None and ctx.lean:
+            return text + ("TOPP-RA along the same path was not computed (a study case: the "
+                           "law's timing is kept)")
+        return text + (f"TOPP-RA along the same path (without the law's timing) would take "
+                       f"{t_retimed:.4f} s before smoothing (postprocess.timing: fastest "
+                       f"takes the faster verified table)")
     text = _explain_retimed(job, t_ocp, t_retimed, ctx.check.limits_held)
     repair = cand.notes.get("path_repair") or {}
     if cand.name == TOPPRA and repair.get("time_scale"):

@@ -36,13 +36,22 @@ from ocp.app.stages import (  # noqa: F401  (build_problem: part of this module'
 log = logging.getLogger(__name__)
 
 
-def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = None) -> dict:
+def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = None,
+            warm=None, lean: bool = False) -> dict:
     """Run one job; returns the summary. Bad input raises ConfigError before anything is
-    written; a failed solve or verification writes summary.json with status "failed" only."""
+    written; a failed solve or verification writes summary.json with status "failed" only.
+
+    For study cases (``ocp.app.study``): ``warm`` (``ocp.problem.solve.WarmStart``) starts the
+    OCP from the nearest finished case of the same structure (cold IK start if that fails);
+    ``lean`` skips what neither the chosen table nor its verification needs: the TOPP-RA table
+    when the law's own timing verified and is kept (``postprocess.timing: law``), and the
+    job's ``compare:`` strategies. ``cycle_time_s`` and the verification figures are the same
+    (the summary then has no ``retimed_cycle_time_s`` and no ``compare``)."""
     if job.is_cycle:  # several moves: the same stages, per move and section (ocp.app.cycle)
         from ocp.app.cycle import run_cycle
 
-        return run_cycle(job, out, write=write, plots=plots, compare=_compare)
+        return run_cycle(job, out, write=write, plots=plots,
+                         compare=None if lean else _compare)
     t_start = time.perf_counter()
     problem, q_target_hint = build_problem(job)
     summary = job_summary(job, problem)
@@ -50,7 +59,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     def fail(reason: str, **extra) -> dict:
         return failed(summary, reason, t_start, out, write, **extra)
 
-    solved = solve_ocp(job, problem, q_target_hint)
+    solved = solve_ocp(job, problem, q_target_hint, warm=warm)
     summary.update(solved.summary(job, problem))
     if not solved.ok:
         reason, hint = solved.failure(job)
@@ -61,7 +70,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     if check.path_error:
         return fail(check.path_error, hint=path_hint(job))
 
-    ctx = TableContext(job, problem, solved, check)
+    ctx = TableContext(job, problem, solved, check, lean=lean)
     candidates = make_candidates(ctx)
     chosen = choose(job, candidates)
     reported = chosen or fallback(candidates)
@@ -76,7 +85,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     summary.update(job_limiting(job, problem, solved.res, chosen.table,
                                 chosen.smoothed.jerk_limit if chosen.smoothed else None))
     summary["status"] = "solved"
-    if job.compare:
+    if job.compare and not lean:
         _compare(job, summary)
     summary["wall_time_s"] = time.perf_counter() - t_start
     if write:

@@ -164,14 +164,18 @@ class Solved:
         return f"solver status {self.res.status}", hint
 
 
-def solve_ocp(job: Job, problem: MinTimeProblem, q_target_hint) -> Solved:
+def solve_ocp(job: Job, problem: MinTimeProblem, q_target_hint, warm=None) -> Solved:
     """The OCP on the job's mesh (from an IK guess along the law; a coarser mesh only if that
-    fails); for the free law also the point-to-point reference (``_free_law_with_ptp``)."""
+    fails); for the free law also the point-to-point reference (``_free_law_with_ptp``).
+    ``warm`` (``ocp.problem.solve.WarmStart``, studies): start from the nearest finished case
+    of the same structure first, and keep this solution for the next ones."""
     method = Collocation(job.intervals, job.scheme, job.degree)
-    res = solve_problem(problem, method, job.solver, q_end_hint=q_target_hint)
+    res = solve_problem(problem, method, job.solver, q_end_hint=q_target_hint, warm=warm)
     ptp = None
     if job.law == "free" and not problem.keep_orientation and res.success:
         ptp, res = _free_law_with_ptp(job, problem, method, res)
+    if warm is not None:
+        warm.keep(res)
     return Solved(res, method, ptp)
 
 

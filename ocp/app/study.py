@@ -69,7 +69,8 @@ from ocp.app.job import job_from_dict, read_job_dict
 
 log = logging.getLogger(__name__)
 
-STUDY_KEYS = ("name", "base", "mode", "set", "axes", "line", "plots", "description")
+STUDY_KEYS = ("name", "base", "mode", "set", "axes", "line", "plots", "warm_start",
+              "description")
 MODES = ("grid", "zip")
 AXIS_KEYS = ("key", "values", "workspace", "name")
 WORKSPACE_KEYS = ("box", "plane", "spacing")
@@ -89,6 +90,12 @@ VERIFICATION_COLUMNS = ("max_torque_ratio", "max_velocity_ratio", "max_accelerat
 RESULT_COLUMNS = ("status", "reason", "cycle_time_s", "ocp_cycle_time_s", "solve_time_s",
                   "setup_time_s", "iterations", *VERIFICATION_COLUMNS, "case_wall_s",
                   "finished_at")
+#: study.csv columns after RESULT_COLUMNS (issue 13): how the case's OCP was started. Not
+#: required in a case record (records written before them stay valid).
+WARM_COLUMNS = ("warm_start", "warm_start_from")
+WARM_STATES = ("cold", "warm", "fallback", "off")
+#: local workers: cases handed to a worker at a time (its next one waits there, not here)
+DISPATCH_DEPTH = 2
 _KEY_RE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 
 
@@ -209,6 +216,8 @@ class Case:
     job: dict  # the resolved job (plain data, as a job file with the robot read in)
     digest: str
     group: str  # problem-structure key: cases of one group reuse one NLP
+    #: the case's swept values as numbers (``_case_features``): warm starts take the nearest
+    features: list = field(default_factory=list)
 
     @property
     def label(self) -> str:
@@ -227,6 +236,7 @@ class Study:
     plots: bool
     cases: list[Case] = field(default_factory=list)
     variants: list[dict] = field(default_factory=list)  # axis name -> value, per variant
+    warm_start: bool = True  # start each case's OCP from the nearest finished case
 
     @property
     def columns(self) -> list[str]:
@@ -446,6 +456,9 @@ def load_study(path) -> Study:
     plots = data.get("plots", True)
     if not isinstance(plots, bool):
         chk.fail("plots", plots, "expected true or false")
+    warm_start = data.get("warm_start", True)
+    if not isinstance(warm_start, bool):
+        chk.fail("warm_start", warm_start, "expected true or false")
     base_rel = data.get("base")
     base_doc = None
     if isinstance(base_rel, str) and base_rel.strip():
@@ -462,8 +475,9 @@ def load_study(path) -> Study:
     base = _based(chk, base_doc, sets, axes, line, path.parent, base_rel)
     chk.raise_if()
     study = Study(name=name, source=src, base=str(base_rel), mode=mode, axes=axes, line=line,
-                  plots=plots)
+                  plots=plots, warm_start=warm_start)
     _expand_cases(study, base, path.parent, src)
+    _case_features(study)
     return study
 
 
@@ -568,6 +582,51 @@ def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> None:
         raise ConfigError(lines, src)
 
 
+def _numbers(v) -> list | None:
+    """A value as a flat list of floats, or None if it is not all numbers."""
+    if isinstance(v, bool):
+        return [float(v)]
+    if isinstance(v, (int, float)):
+        return [float(v)] if math.isfinite(v) else None
+    if isinstance(v, (list, tuple)) and v:
+        out = []
+        for x in v:
+            sub = _numbers(x)
+            if sub is None:
+                return None
+            out += sub
+        return out
+    return None
+
+
+def _case_features(study: Study) -> None:
+    """Each case's ``features``: its swept values (``Case.values``: the axes, and the
+    operation of a line) as one vector, so that the distance between two cases says how alike
+    their problems are. A numeric axis (numbers or equal-length vectors, e.g. a target point)
+    is divided by its largest span (one factor per axis, so a gripper point keeps its
+    geometry); any other axis (strings, mappings, robot files, operations) is one-hot."""
+    cases = study.cases
+    if not cases:
+        return
+    parts = []
+    for col in cases[0].values:
+        vals = [c.values.get(col) for c in cases]
+        nums = [_numbers(v) for v in vals]
+        if all(x is not None for x in nums) and len({len(x) for x in nums}) == 1:
+            arr = np.array(nums, dtype=float)
+            span = float(np.max(arr.max(axis=0) - arr.min(axis=0)))
+            parts.append((arr - arr.min(axis=0)) / (span if span > 0 else 1.0))
+        else:
+            labels = [_text(v) for v in vals]
+            index = {lab: k for k, lab in enumerate(dict.fromkeys(labels))}
+            onehot = np.zeros((len(cases), len(index)))
+            onehot[np.arange(len(cases)), [index[lab] for lab in labels]] = 1.0
+            parts.append(onehot)
+    feats = np.hstack(parts) if parts else np.zeros((len(cases), 0))
+    for c, f in zip(cases, feats):
+        c.features = [float(x) for x in f]
+
+
 def _case_doc(base: dict, axes, combo, op, folder: Path, robot_files: dict) -> dict:
     """One case's job mapping: the base with the axes' values and the operation's overrides
     (a robot axis value is a robot file, read once)."""
@@ -612,13 +671,18 @@ def _worker_init() -> None:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
 
 
-def run_case(job: dict, source: str) -> dict:
-    """Run one case job (a resolved job dict); returns its record (plain JSON data)."""
+def run_case(job: dict, source: str, warm: dict | None = None) -> dict:
+    """Run one case job (a resolved job dict); returns its record (plain JSON data).
+
+    ``warm`` (``{"features": [...], "case": index, "scope": str}``, or None: a cold start as
+    ``cycleopt solve``): start the OCP from the nearest case of the same structure finished
+    earlier in this process (``ocp.problem.solve.WarmStart``), falling back to the cold IK start
+    if that fails; the record says which (``warm_start``, ``warm_start_from``)."""
     with _RUN_LOCK:
-        return _run_case(job, source)
+        return _run_case(job, source, warm)
 
 
-def _run_case(job_dict: dict, source: str) -> dict:
+def _run_case(job_dict: dict, source: str, warm: dict | None = None) -> dict:
     from ocp.app.export import _jsonable
     from ocp.app.pipeline import run_job
     from ocp.problem.build import _CACHE
@@ -626,9 +690,16 @@ def _run_case(job_dict: dict, source: str) -> dict:
     t0 = time.perf_counter()
     before = set(_CACHE)
     rec: dict = {"status": "error", "reason": "", "summary": None}
+    ws = None
+    if warm is not None:
+        from ocp.problem.solve import WarmStart
+
+        ws = WarmStart(features=list(warm.get("features") or []), label=warm.get("case"),
+                       scope=warm.get("scope"))
     try:
         job = job_from_dict(job_dict, source)
-        summary = run_job(job, Path("."), write=False)
+        # lean: a study table needs the chosen table and its verification only
+        summary = run_job(job, Path("."), write=False, warm=ws, lean=True)
         rec["status"] = summary.get("status", "failed")
         rec["reason"] = summary.get("reason", "") or ""
         rec["summary"] = summary
@@ -652,6 +723,12 @@ def _run_case(job_dict: dict, source: str) -> dict:
         "case_wall_s": time.perf_counter() - t0,
         "worker": f"{platform.node()}:{os.getpid()}",
         "finished_at": _now(),
+        # how the OCP started: cold (IK guess: no finished neighbour of its structure here),
+        # warm (from case warm_start_from), fallback (that failed: solved from the IK guess),
+        # off (warm starts switched off); None when no OCP was solved (infeasible, error)
+        "warm_start": (None if s.get("iterations") is None else
+                       "off" if ws is None else ws.status),
+        "warm_start_from": ws.source if ws is not None and ws.status != "cold" else None,
     })
     return _jsonable(rec)
 
@@ -670,37 +747,98 @@ def usable_cpus() -> int:
         return os.cpu_count() or 1
 
 
-def _local_runner(tasks: list[tuple[str, dict]], source: str, workers: int):
+def _chunks(tasks: list, workers: int) -> list[list]:
+    """``tasks`` cut into ``workers`` contiguous runs of (nearly) equal length, in order."""
+    size, extra = divmod(len(tasks), workers)
+    out, at = [], 0
+    for i in range(workers):
+        k = size + (1 if i < extra else 0)
+        out.append(tasks[at:at + k])
+        at += k
+    return out
+
+
+def _local_runner(tasks: list[tuple[str, dict, dict | None]], source: str, workers: int):
+    """Run the tasks on ``workers`` local processes (spawn), yielding (digest, record) as they
+    finish, (digest, None) for a case whose worker died.
+
+    Each worker has its own one-process pool and works through a contiguous run of the tasks
+    (``_chunks``: the cases in study order, grouped by structure), so that a case's neighbours
+    tend to finish in the same process before it (warm starts). A worker whose run is done
+    takes the last task of the longest run left (so no worker idles while cases wait; it then
+    works backwards through that run's end). A worker holds at most ``DISPATCH_DEPTH`` tasks."""
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    import signal
+    from collections import deque
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_worker_init)
+    mp = multiprocessing.get_context("spawn")
+    queues = [deque(ch) for ch in _chunks(list(tasks), workers)]
+    pools = [ProcessPoolExecutor(max_workers=1, mp_context=mp, initializer=_worker_init)
+             for _ in range(workers)]
+    alive = [True] * workers
+    held = [0] * workers
+    running: dict = {}  # future -> (worker, digest, submission number)
+    submitted = itertools.count()
+
+    def next_task(i):
+        if queues[i]:
+            return queues[i].popleft()
+        j = max(range(workers), key=lambda k: len(queues[k]))
+        return queues[j].pop() if queues[j] else None
+
+    def feed(i):
+        while alive[i] and held[i] < DISPATCH_DEPTH:
+            task = next_task(i)
+            if task is None:
+                return
+            digest, job, warm = task
+            fut = pools[i].submit(run_case, job, source, warm)
+            running[fut] = (i, digest, next(submitted))
+            held[i] += 1
+
     clean = False
     try:
         # the workers start with SIGINT ignored (inherited through exec): a Ctrl-C while they
         # import goes to this process only, not as a traceback from each of them
-        import signal
-
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
-            futs = {ex.submit(run_case, job, source): digest for digest, job in tasks}
+            for i in range(workers):
+                feed(i)
         finally:
             signal.signal(signal.SIGINT, previous)
-        for fut in as_completed(futs):
-            try:
-                yield futs[fut], fut.result()
-            except BrokenProcessPool as exc:
-                log.warning("a worker process died (%s): case %s not recorded", exc, futs[fut])
-                yield futs[fut], None
+        while running:
+            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for fut in sorted(done, key=lambda f: running[f][2]):
+                i, digest, _ = running.pop(fut)
+                held[i] -= 1
+                try:
+                    rec = fut.result()
+                except BrokenProcessPool as exc:
+                    log.warning("a worker process died (%s): case %s not recorded", exc,
+                                digest)
+                    alive[i] = False
+                    rec = None
+                yield digest, rec
+                feed(i)
+            if not any(alive):  # every worker died: what is left is not recorded either
+                for q in queues:
+                    while q:
+                        yield q.popleft()[0], None
+            else:
+                for i in range(workers):  # a dead worker's run goes to the others
+                    if alive[i] and held[i] < DISPATCH_DEPTH:
+                        feed(i)
         clean = True
     finally:
+        procs = [p for pool in pools for p in list(getattr(pool, "_processes", {}).values())]
         if clean:
-            ex.shutdown(wait=True)
+            for pool in pools:
+                pool.shutdown(wait=True)
         else:  # Ctrl-C or an error: drop what has not started, stop the running workers
-            procs = list(getattr(ex, "_processes", {}).values())
-            ex.shutdown(wait=False, cancel_futures=True)
+            for pool in pools:
+                pool.shutdown(wait=False, cancel_futures=True)
             for p in procs:
                 if p.is_alive():
                     p.terminate()
@@ -720,7 +858,7 @@ def _connect(scheduler: str):
         raise CycleoptError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
 
 
-def _dask_runner(tasks: list[tuple[str, dict]], source: str, client):
+def _dask_runner(tasks: list[tuple[str, dict, dict | None]], source: str, client):
     import uuid
 
     from distributed import as_completed
@@ -728,9 +866,9 @@ def _dask_runner(tasks: list[tuple[str, dict]], source: str, client):
     run_id = uuid.uuid4().hex[:8]
     futs = {}
     try:
-        for digest, job in tasks:
-            f = client.submit(run_case, job, source, key=f"cycleopt-case-{digest}-{run_id}",
-                              pure=False)
+        for digest, job, warm in tasks:
+            f = client.submit(run_case, job, source, warm,
+                              key=f"cycleopt-case-{digest}-{run_id}", pure=False)
             futs[f] = digest
         for fut in as_completed(list(futs)):
             try:
@@ -804,6 +942,12 @@ def record_problem(rec, digest: str) -> str | None:
     for k in ("finished_at", "worker"):
         if rec.get(k) is not None and not isinstance(rec.get(k), str):
             return f"{k} = {short(rec.get(k))}, expected a string"
+    if rec.get("warm_start") is not None and rec.get("warm_start") not in WARM_STATES:
+        return (f"warm_start = {short(rec.get('warm_start'))}, expected one of "
+                f"{', '.join(WARM_STATES)}")
+    v = rec.get("warm_start_from")
+    if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 0):
+        return f"warm_start_from = {short(v)}, expected a case index (an integer >= 0)"
     return None
 
 
@@ -880,17 +1024,19 @@ def _run_study(study: Study, out: Path, *, workers, scheduler, retry_failed,
     skipped = sum(1 for c in study.cases if c.digest in records)
     # one task per distinct digest, dispatched grouped by problem structure
     order: dict[str, int] = {}
-    tasks: list[tuple[str, dict, str]] = []
+    tasks: list[tuple[str, dict, str, dict | None]] = []
     seen = set()
     for c in study.cases:
         if c.digest in records or c.digest in seen:
             continue
         seen.add(c.digest)
         order.setdefault(c.group, len(order))
-        tasks.append((c.digest, c.job, c.group))
+        warm = ({"features": c.features, "case": c.index, "scope": study.source}
+                if study.warm_start else None)
+        tasks.append((c.digest, c.job, c.group, warm))
     tasks.sort(key=lambda t: order[t[2]])  # stable: case order within a group
     cluster, n_workers, runner, slots = None, None, None, len(tasks)
-    jobs = [(d, j) for d, j, _ in tasks]
+    jobs = [(d, j, w) for d, j, _, w in tasks]
     if scheduler:
         cluster = {"scheduler": scheduler}
         if tasks:  # a rerun with nothing left to do does not need the cluster
@@ -948,10 +1094,10 @@ def _run_study(study: Study, out: Path, *, workers, scheduler, retry_failed,
 def _row(case: Case, rec: dict | None) -> dict:
     row = {"case": case.index, "digest": case.digest, **case.values, **case.extra}
     if rec is None:
-        row.update({k: None for k in RESULT_COLUMNS})
+        row.update({k: None for k in (*RESULT_COLUMNS, *WARM_COLUMNS)})
         row["status"] = "not_run"
         return row
-    row.update({k: rec.get(k) for k in RESULT_COLUMNS})
+    row.update({k: rec.get(k) for k in (*RESULT_COLUMNS, *WARM_COLUMNS)})
     return row
 
 
@@ -1030,7 +1176,7 @@ def write_tables(study: Study, out: Path, records: dict, *, skipped: int, wall: 
         r = _row(c, records.get(c.digest))
         r["_variant"] = c.variant
         rows.append(r)
-    columns = ["case", "digest", *study.columns, *RESULT_COLUMNS]
+    columns = ["case", "digest", *study.columns, *RESULT_COLUMNS, *WARM_COLUMNS]
     atomic_write(out / "study.csv", rows_csv(rows, columns))
     counts = {s: sum(1 for r in rows if r["status"] == s) for s in (*STATUSES, "not_run")}
     ran = sum(1 for c in study.cases if c.digest in records) - skipped
@@ -1064,6 +1210,10 @@ def write_tables(study: Study, out: Path, records: dict, *, skipped: int, wall: 
         "execution": cluster if cluster else {"local_workers": workers},
         "nlp_builds": sum(int(records[d].get("nlp_built", 0)) for d in
                           {c.digest for c in study.cases} if d in records),
+        # how the cases' OCPs started (issue 13): counts of warm_start over the rows
+        "warm_start": {"enabled": study.warm_start,
+                       **{k: sum(1 for r in rows if r.get("warm_start") == k)
+                          for k in WARM_STATES}},
         "versions": versions, "machine": _machine(), "line": line,
     }
     if plots:

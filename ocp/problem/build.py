@@ -32,6 +32,7 @@ def transcribe(problem: MinTimeProblem, method: Collocation, solver: dict) -> Tr
             tp = StagewiseProblem(problem, method, solver)
         else:
             tp = TranscribedProblem(problem, method, solver)
+        tp.cache_key = key  # what warm starts are stored under (ocp.problem.solve.WarmStart)
         _CACHE[key] = tp
     else:
         log.debug("reusing NLP for structure %s", key[1:])

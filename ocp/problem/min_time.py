@@ -231,10 +231,25 @@ class MinTimeProblem:
                 src)
 
 
+_REACH: dict = {}  # (geometry, sampling bounds) -> robot.reach(): the same numbers every time
+
+
 def length_scale(robot: Robot) -> float:
     """The robot's size for length tolerances: its reach [m], at least 1 (so a tolerance given
-    for a metre-sized arm holds as is there, and grows with an arm given in millimetres)."""
-    return max(1.0, float(robot.reach()))
+    for a metre-sized arm holds as is there, and grows with an arm given in millimetres).
+
+    ``robot.reach()`` samples 20000 poses (seeded: deterministic) and is asked three times per
+    job; it depends on the geometry and the position limits only, so it is computed once per
+    process for each (a study's cases share it)."""
+    lo, hi = robot.sampling_bounds()
+    key = (robot.geometry, tuple(np.asarray(lo, float).tolist()),
+           tuple(np.asarray(hi, float).tolist()))
+    reach = _REACH.get(key)
+    if reach is None:
+        if len(_REACH) > 64:
+            _REACH.clear()
+        reach = _REACH[key] = float(robot.reach())
+    return max(1.0, reach)
 
 
 def resolve_endpoint(robot: Robot, endpoint, label: str, source: str, seed=None,

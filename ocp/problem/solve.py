@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import logging
 import time
+from collections import deque
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,20 +46,149 @@ def guess_from_result(problem: MinTimeProblem, res: OcpResult, tp: TranscribedPr
     return guess
 
 
+# ------------------------------------------------------------------------------------------------
+# warm starts (studies): each case from the nearest finished case of its structure
+# ------------------------------------------------------------------------------------------------
+WARM_STORE_SIZE = 256  # solutions kept per structure and scope (the most recent)
+
+
+@dataclass
+class _Stored:
+    features: np.ndarray
+    label: object
+    point: object  # transcription.SolutionPoint
+
+
+class WarmStore:
+    """The solutions of finished cases in this process, per (scope, NLP structure): a bounded
+    store (the ``WARM_STORE_SIZE`` most recent per key) that ``nearest`` searches by the
+    distance between the cases' feature vectors (their swept values, normalised)."""
+
+    def __init__(self, size: int = WARM_STORE_SIZE):
+        self.size = size
+        self._by_key: dict = {}
+
+    def nearest(self, key, features) -> _Stored | None:
+        entries = self._by_key.get(key)
+        if not entries:
+            return None
+        f = np.asarray(features, dtype=float)
+        best, best_d = None, np.inf
+        for e in reversed(entries):  # ties: the most recent
+            if e.features.shape != f.shape:
+                continue
+            d = float(np.sum((e.features - f) ** 2))
+            if d < best_d:
+                best, best_d = e, d
+        return best
+
+    def add(self, key, features, label, point) -> None:
+        entries = self._by_key.setdefault(key, deque(maxlen=self.size))
+        entries.append(_Stored(np.asarray(features, dtype=float), label, point))
+
+    def clear(self) -> None:
+        self._by_key.clear()
+
+    def __len__(self) -> int:
+        return sum(len(v) for v in self._by_key.values())
+
+
+#: the store of this process (study workers are long-lived: it serves every case they run)
+WARM_STORE = WarmStore()
+
+
+@dataclass
+class WarmStart:
+    """A request to warm-start one solve, and what came of it.
+
+    ``scope`` (e.g. the study file) and the NLP's structure key select the store's entries;
+    ``features`` (the case's swept values, normalised) find the nearest; ``label`` names this
+    case for later ones (e.g. its case index). ``solve_problem`` fills in ``source`` (the label
+    it started from, None: cold), ``status`` ("cold": no neighbour or no warm-capable NLP;
+    "warm": solved from the neighbour; "fallback": the warm solve failed with ``reason``, the
+    cold IK start was used) and ``store``s the solution when the solve succeeds."""
+
+    features: object = ()
+    label: object = None
+    scope: object = None
+    store: WarmStore = field(default_factory=lambda: WARM_STORE)
+    source: object = None
+    status: str = "cold"
+    reason: str = ""
+    iterations: int = 0  # of the warm attempt (also when it failed)
+    store_key: object = None  # set by solve_problem: (scope, the NLP's structure key)
+
+    def key(self, tp) -> tuple:
+        return (self.scope, getattr(tp, "cache_key", None) or id(tp))
+
+    def keep(self, res: OcpResult) -> None:
+        """Store a successful solution (of the NLP ``solve_problem`` used) for the next
+        cases."""
+        if self.store_key is not None and res.success and \
+                getattr(res, "point", None) is not None:
+            self.store.add(self.store_key, self.features, self.label, res.point)
+
+
+def _warm_attempt(problem, tp, guess, warm: WarmStart) -> OcpResult | None:
+    """The solve from the nearest stored neighbour, or None (no neighbour, or the warm solve
+    failed: ``warm.status`` says which)."""
+    if not getattr(tp, "warm_starts", False):
+        return None
+    near = warm.store.nearest(warm.key(tp), warm.features)
+    if near is None:
+        return None
+    warm.source = near.label
+    try:
+        res = tp.solve_warm(problem, near.point, guess)
+    except (ValueError, RuntimeError) as exc:  # a point of another size, an IPOPT error
+        warm.status, warm.reason = "fallback", f"{type(exc).__name__}: {exc}"
+        log.info("warm start from %s failed (%s); cold start", near.label, warm.reason)
+        return None
+    warm.iterations = res.iterations
+    if not res.success:
+        warm.status, warm.reason = "fallback", f"solver status {res.status}"
+        log.info("warm start from %s: %s; cold start", near.label, res.status)
+        return res
+    warm.status = "warm"
+    return res
+
+
 def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
-                  q_end_hint=None) -> OcpResult:
+                  q_end_hint=None, warm: WarmStart | None = None) -> OcpResult:
     """Solve on the requested mesh from the IK guess; if that fails, solve a coarser mesh
     (COARSE_INTERVALS, or half the requested one if that is not finer) and start the requested
     mesh from its solution.
 
     Measured on the example jobs (50 intervals), the direct solve takes 13-27 iterations, the
     coarse-to-fine route 50-190 in total, so continuation is the fallback, not the default.
-    ``iterations`` and ``solve_time`` count every attempt; ``stats["attempts"]`` lists them."""
+    ``iterations`` and ``solve_time`` count every attempt; ``stats["attempts"]`` lists them.
+
+    ``warm`` (studies): first solve from the nearest finished case of the same structure
+    (``WarmStart``; the same NLP as the cold solve: t_ref, parameters and bounds from the IK
+    guess); if that fails, everything above from the IK guess, as without ``warm``."""
     t0 = time.perf_counter()
     tp = transcribe(problem, method, solver)
-    res = tp.solve(problem, initial_guess(problem, tp, q_end_hint))
-    attempts = [{"intervals": method.intervals, "start": "ik", "status": res.status,
-                 "iterations": res.iterations}]
+    guess = initial_guess(problem, tp, q_end_hint)
+    attempts = []
+    spent_iter, spent_time = 0, 0.0
+    res = None
+    if warm is not None:
+        warm.store_key = warm.key(tp) if getattr(tp, "warm_starts", False) else None
+        res = _warm_attempt(problem, tp, guess, warm)
+    if res is not None:
+        attempts.append({"intervals": method.intervals, "start": "warm",
+                         "from": warm.source, "status": res.status,
+                         "iterations": res.iterations})
+        if res.success:
+            res.stats["attempts"] = attempts
+            res.stats["wall_time_s"] = time.perf_counter() - t0
+            return res
+        spent_iter, spent_time = res.iterations, res.solve_time
+    res = tp.solve(problem, guess)
+    res.iterations += spent_iter
+    res.solve_time += spent_time
+    attempts.append({"intervals": method.intervals, "start": "ik", "status": res.status,
+                     "iterations": res.iterations - spent_iter})
     n_coarse = COARSE_INTERVALS if method.intervals > COARSE_INTERVALS else \
         max(method.intervals // 2, 2 * problem.n_phases)
     if not res.success and n_coarse < method.intervals:

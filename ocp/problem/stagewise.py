@@ -61,6 +61,8 @@ BIG = 1e20
 class StagewiseProblem(TranscribedProblem):
     """The HS transcription in stage-wise form, solved by fatrop (or IPOPT, for comparison)."""
 
+    WARM_STARTS = False  # its own solve and layout: cases start from the IK guess
+
     def __init__(self, problem: MinTimeProblem, method: Collocation, solver: dict):
         if method.scheme != "hermite_simpson":
             raise ValueError("the stage-wise (fatrop) transcription is Hermite-Simpson only")

@@ -194,6 +194,22 @@ class OcpResult:
     law_acceleration: np.ndarray | None
     trajectory: Trajectory = field(repr=False)
     stats: dict = field(default_factory=dict, repr=False)
+    #: the NLP point IPOPT returned (primal and dual), for a warm start of a neighbour
+    point: SolutionPoint | None = field(default=None, repr=False)
+
+
+@dataclass
+class SolutionPoint:
+    """A solution of one ``TranscribedProblem`` as IPOPT returned it: the scaled primal ``x``,
+    the bound and constraint multipliers, and the parameters ``par`` (with ``t_ref``) it was
+    scaled by. ``TranscribedProblem.warm_start_point`` turns it into the start of another case
+    of the same structure (re-scaled to that case's t_ref and parameters)."""
+
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    par: np.ndarray
+    t_ref: float
 
 
 class TranscribedProblem:
@@ -210,6 +226,7 @@ class TranscribedProblem:
         self._structure(problem, method, solver)
         cols = self._symbols(problem.robot)
         self._rows: list = []
+        self._row_scales: list = []
         self._defects(cols)
         self._efforts(problem, cols)
         self._jerk(problem, cols)
@@ -322,9 +339,19 @@ class TranscribedProblem:
         c.node_idx, c.ctrl_idx, c.n_int = node_idx, ctrl_idx, len(h_sel)
         c.h_row = ca.mtimes((c.t_hat * c.t_ref).T, ca.DM(np.array(h_sel).T))
 
-    def _add(self, expr, kind: str) -> None:
-        """A group of constraint rows of one kind (``_ROW_BOUNDS``)."""
-        self._rows.append((ca.vec(expr), (kind, expr.numel())))
+    def _add(self, expr, kind: str, scale=None) -> None:
+        """A group of constraint rows of one kind (``_ROW_BOUNDS``). ``scale`` (an expression
+        of the parameters p only, one entry per row of ``vec(expr)``, default 1): the row is a
+        physical quantity times ``scale``. Only warm starts use it (``warm_start_point``: a
+        neighbour's multipliers re-scaled to this case's parameters); the NLP does not."""
+        size = expr.numel()
+        if scale is None:
+            scale = ca.DM.ones(size)
+        scale = ca.vec(scale)
+        if scale.numel() != size:
+            raise ValueError(f"row scale of {scale.numel()} entries for {size} rows")
+        self._rows.append((ca.vec(expr), (kind, size)))
+        self._row_scales.append(scale)
 
     # ----- the constraint groups -----------------------------------------------------------
     def _defects(self, c) -> None:
@@ -350,9 +377,12 @@ class TranscribedProblem:
                 (vm_ - 0.5 * (v0_ + v1_) - hs_ / 8 * (a0_ - a1_)) / (hs_ * ar_),
                 (v1_ - v0_ - hs_ / 6 * (a0_ + 4 * am_ + a1_)) / (hs_ * ar_))
         defect_fn = ca.Function("defects", [yb, ydb, ub, hs_, vr_, ar_], [dfx])
+        ivr, iar = 1 / c.v_refc, 1 / c.a_refc  # per interval (h is physical, not a scale)
+        one = ca.vertcat(ca.repmat(ivr, nu, 1), ca.repmat(iar, nu, 1)) if radau else \
+            ca.vertcat(ivr, ivr, iar, iar)
         self._add(defect_fn.map(c.n_int)(c.Y[:, c.node_idx], c.Yd[:, c.node_idx],
                                          c.Ydd[:, c.ctrl_idx], c.h_row, c.v_refc, c.a_refc),
-                  "eq")
+                  "eq", ca.repmat(one, c.n_int, 1))
 
     def _efforts(self, problem: MinTimeProblem, c) -> None:
         """Efforts at the control points (bounded +-1 after scaling by the effort limit), and
@@ -360,14 +390,14 @@ class TranscribedProblem:
         n, cn = self.n, self.mesh.control_nodes
         qc, qdc = c.Y[0:n, cn], c.Yd[0:n, cn]
         tau_c = c.fns["inverse_dynamics"].map(c.C)(qc, qdc, c.Qdd, c.theta)  # (n, C)
-        self._add(tau_c / c.tau_refc, "effort")
+        self._add(tau_c / c.tau_refc, "effort", ca.repmat(1 / c.tau_refc, c.C, 1))
         if np.any(self.ts_mask):
             k_ts = ca.vec(c.pv["ts_k"])
             idx = np.flatnonzero(self.ts_mask).tolist()
             for s1 in (1, -1):
                 for s2 in (1, -1):
                     self._add((s1 * tau_c[idx, :] + s2 * qdc[idx, :] * k_ts[idx])
-                              / c.tau_refc[idx], "ts")
+                              / c.tau_refc[idx], "ts", ca.repmat(1 / c.tau_refc[idx], c.C, 1))
 
     def _jerk(self, problem: MinTimeProblem, c) -> None:
         """Jerk limits (HS: the acceleration is quadratic per interval, its derivative linear,
@@ -387,8 +417,10 @@ class TranscribedProblem:
                                ca.vertcat((c0 + jl * hj) / arj, (c1 + jl * hj) / arj)])
         jl_p = ca.vec(c.pv["j_lim"])[jidx]
         up, lo_ = jerk_fn.map(c.n_int)(c.Qdd[jidx, c.ctrl_idx], c.h_row, jl_p, c.a_refc[jidx])
-        self._add(up, "le0")
-        self._add(lo_, "ge0")
+        iarj = 1 / c.a_refc[jidx]
+        per = ca.repmat(ca.vertcat(iarj, iarj), c.n_int, 1)
+        self._add(up, "le0", per)
+        self._add(lo_, "ge0", per)
 
     # ----- the law on the tool point --------------------------------------------------------
     # Hermite-Simpson: the law's position and velocity at the interval ends only; the
@@ -467,21 +499,24 @@ class TranscribedProblem:
         v_scale = c.l_ref / c.t_ref
         ab = (c.p0, c.pT - c.p0) if self.law in ("path", "accel_decel") else (c.p0, c.pT)
         Y, Yd = c.Y, c.Yd
-        terms = []
+        terms, scales = [], []
         if self.law_nodes:
             ln = self.law_nodes
             terms.append(law_fn.map(len(ln))(Y[0:n, ln], Yd[0:n, ln], Y[n:, ln], Yd[n:, ln],
                                              ab[0], ab[1], c.l_ref, v_scale)[0])
+            scales.append(ca.repmat(1 / c.l_ref, terms[-1].numel(), 1))
         if self.vel_nodes and self.law != "free":
             vn = self.vel_nodes
             terms.append(law_fn.map(len(vn))(Y[0:n, vn], Yd[0:n, vn], Y[n:, vn], Yd[n:, vn],
                                              ab[0], ab[1], c.l_ref, v_scale)[1])
+            scales.append(ca.repmat(1 / v_scale, terms[-1].numel(), 1))
         if terms:
-            self._add(ca.vertcat(*[ca.vec(t) for t in terms]), "eq")
+            self._add(ca.vertcat(*[ca.vec(t) for t in terms]), "eq", ca.vertcat(*scales))
         if self.end_tolerance:  # |p(T) - target|^2 <= tol^2, scaled
             gap = law.p - b_s
             tol_fn = ca.Function("tol", [law.q, b_s, lr], [ca.sumsqr(gap) / lr**2 - 1.0])
-            self._add(tol_fn(Y[0:n, -1], c.pT, c.pv["tol"][0]), "le0")
+            self._add(tol_fn(Y[0:n, -1], c.pT, c.pv["tol"][0]), "le0",
+                      1 / c.pv["tol"][0] ** 2)
 
     def _initial_velocity(self, c, law) -> None:
         """constant_acceleration from a moving start: the tool's velocity at t = 0 is v0."""
@@ -489,8 +524,9 @@ class TranscribedProblem:
             return
         n = self.n
         v0_fn = ca.Function("v0", [law.q, law.qd], [ca.mtimes(law.bt, law.v)])
-        self._add((v0_fn(c.Y[0:n, 0], c.Yd[0:n, 0]) - ca.mtimes(law.bt, c.v0))
-                  / ca.fmax(ca.norm_2(c.v0), 1e-3), "eq")
+        v0_ref = ca.fmax(ca.norm_2(c.v0), 1e-3)
+        self._add((v0_fn(c.Y[0:n, 0], c.Yd[0:n, 0]) - ca.mtimes(law.bt, c.v0)) / v0_ref, "eq",
+                  ca.repmat(1 / v0_ref, self.law_rank, 1))
 
     def _orientation(self, c, law) -> None:
         """orientation: keep: the tool rotation stays R0 (at the law's nodes; the free law at
@@ -530,6 +566,8 @@ class TranscribedProblem:
         self.g = ca.vertcat(*[expr for expr, _ in self._rows])
         self.g_kinds = [kind for _, kind in self._rows]
         self.ng = self.g.numel()
+        # per row: the factor that makes it from a physical quantity (``_add``); warm starts
+        self.row_scale_fn = ca.Function("row_scale", [c.p], [ca.vertcat(*self._row_scales)])
         U = c.v["U"]
         self.regulariser = REGULARISATION * ca.sumsqr(U) / U.numel()
 
@@ -565,6 +603,9 @@ class TranscribedProblem:
         else:
             self.solver = ca.nlpsol("mintime", "ipopt", nlp, opts)
         self.compiled = lib is not None
+        # the warm-start solver (``warm_solver``) is built from the same NLP or library, with
+        # the warm-start options, once per process when the first warm start asks for it
+        self._warm_source = (str(lib) if lib is not None else nlp, opts)
 
     def _library(self, nlp):
         """The compiled NLP library for this structure, or None (build it in process).
@@ -692,20 +733,123 @@ class TranscribedProblem:
         if problem.structure_key() != self.structure:
             raise ValueError("problem structure differs from the transcribed one")
         start = self.start_point(problem, guess)
+        return self._run(self.solver, problem, start)
+
+    def _run(self, solver, problem: MinTimeProblem, start: dict) -> OcpResult:
+        """One IPOPT call from ``start`` (``start_point``; with ``lam_x0``/``lam_g0`` if it has
+        them); the OcpResult with its ``point``."""
+        kw = {k: start[k] for k in ("lbx", "ubx", "lbg", "ubg")}
+        for k in ("lam_x0", "lam_g0"):
+            if k in start:
+                kw[k] = start[k]
         t0 = time.perf_counter()
-        sol = self.solver(x0=start["w0"], p=start["par"], lbx=start["lbx"], ubx=start["ubx"],
-                          lbg=start["lbg"], ubg=start["ubg"])
+        sol = solver(x0=start["w0"], p=start["par"], **kw)
         solve_time = time.perf_counter() - t0
-        return self.result(problem, np.array(sol["x"]).ravel(), start["t_ref"],
-                           self.solver.stats(), solve_time)
+        x = np.array(sol["x"]).ravel()
+        res = self.result(problem, x, start["t_ref"], solver.stats(), solve_time)
+        res.point = SolutionPoint(x, np.array(sol["lam_x"]).ravel(),
+                                  np.array(sol["lam_g"]).ravel(), np.asarray(start["par"]),
+                                  float(start["t_ref"]))
+        return res
+
+    # ----- warm starts: from a solved neighbour of the same structure --------------------
+    WARM_STARTS = True  # this transcription can start IPOPT from a neighbour's solution
+
+    @property
+    def warm_starts(self) -> bool:
+        """True when ``solve_warm`` can run (IPOPT, built with its solver)."""
+        return self.WARM_STARTS and getattr(self, "_warm_source", None) is not None
+
+    def warm_solver(self):
+        """IPOPT with the warm-start options (``WARM_OPTIONS``) on the same NLP or compiled
+        library as ``self.solver``: built once (the first warm start), then reused. CasADi
+        fixes nlpsol options at creation, hence a second Function."""
+        if getattr(self, "_warm", None) is None:
+            t0 = time.perf_counter()
+            source, opts = self._warm_source
+            self._warm = ca.nlpsol("mintime_warm", "ipopt", source, {**opts, **WARM_OPTIONS})
+            self.warm_setup_time = time.perf_counter() - t0
+            log.info("built the warm-start solver in %.2f s", self.warm_setup_time)
+        return self._warm
+
+    def variable_scales(self, par: np.ndarray) -> np.ndarray:
+        """Per decision variable, the factor it was divided by (x_hat = x / scale)."""
+        pv = self.par.unpack(np.asarray(par, float))
+        t_ref = float(pv["T_ref"].ravel()[0])
+        vref, aref = pv["v_ref"].ravel(), pv["a_ref"].ravel()
+        n, m, mesh = self.n, self.m, self.mesh
+        s = {"T": np.full(self.n_phases, t_ref),
+             "X": np.tile(np.concatenate([np.ones(m), vref]), (mesh.n_nodes, 1)),
+             "U": np.tile(aref[:n], (mesh.n_controls, 1))}
+        if self.law == "path":
+            s["UZ"] = np.full(mesh.n_controls, aref[n])
+        elif self.law == "accel_decel":
+            s["A"] = np.full(self.n_phases, aref[n])
+        elif self.law == "constant_acceleration":
+            s["w"] = np.ones(3)
+        return self.layout.pack(s)
+
+    def row_scales(self, par: np.ndarray) -> np.ndarray:
+        return np.array(self.row_scale_fn(np.asarray(par, float))).ravel()
+
+    def warm_start_point(self, problem: MinTimeProblem, point: SolutionPoint,
+                         guess: dict) -> dict:
+        """The start of a warm solve of ``problem`` from a neighbour's solution ``point``.
+
+        The NLP and the primal start are the cold solve's (``start_point(problem, guess)``,
+        the IK guess: t_ref, parameters, bounds and w0), so that both solve the same problem
+        from the same joints; the neighbour gives its multipliers, re-scaled to this case's
+        numbers: the objective is T / t_ref, row i is (physical) x s_i(p) (``row_scales``),
+        variable j is (physical) / sigma_j(p) (``variable_scales``), so with
+        r = t_ref_old / t_ref_new, lam_g_new = r lam_g_old s_old / s_new and
+        lam_x_new = r lam_x_old sigma_new / sigma_old.
+
+        Why not the neighbour's primal (and durations) too: on the workspace study it took
+        fewer iterations but converged to another local optimum (up to 50 % longer T) in 13 to
+        35 of 100 cases, the error carried on from neighbour to neighbour; from the IK joints
+        with the neighbour's multipliers the optimum is the cold one in 96 (the 4 others
+        shorter). results/bench/study.md. ValueError if the point is not of this structure."""
+        sizes = (np.size(point.x), np.size(point.lam_x), np.size(point.lam_g),
+                 np.size(point.par))
+        if sizes != (self.layout.size, self.layout.size, self.ng, self.par.size):
+            raise ValueError("the warm-start point is not of this NLP's structure")
+        start = self.start_point(problem, guess)
+        r = point.t_ref / start["t_ref"]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gs = self.row_scales(point.par) / self.row_scales(start["par"])
+            xs = self.variable_scales(start["par"]) / self.variable_scales(point.par)
+            lam_g = r * np.asarray(point.lam_g, float) * gs
+            lam_x = r * np.asarray(point.lam_x, float) * xs
+        start["lam_g0"] = np.nan_to_num(lam_g, nan=0.0, posinf=0.0, neginf=0.0)
+        start["lam_x0"] = np.nan_to_num(lam_x, nan=0.0, posinf=0.0, neginf=0.0)
+        return start
+
+    def solve_warm(self, problem: MinTimeProblem, point: SolutionPoint,
+                   guess: dict) -> OcpResult:
+        """``solve`` from a neighbour's solution (``warm_start_point``) with the warm-start
+        solver; the same NLP as ``solve(problem, guess)``."""
+        if problem.structure_key() != self.structure:
+            raise ValueError("problem structure differs from the transcribed one")
+        if not self.warm_starts:
+            raise ValueError("this transcription has no warm-start solver")
+        start = self.warm_start_point(problem, point, guess)
+        return self._run(self.warm_solver(), problem, start)
 
     def start_point(self, problem: MinTimeProblem, guess: dict) -> dict:
         """The numbers of one solve: t_ref, parameters, bounds (lbx, ubx, lbg, ubg) and the
         scaled start point w0 (clipped into the bounds)."""
-        n = self.n
         t_ref = float(np.sum(guess["T"]))
         par = self.parameters(problem, t_ref)
         lbx, ubx, lbg, ubg = self.bounds(problem, t_ref)
+        w0 = self.scaled_start(problem, guess, t_ref, lbx, ubx)
+        return {"t_ref": t_ref, "par": par, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg,
+                "w0": w0}
+
+    def scaled_start(self, problem: MinTimeProblem, guess: dict, t_ref: float, lbx,
+                     ubx) -> np.ndarray:
+        """A guess (physical: T, q, qd, qdd and the law's states) scaled by ``t_ref`` and the
+        problem's references, clipped into the bounds."""
+        n = self.n
         vref, aref = self.v_ref(problem, t_ref), self.a_ref(problem, t_ref)
         z, zd = guess.get("z", np.zeros((self.mesh.n_nodes, 0))), guess.get(
             "zd", np.zeros((self.mesh.n_nodes, 0)))
@@ -718,9 +862,7 @@ class TranscribedProblem:
             x0["A"] = np.asarray(guess["A"]) / aref[n]
         elif self.law == "constant_acceleration":
             x0["w"] = guess["w"]
-        w0 = np.clip(self.layout.pack(x0), lbx, ubx)
-        return {"t_ref": t_ref, "par": par, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg,
-                "w0": w0}
+        return np.clip(self.layout.pack(x0), lbx, ubx)
 
     def result(self, problem: MinTimeProblem, wopt: np.ndarray, t_ref: float, stats: dict,
                solve_time: float) -> OcpResult:
@@ -825,6 +967,13 @@ CODEGEN_ENV = "CYCLEOPT_CODEGEN"  # overrides that default: auto | on | off
 CODEGEN_VALUES = {True: "on", False: "off", "true": "on", "false": "off", "on": "on",
                   "off": "off", "auto": "auto"}
 EXPAND = True  # expand the NLP to one SX graph (see results/bench/ocp.md for the trade-off)
+#: IPOPT options of a warm solve (``TranscribedProblem.warm_solver``), on top of the cold ones:
+#: start from the given multipliers (and the IK primal), pushed 1e-3 off the bounds. Measured
+#: on the workspace study (results/bench/study.md): 2561 iterations for 100 cases (cold: 4541);
+#: pushes of 1e-6 took 2683, 1e-9 3276, 1e-2 3420, and the two left unset 3217 (although
+#: IPOPT documents 1e-3 as their default: measured, not explained)
+WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-3,
+                "ipopt.warm_start_mult_bound_push": 1e-3}
 
 
 def parameter_layout(n: int, m: int) -> Layout:

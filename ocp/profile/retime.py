@@ -231,6 +231,11 @@ class RetimedMotion:
         qdd = p1 * u[:, None] + self.path(s, 2) * (sd**2)[:, None]
         return q, qd, qdd
 
+    def acceleration(self, t) -> np.ndarray:
+        """The acceleration part of ``self(t)`` (the same numbers)."""
+        s, sd, u = self.path_state(t)
+        return self.path(s, 1) * u[:, None] + self.path(s, 2) * (sd**2)[:, None]
+
     # -- storage ----------------------------------------------------------------------------
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Arrays that rebuild this motion exactly with ``RetimedMotion.from_arrays``."""

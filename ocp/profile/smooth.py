@@ -154,6 +154,14 @@ class _Reference:
         q = np.where((t >= self.T)[:, None], self.q_end, q)
         return q, qd, qdd
 
+    def acceleration(self, t):
+        """``state(t)[2]`` (the same numbers) without the positions and velocities."""
+        t = np.asarray(t, float)
+        if self.T <= 0.0:
+            return np.zeros((t.size, self.q_start.size))
+        qdd = self.traj.sample_acceleration(self.traj.time[0] + np.clip(t, 0.0, self.T))
+        return np.where(((t < 0.0) | (t > self.T))[:, None], 0.0, qdd)
+
     def _gl(self, a, b):
         half = 0.5 * (b - a)
         tt = (0.5 * (a + b))[:, None] + half[:, None] * _GL_NODES[None, :]
@@ -207,31 +215,51 @@ def _dense_times(ref: _Reference, cycle: float) -> np.ndarray:
 def fir_window(ref: _Reference, jerk: np.ndarray, cycle: float) -> float:
     """Smallest w with max_t |qdd(t) - qdd(t - w)| / w <= JERK_MARGIN * jerk (every joint)."""
     D = _dense_times(ref, cycle)
-    qdd_D = ref.state(D)[2]
+    qdd_D = ref.acceleration(D)
     rng_ = qdd_D.max(axis=0) - qdd_D.min(axis=0)
     target = JERK_MARGIN * jerk
     hi = float(np.max(np.maximum(rng_, np.abs(qdd_D).max(axis=0)) / target))
     if hi <= 0.0:
         return 0.0
 
-    def ratio(w):
-        # t on D and on D + w, so that both t and t - w hit every sample time
-        t = np.concatenate([D, D + w])
-        a1 = ref.state(t)[2]
-        a0 = ref.state(t - w)[2]
-        return float(np.max(np.abs(a1 - a0).max(axis=0) / (w * target)))
+    def ratio(w, where=None):
+        # t on D and on D + w, so that both t and t - w hit every sample time: the pairs
+        # (D, D - w) and (D + w, D), qdd on D computed once (accelerations only)
+        d, a = (D, qdd_D) if where is None else (D[where], qdd_D[where])
+        a_minus, a_plus = ref.acceleration(d - w), ref.acceleration(d + w)
+        back, ahead = np.abs(a - a_minus), np.abs(a_plus - a)
+        jump = np.maximum(back.max(axis=0), ahead.max(axis=0))
+        if where is None:  # the samples of the largest jerk: checked first next time
+            hot.update(np.argmax(back, axis=0).tolist())
+            hot.update(np.argmax(ahead, axis=0).tolist())
+        return float(np.max(jump / (w * target)))
 
+    # where the jerk of the moving average is largest for one w it is for the next ones too:
+    # those samples first (``hot``: around the largest acceleration steps, and the maxima
+    # found so far). A w they already reject is rejected (the max over all samples is not
+    # smaller); only one they accept needs every sample. The same decisions, hence the same
+    # w, as checking every sample every time.
+    hot = set(_near(qdd_D, D).tolist())
     lo = 0.0
     hi *= 1.0 + 1e-9
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        if ratio(mid) <= 1.0:
+        if ratio(mid, np.fromiter(hot, int)) <= 1.0 and ratio(mid) <= 1.0:
             hi = mid
         else:
             lo = mid
         if hi - lo <= 1e-4 * hi:
             break
     return hi
+
+
+def _near(qdd: np.ndarray, times: np.ndarray, count: int = 64) -> np.ndarray:
+    """Indices of the ``count`` samples around the largest acceleration steps (per joint): where
+    the moving average's jerk peaks."""
+    step = np.abs(np.diff(qdd, axis=0)) / np.maximum(np.abs(qdd).max(axis=0), 1e-300)
+    top = np.argsort(step.max(axis=1))[-max(count // 4, 1):]
+    around = (top[:, None] + np.arange(-2, 3)[None, :]).ravel()
+    return np.unique(np.clip(around, 0, times.size - 1))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -305,7 +333,8 @@ def _clip_target(v, a, vmax, amax, jmax):
 
 def smooth(robot: Robot, traj: Trajectory, cycle: float = 0.004, *, mode: str = "online",
            prefilter: str = "fir", limit_scale: float = 1.0, effort_scale: float = 1.0,
-           default_jerk=None, max_duration: float | None = None) -> SmoothResult:
+           default_jerk=None, max_duration: float | None = None,
+           diagnostics: bool = True) -> SmoothResult:
     """Jerk-limited table of ``traj`` at the controller cycle (see the module docstring).
 
     Parameters
@@ -324,6 +353,9 @@ def smooth(robot: Robot, traj: Trajectory, cycle: float = 0.004, *, mode: str = 
         and the table is verified against these jerks.
     max_duration : give up (SolveError) if the table would be longer; default
         10 x the input's duration + 10 s.
+    diagnostics : False (study cases): leave out the figures no decision uses, the path
+        deviations and the tracking error (NaN in the result); the table and its
+        verification are the same.
 
     Raises
     ------
@@ -351,9 +383,12 @@ def smooth(robot: Robot, traj: Trajectory, cycle: float = 0.004, *, mode: str = 
                      max_duration)
     time = np.arange(P.shape[0]) * cycle
     table = Trajectory(time, P, V, A, robot.inverse_dynamics(P, V, A), label="smoothed")
-    tq = target_ref.state(np.minimum(time, target_ref.T))[0]
-    tracking = float(np.abs(P - tq).max())
-    joint_dev, tool_dev = path_deviation(robot, traj, P, cycle)
+    if diagnostics:
+        tq = target_ref.state(np.minimum(time, target_ref.T))[0]
+        tracking = float(np.abs(P - tq).max())
+        joint_dev, tool_dev = path_deviation(robot, traj, P, cycle)
+    else:
+        tracking, tool_dev, joint_dev = np.nan, np.nan, np.full(robot.n_dof, np.nan)
     ver = verify_table(robot, table, cycle, start_q=ref.q_start, target_q=ref.q_end,
                        effort_scale=effort_scale, jerk_limit=jerk)
     status = "ok" if ver["ok"] else "verification_failed"
@@ -422,6 +457,10 @@ def _track(robot: Robot, target_ref, q_start, q_target, cycle: float, vmax, amax
     k_ref = int(np.floor(t_ref_end / cycle)) + 1
     t_cyc = np.arange(k_ref + 1) * cycle
     rq, rv, ra = target_ref.state(np.minimum(t_cyc, t_ref_end))
+    # every cycle's target at once (elementwise: the numbers of one row at a time)
+    cv, ca_ = _clip_target(rv, ra, vmax, amax, jerk)
+    cp = np.clip(rq, lim.position_lower, lim.position_upper)
+    zero = [0.0] * n
 
     otg = ruckig.Ruckig(n, cycle)
     inp = ruckig.InputParameter(n)
@@ -437,19 +476,19 @@ def _track(robot: Robot, target_ref, q_start, q_target, cycle: float, vmax, amax
     inp.current_position = q_start.tolist()
     inp.current_velocity = [0.0] * n
     inp.current_acceleration = [0.0] * n
-    P, V, A = [q_start.copy()], [np.zeros(n)], [np.zeros(n)]
+    P, V, A = [q_start.tolist()], [zero], [zero]
+    q_end = np.asarray(q_target, float).tolist()
     finished = False
     k = 0
     while k < k_max:
         k1 = k + 1
         if k1 * cycle < t_ref_end and k1 < rq.shape[0]:
-            v_t, a_t = _clip_target(rv[k1], ra[k1], vmax, amax, jerk)
-            p_t = np.clip(rq[k1], lim.position_lower, lim.position_upper)
+            inp.target_position = cp[k1].tolist()
+            inp.target_velocity = cv[k1].tolist()
+            inp.target_acceleration = ca_[k1].tolist()
         else:
-            p_t, v_t, a_t = q_target, np.zeros(n), np.zeros(n)
-        inp.target_position = p_t.tolist()
-        inp.target_velocity = v_t.tolist()
-        inp.target_acceleration = a_t.tolist()
+            inp.target_position, inp.target_velocity, inp.target_acceleration = \
+                q_end, zero, zero
         try:
             res = otg.update(inp, out)
         except ruckig.RuckigError as exc:
@@ -458,9 +497,9 @@ def _track(robot: Robot, target_ref, q_start, q_target, cycle: float, vmax, amax
         if res not in (ruckig.Result.Working, ruckig.Result.Finished):
             raise SolveError(f"smooth: Ruckig returned {res} at cycle {k1} "
                              f"(t = {k1 * cycle:.6f} s)", status=str(res))
-        P.append(np.array(out.new_position))
-        V.append(np.array(out.new_velocity))
-        A.append(np.array(out.new_acceleration))
+        P.append(out.new_position)
+        V.append(out.new_velocity)
+        A.append(out.new_acceleration)
         out.pass_to_input(inp)
         k = k1
         if k1 * cycle >= t_ref_end and res == ruckig.Result.Finished:

@@ -49,6 +49,16 @@ class Trajectory:
             return self.interpolant(t)
         return hermite_sample(self.time, self.position, self.velocity, t)
 
+    def sample_acceleration(self, times) -> np.ndarray:
+        """qdd at ``times`` (M, n_dof): ``sample(times)[2]``, the same numbers, without the
+        positions and velocities where the interpolant can leave them out (an
+        ``acceleration`` method: ``QuarticPieces``, ``time_scaled``, TOPP-RA's motion)."""
+        t = np.clip(np.asarray(times, dtype=float), self.time[0], self.time[-1])
+        if self.interpolant is not None:
+            acc = getattr(self.interpolant, "acceleration", None)
+            return acc(t) if acc is not None else self.interpolant(t)[2]
+        return hermite_sample(self.time, self.position, self.velocity, t)[2]
+
 
 def hermite_sample(tk, qk, vk, t):
     """Piecewise cubic Hermite through (tk, qk, vk); returns (q, qd, qdd) at t."""
@@ -78,7 +88,7 @@ class QuarticPieces:
     v0: np.ndarray  # (I, n)
     u: np.ndarray  # (I, 3, n)
 
-    def __call__(self, t):
+    def _local(self, t):
         t = np.atleast_1d(np.asarray(t, dtype=float))
         which = np.clip(np.searchsorted(self.t_starts, t, side="right") - 1, 0,
                         self.t_starts.size - 1)
@@ -86,6 +96,14 @@ class QuarticPieces:
         ss = np.clip((t - self.t_starts[which])[:, None] / h, 0.0, 1.0)
         u0, um, u1 = (self.u[which, j] for j in range(3))
         acc = (2 * ss**2 - 3 * ss + 1) * u0 + (-4 * ss**2 + 4 * ss) * um + (2 * ss**2 - ss) * u1
+        return which, h, ss, u0, um, u1, acc
+
+    def acceleration(self, t):
+        """The acceleration part of ``self(t)`` (the same numbers)."""
+        return self._local(t)[-1]
+
+    def __call__(self, t):
+        which, h, ss, u0, um, u1, acc = self._local(t)
         v0 = self.v0[which]
         vel = v0 + h * ((2 * ss**3 / 3 - 1.5 * ss**2 + ss) * u0
                         + (-4 * ss**3 / 3 + 2 * ss**2) * um + (2 * ss**3 / 3 - 0.5 * ss**2) * u1)
@@ -118,12 +136,22 @@ class QuarticPieces:
 def time_scaled(traj: Trajectory, s: float) -> Trajectory:
     """The same path ``s`` (>= 1) times slower: q(t / s), qd(t / s) / s, qdd(t / s) / s^2."""
     s = float(s)
-    base = traj
-
-    def interp(t):
-        q, qd, qdd = base.sample(np.asarray(t, dtype=float) / s)
-        return q, qd / s, qdd / s**2
-
     return Trajectory(traj.time * s, traj.position, traj.velocity / s,
                       traj.acceleration / s**2, None, label=f"{traj.label} x{s:.6g}",
-                      interpolant=interp)
+                      interpolant=_TimeScaled(traj, s))
+
+
+class _TimeScaled:
+    """The interpolant of ``time_scaled``: t -> (q(t / s), qd(t / s) / s, qdd(t / s) / s^2)."""
+
+    def __init__(self, base: Trajectory, s: float):
+        self.base, self.s = base, s
+
+    def __call__(self, t):
+        s = self.s
+        q, qd, qdd = self.base.sample(np.asarray(t, dtype=float) / s)
+        return q, qd / s, qdd / s**2
+
+    def acceleration(self, t):
+        s = self.s
+        return self.base.sample_acceleration(np.asarray(t, dtype=float) / s) / s**2
