@@ -94,6 +94,14 @@ RESULT_COLUMNS = ("status", "reason", "cycle_time_s", "ocp_cycle_time_s", "solve
 #: required in a case record (records written before them stay valid).
 WARM_COLUMNS = ("warm_start", "warm_start_from")
 WARM_STATES = ("cold", "warm", "fallback", "off")
+WARM_MODES = (True, False, "auto")
+#: ``warm_start: auto`` (the default) warm-starts a study whose cases all solve to this IPOPT
+#: tolerance or tighter. At the default solver.tol 1e-8 IPOPT stops once T is converged, but the
+#: joints the law leaves free (fixed only by a 1e-6 regulariser) are not: two cold solves of the
+#: paper workspace study at tol 1e-8 and 1e-10 give the same cycle_time_s in 50 of 100 cases,
+#: and so does a warm start (49); at 1e-10 warm and cold agree in 96 (the 4 others: another
+#: local optimum of the OCP). results/bench/study.md.
+WARM_TOL = 1e-10
 #: local workers: cases handed to a worker at a time (its next one waits there, not here)
 DISPATCH_DEPTH = 2
 _KEY_RE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
@@ -236,7 +244,8 @@ class Study:
     plots: bool
     cases: list[Case] = field(default_factory=list)
     variants: list[dict] = field(default_factory=list)  # axis name -> value, per variant
-    warm_start: bool = True  # start each case's OCP from the nearest finished case
+    warm_start: bool = False  # start each case's OCP from the nearest finished case
+    warm_start_mode: object = "auto"  # as in the study file: true, false or "auto"
 
     @property
     def columns(self) -> list[str]:
@@ -456,9 +465,10 @@ def load_study(path) -> Study:
     plots = data.get("plots", True)
     if not isinstance(plots, bool):
         chk.fail("plots", plots, "expected true or false")
-    warm_start = data.get("warm_start", True)
-    if not isinstance(warm_start, bool):
-        chk.fail("warm_start", warm_start, "expected true or false")
+    warm_start = data.get("warm_start", "auto")
+    if warm_start not in WARM_MODES or isinstance(warm_start, (int, float)) and \
+            not isinstance(warm_start, bool):
+        chk.fail("warm_start", warm_start, "expected true, false or auto")
     base_rel = data.get("base")
     base_doc = None
     if isinstance(base_rel, str) and base_rel.strip():
@@ -475,9 +485,11 @@ def load_study(path) -> Study:
     base = _based(chk, base_doc, sets, axes, line, path.parent, base_rel)
     chk.raise_if()
     study = Study(name=name, source=src, base=str(base_rel), mode=mode, axes=axes, line=line,
-                  plots=plots, warm_start=warm_start)
-    _expand_cases(study, base, path.parent, src)
+                  plots=plots, warm_start_mode=warm_start)
+    tols = _expand_cases(study, base, path.parent, src)
     _case_features(study)
+    study.warm_start = warm_start is True or (
+        warm_start == "auto" and bool(tols) and all(t <= WARM_TOL for t in tols))
     return study
 
 
@@ -533,10 +545,10 @@ def _based(chk: Checker, base_doc: dict, sets, axes, line, folder: Path, base_re
     return base
 
 
-def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> None:
+def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> list[float]:
     """study.variants and study.cases: every combination (grid) or pairing (zip) of the axes,
     times the line's operations, each validated as a job; ConfigError listing the problems
-    with the cases they occur in."""
+    with the cases they occur in. Returns every case's solver.tol."""
     axes, line = study.axes, study.line
     if study.mode == "grid":
         n_var = math.prod(len(a.values) for a in axes) if axes else 1
@@ -550,6 +562,7 @@ def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> None:
         raise ConfigError(f"{src}: axes = {n_cases} cases, more than {MAX_CASES}", src)
     problems: dict[str, list[int]] = {}
     robot_files: dict = {}
+    tols: list[float] = []  # every case's solver.tol (``warm_start: auto``)
     for v, combo in enumerate(combos):
         values = {a.name: a.values[k] for a, k in zip(axes, combo)}
         extra = {}
@@ -571,6 +584,7 @@ def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> None:
                     problems.setdefault(p, []).append(index)
                 continue
             cv = ({"operation": op.name} if op else {}) | values
+            tols.append(float(job.solver.get("tol") or 1e-8))
             study.cases.append(Case(index=index, variant=v, operation=op.name if op else None,
                                     values=cv, extra=extra, job=job.raw, digest=job.digest,
                                     group=_group(job)))
@@ -580,6 +594,7 @@ def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> None:
             which = ", ".join(map(str, idx[:5])) + (", ..." if len(idx) > 5 else "")
             lines.append(f"{p} (case{'s' if len(idx) > 1 else ''} {which})")
         raise ConfigError(lines, src)
+    return tols
 
 
 def _numbers(v) -> list | None:
@@ -1211,7 +1226,7 @@ def write_tables(study: Study, out: Path, records: dict, *, skipped: int, wall: 
         "nlp_builds": sum(int(records[d].get("nlp_built", 0)) for d in
                           {c.digest for c in study.cases} if d in records),
         # how the cases' OCPs started (issue 13): counts of warm_start over the rows
-        "warm_start": {"enabled": study.warm_start,
+        "warm_start": {"enabled": study.warm_start, "mode": study.warm_start_mode,
                        **{k: sum(1 for r in rows if r.get("warm_start") == k)
                           for k in WARM_STATES}},
         "versions": versions, "machine": _machine(), "line": line,
