@@ -1,21 +1,28 @@
 """Study benchmark: 100 cases of the paper robot over a workspace grid -> results/bench/study.md.
 
 The study is ``configs/studies/workspace.yaml`` (the paper move, accel_decel law, 20 intervals,
-a 10 x 10 grid of targets in the plane z = 0.75 m); ``--law path`` adds the same grid with the
-path law. For each: a warm in-process reference (``run_job`` on WARM cases after one cold case,
-the NLP built), then the whole study with 1 and with 2 local workers into a fresh directory:
-cases per minute, per-case overhead (study wall time x workers / cases - the mean in-worker case
-time), the NLP set-ups paid, CPU time used by the workers, and the 2-worker scaling.
-Each configuration runs twice: with the NLP interpreted (``CYCLEOPT_CODEGEN=off``: what a
-machine without a C compiler, or the first run of a structure, gets) and compiled (the default
-``codegen: auto`` with the structure's library already in a fresh disk cache, as after a first
-run).
-Run: python benchmarks/study.py [--law accel_decel path] [--workers 1 2] [--nlp interpreted compiled]
+a 10 x 10 grid of targets in the plane z = 0.75 m, solver.tol 1e-10); ``--law path`` runs the
+same grid with the path law. Every configuration runs the whole study into a fresh directory,
+with 1 and with 2 local workers: cases per minute, per-case time inside the workers, the
+overhead of the study machinery, IPOPT iterations (median and total), CPU use and load.
+
+Configurations (issue 13, goal 3): the cases started cold (``warm_start: false``: every case
+from its IK guess, as before issue 13) or warm (``warm_start: true``: from the nearest case
+finished in the same worker), at the study's solver.tol (1e-10) and at the default 1e-8. For each
+tolerance and worker count the warm table is compared with the cold one case by case
+(``cycle_time_s``, and ``ocp_cycle_time_s`` to say why a case differs).
+
+``--nlp compiled`` (default): the structure's library in a fresh disk cache, as after a first
+run; ``interpreted``: ``CYCLEOPT_CODEGEN=off``.
+Run: python benchmarks/study.py [--law accel_decel path] [--workers 1 2] [--start cold warm]
+     [--tol 1e-10 1e-8] [--nlp compiled interpreted]
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
+import csv
 import os
 import resource
 import statistics
@@ -35,37 +42,27 @@ _machine = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_machine)
 
 from ocp.app.job import job_from_dict  # noqa: E402
-from ocp.app.pipeline import run_job  # noqa: E402
 from ocp.app.study import assign, load_study, parse_key, run_study  # noqa: E402
 
 STUDY = ROOT / "configs" / "studies" / "workspace.yaml"
-WARM = 8  # warm in-process cases for the reference
-TARGET = 100.0  # cases per minute on 2 cores (issue 5)
+TARGET = 300.0  # cases per minute on 2 workers (issue 13, goal 3)
+BEFORE = ("126 cases/min on 2 workers and 73 on 1 (compiled NLP, cold starts, every case the "
+          "whole pipeline; commit 2afa161, results/bench/study.md of 2026-12-13)")
+SAME = 1e-6  # relative: the same cycle_time_s
 
 
-def load(law: str):
+def load(law: str, tol: float, warm: bool):
+    """The workspace study with ``law``, every case at solver.tol ``tol``, warm starts on/off."""
     study = load_study(STUDY)
-    if law != "accel_decel":  # the same grid with another law: rebuild the case jobs
-        for c in study.cases:
+    for c in study.cases:
+        if law != "accel_decel":
             assign(c.job, parse_key("law.type"), law)
-            c.digest = job_from_dict(c.job, str(STUDY)).digest
+        assign(c.job, parse_key("solver.tol"), float(tol))
+        c.digest = job_from_dict(c.job, str(STUDY)).digest
+    if law != "accel_decel":
         study.name += f"-{law}"
+    study.warm_start, study.warm_start_mode = warm, warm
     return study
-
-
-def warm_reference(study) -> dict:
-    jobs = [job_from_dict(c.job, study.source) for c in study.cases[:WARM + 1]]
-    t0 = time.perf_counter()
-    first = run_job(jobs[0], Path("."), write=False)
-    cold = time.perf_counter() - t0
-    walls, solves = [], []
-    for j in jobs[1:]:
-        t0 = time.perf_counter()
-        s = run_job(j, Path("."), write=False)
-        walls.append(time.perf_counter() - t0)
-        solves.append(s.get("solve_time_s") or float("nan"))
-    return {"cold_s": cold, "setup_s": first.get("setup_time_s") or 0.0,
-            "warm_case_s": statistics.median(walls), "warm_solve_s": statistics.median(solves)}
 
 
 def _children_cpu() -> float:
@@ -81,20 +78,43 @@ def run(study, workers: int) -> dict:
         s = run_study(study, Path(tmp), workers=workers)
         wall = time.perf_counter() - t0
         cpu = _children_cpu() - cpu0
-        import csv
-
         with open(Path(tmp) / "study.csv", newline="") as fh:
             rows = list(csv.DictReader(fh))
     case = [float(r["case_wall_s"]) for r in rows if r["case_wall_s"]]
-    setup = [float(r["setup_time_s"]) for r in rows if r["setup_time_s"]]
+    its = [int(r["iterations"]) for r in rows if r["iterations"]]
     n = len(rows)
     return {"workers": workers, "cases": n, "solved": s["solved"], "wall_s": wall,
             "cpm": 60.0 * n / wall, "case_mean_s": statistics.mean(case),
             "case_median_s": statistics.median(case),
             "overhead_s": wall * workers / n - statistics.mean(case),
-            "nlp_builds": s["nlp_builds"], "setup_paid_s": sum(setup), "cpu_s": cpu,
+            "its_median": statistics.median(its), "its_total": sum(its),
+            "warm": s["warm_start"], "nlp_builds": s["nlp_builds"], "cpu_s": cpu,
             "cpu_use": cpu / (wall * workers), "load_start": load0,
-            "load_end": os.getloadavg()[0]}
+            "load_end": os.getloadavg()[0], "rows": rows}
+
+
+def agreement(cold_rows: list[dict], warm_rows: list[dict]) -> dict:
+    """Case by case: warm against cold cycle_time_s; the cases that differ, with why (the OCP
+    T differs: another local optimum; or the same T and another table)."""
+    diffs, rel_max, same = [], 0.0, 0
+    for c, w in zip(cold_rows, warm_rows):
+        assert c["case"] == w["case"]
+        if not (c["cycle_time_s"] and w["cycle_time_s"]):
+            if c["status"] != w["status"]:
+                diffs.append((int(c["case"]), None, None, f"{c['status']} vs {w['status']}"))
+            continue
+        a, b = float(c["cycle_time_s"]), float(w["cycle_time_s"])
+        rel = (b - a) / a
+        rel_max = max(rel_max, abs(rel))
+        if abs(rel) <= SAME:
+            same += 1
+            continue
+        oa, ob = float(c["ocp_cycle_time_s"]), float(w["ocp_cycle_time_s"])
+        orel = (ob - oa) / oa
+        why = (f"another local optimum of the OCP (T {100 * orel:+.1f} %)" if abs(orel) > SAME
+               else "the same OCP T (to 1e-6), another table")
+        diffs.append((int(c["case"]), rel, orel, why))
+    return {"same": same, "compared": len(cold_rows), "rel_max": rel_max, "diffs": diffs}
 
 
 def _commit() -> str:
@@ -121,91 +141,105 @@ def _nlp_mode(mode: str, study, cache: str) -> None:
     from ocp.app.pipeline import build_problem
     from ocp.problem.transcription import Collocation, TranscribedProblem
 
-    job = job_from_dict(study.cases[0].job, study.source)
+    job = job_from_dict(copy.deepcopy(study.cases[0].job), study.source)
     problem, _ = build_problem(job)
     tp = TranscribedProblem(problem, Collocation(job.intervals, job.scheme, job.degree),
                             {**job.solver, "codegen": True})
     assert tp.compiled, "no C compiler: the compiled mode cannot be measured"
 
 
+def _fmt_tol(t: float) -> str:
+    return f"{t:.0e}".replace("e-0", "e-")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--law", nargs="+", default=["accel_decel", "path"])
+    ap.add_argument("--law", nargs="+", default=["accel_decel"])
     ap.add_argument("--workers", nargs="+", type=int, default=[1, 2])
-    ap.add_argument("--nlp", nargs="+", default=["interpreted", "compiled"],
+    ap.add_argument("--start", nargs="+", default=["cold", "warm"], choices=["cold", "warm"])
+    ap.add_argument("--tol", nargs="+", type=float, default=[1e-10, 1e-8])
+    ap.add_argument("--nlp", nargs="+", default=["compiled"],
                     choices=["interpreted", "compiled"])
     args = ap.parse_args()
     header = _machine.markdown_header("Study benchmark: 100-case workspace grid, paper robot")
     header += f"Code: commit {_commit()}.\n\n"
-    results = []
     cache = tempfile.mkdtemp(prefix="cycleopt-bench-cache-")
-    import ocp.problem.build as transcription
-
+    results = {}  # (mode, law, tol, start) -> [run per workers]
     for mode in args.nlp:
         for law in args.law:
-            study = load(law)
-            _nlp_mode(mode, study, cache)
-            transcription._CACHE.clear()
-            ref = warm_reference(study)
-            print(mode, law, ref, flush=True)
-            runs = []
-            for w in args.workers:
-                r = run(study, w)
-                print(mode, law, r, flush=True)
-                runs.append(r)
-            results.append((f"{law}, {mode}", ref, runs))
+            _nlp_mode(mode, load(law, args.tol[0], False), cache)
+            for tol in args.tol:
+                for start in args.start:
+                    study = load(law, tol, start == "warm")
+                    runs = []
+                    for w in args.workers:
+                        r = run(study, w)
+                        print(mode, law, tol, start, {k: v for k, v in r.items()
+                                                      if k != "rows"}, flush=True)
+                        runs.append(r)
+                    results[(mode, law, tol, start)] = runs
     lines = [header,
-             f"Study: `{STUDY.relative_to(ROOT)}` (the paper move, {len(study.cases)} targets on a "
-             "10 x 10 grid in the plane z = 0.75 m, 20 intervals); rows per law. Each study run "
-             "starts from an empty results directory (no case reused), local workers (spawn).",
+             f"Study: `{STUDY.relative_to(ROOT)}` (the paper move, 100 targets on a 10 x 10 grid "
+             "in the plane z = 0.75 m, 20 intervals). Each run starts from an empty results "
+             "directory (no case reused), local workers (spawn), the compiled NLP in the disk "
+             "cache unless the row says interpreted. Before issue 13: " + BEFORE + ".",
              "",
-             "- warm case: median `run_job` wall time of "
-             f"{WARM} cases in one process after a cold one (NLP already built): the unit of "
-             "work a case is (solve + dense OCP check + TOPP-RA + Ruckig + row verification);",
-             "- case (worker): mean wall time of a case inside a worker, as recorded in "
-             "study.csv (`case_wall_s`);",
-             "- overhead / case: study wall time x workers / cases - case (worker): what the "
-             "study machinery adds per case (process start, imports, NLP build once per worker, "
-             "dispatch, writing case files and tables, plots);",
-             "- NLP builds / set-up paid: NLP constructions over the whole study and their total "
-             "time (once per worker process and structure, never per case);",
-             "- CPU use: CPU time of the worker processes / (wall time x workers); below 1 "
-             "means the workers waited for the CPU (other agents share this machine) or idled.",
+             "- start: `cold` every case from its IK guess (`warm_start: false`, what every "
+             "study did before); `warm` from the nearest case of the same structure finished "
+             "in the same worker (the IK primal with that case's multipliers, re-scaled);",
+             "- tol: IPOPT's tolerance of every case (`solver.tol`; the example study sets "
+             "1e-10, the default is 1e-8);",
+             "- case (worker): mean wall time of a case inside a worker (`case_wall_s`); "
+             "overhead / case: wall x workers / cases - that (process start, imports, NLP load, "
+             "dispatch, case files, tables, plots, report);",
+             "- iterations: IPOPT iterations per case (median, and total over the 100 cases; a "
+             "failed warm attempt counts too);",
+             "- CPU use: CPU time of the worker processes / (wall x workers); below 1 means the "
+             "workers waited for the CPU (another engineer benchmarks on this machine) or "
+             "idled.",
              "",
-             "| law | workers | cases/min | wall [s] | solved | warm case [s] | warm solve [s] "
-             "| case (worker) mean / median [s] | overhead / case [s] | NLP builds | set-up "
-             "paid [s] | CPU use | load avg start / end |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for law, ref, runs in results:
+             "| NLP | law | tol | start | workers | cases/min | wall [s] | solved | warm / cold "
+             "/ fallback | case (worker) mean / median [s] | overhead / case [s] | iterations "
+             "median / total | CPU use | load avg start / end |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for (mode, law, tol, start), runs in results.items():
         for r in runs:
+            wst = r["warm"]
             lines.append(
-                f"| {law} | {r['workers']} | {r['cpm']:.1f} | {r['wall_s']:.1f} | "
-                f"{r['solved']}/{r['cases']} | {ref['warm_case_s']:.3f} | "
-                f"{ref['warm_solve_s']:.3f} | {r['case_mean_s']:.3f} / {r['case_median_s']:.3f} "
-                f"| {r['overhead_s']:.3f} | {r['nlp_builds']} | {r['setup_paid_s']:.2f} | "
-                f"{r['cpu_use']:.2f} | {r['load_start']:.2f} / {r['load_end']:.2f} |")
+                f"| {mode} | {law} | {_fmt_tol(tol)} | {start} | {r['workers']} | "
+                f"{r['cpm']:.1f} | {r['wall_s']:.1f} | {r['solved']}/{r['cases']} | "
+                f"{wst['warm']} / {wst['cold']} / {wst['fallback']} | "
+                f"{r['case_mean_s']:.3f} / {r['case_median_s']:.3f} | {r['overhead_s']:.3f} | "
+                f"{r['its_median']:g} / {r['its_total']} | {r['cpu_use']:.2f} | "
+                f"{r['load_start']:.2f} / {r['load_end']:.2f} |")
+    lines += ["", "Warm against cold, case by case (the same configuration and worker count; "
+              f"'same': cycle_time_s within {SAME:g} relative):", "",
+              "| NLP | law | tol | workers | same cycle_time_s | max rel diff | iterations "
+              "total cold -> warm | cases that differ (case: cycle_time_s rel diff, why) |",
+              "|---|---|---|---|---|---|---|---|"]
+    for (mode, law, tol, start), runs in results.items():
+        if start != "warm" or (mode, law, tol, "cold") not in results:
+            continue
+        for cr, wr in zip(results[(mode, law, tol, "cold")], runs):
+            ag = agreement(cr["rows"], wr["rows"])
+            shown = "; ".join(f"{k}: {rel:+.3f}, {why}" if rel is not None else f"{k}: {why}"
+                              for k, rel, _, why in ag["diffs"][:12])
+            if len(ag["diffs"]) > 12:
+                shown += f"; ... ({len(ag['diffs']) - 12} more)"
+            lines.append(f"| {mode} | {law} | {_fmt_tol(tol)} | {wr['workers']} | "
+                         f"{ag['same']}/{ag['compared']} | {ag['rel_max']:.2e} | "
+                         f"{cr['its_total']} -> {wr['its_total']} | {shown or 'none'} |")
     lines.append("")
-    for law, ref, runs in results:
+    for (mode, law, tol, start), runs in results.items():
         by = {r["workers"]: r for r in runs}
-        if 1 in by and 2 in by:
-            sc = by[2]["cpm"] / by[1]["cpm"]
-            one = by[1]
-            est = 2 * 60.0 / (one["case_mean_s"] + by[2]["overhead_s"])
-            lines.append(f"- {law}: 2 workers run {sc:.2f}x the cases per minute of 1 "
-                         f"(ideal 2.00; CPU use {by[2]['cpu_use']:.2f} with 2 workers vs "
-                         f"{one['cpu_use']:.2f} with 1); one cold case in a fresh process "
-                         f"(imports excluded, NLP set-up {ref['setup_s']:.2f} s) took "
-                         f"{ref['cold_s']:.2f} s. Estimate, not a measurement: with both cores "
-                         f"free, 2 workers at the 1-worker case time plus the 2-worker "
-                         f"overhead would run {est:.0f} cases/min.")
-    main2 = max((r["cpm"] for law, _, runs in results for r in runs
-                 if law.startswith("accel_decel") and r["workers"] == 2), default=float("nan"))
-    lines += ["", f"Target (issue 5): >= {TARGET:.0f} cases per minute on 2 cores for the paper "
-              f"study (accel_decel, the paper's law): {'met' if main2 >= TARGET else 'NOT met'} "
-              f"({main2:.1f} cases/min).", "",
-              "Measured while other agents shared the 2 CPUs (see the load average and CPU use "
-              "columns): a CPU use well below 1 means the workers were starved and that row "
-              "understates what the study machinery can do.", ""]
+        if start == "warm" and 2 in by:
+            met = by[2]["cpm"] >= TARGET
+            lines.append(f"- {mode}, {law}, tol {_fmt_tol(tol)}, warm, 2 workers: "
+                         f"{by[2]['cpm']:.1f} cases/min (target {TARGET:.0f}: "
+                         f"{'met' if met else 'NOT met'}; CPU use {by[2]['cpu_use']:.2f}).")
+    lines += ["", "Measured while another engineer benchmarked on the same 2 CPUs (load average "
+              "and CPU use columns): rows with a CPU use well below 1 understate what the study "
+              "machinery can do.", ""]
     out = ROOT / "results" / "bench" / "study.md"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")

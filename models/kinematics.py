@@ -79,19 +79,34 @@ def inverse_kinematics(robot, position, seed=None, rotation=None, restarts: int 
     return best[0], best[2]
 
 
+def _position_and_jacobian(robot):
+    """q (n,) -> (tool position (3,), tool Jacobian (3, n)): ``robot.tool_position`` and
+    ``robot.tool_jacobian`` (the same Functions, the same numbers) in one call."""
+    f = robot._wrapped.get("position_and_jacobian")
+    if f is None:
+        fp, fj = robot.functions["tool_position"], robot.functions["tool_jacobian"]
+        q = ca.MX.sym("q", robot.n_dof)
+        f = robot._wrapped["position_and_jacobian"] = ca.Function(
+            "position_and_jacobian", [q], [fp(q), fj(q)])
+    return f
+
+
 def follow_path(robot, q_start, points, iterations: int = 8):
     """Damped least-squares IK along gripper points (M, 3), each seeded by the previous."""
     lo, hi = robot.limits.position_lower, robot.limits.position_upper
     qs = np.zeros((len(points), robot.n_dof))
     q = np.asarray(q_start, float).copy()
     lam = 1e-4
+    pos_jac = _position_and_jacobian(robot)
+    damping = lam * np.eye(3)
     for k, target in enumerate(points):
         for _ in range(iterations):
-            err = target - robot.tool_position(q)
+            p, jac = pos_jac(q)
+            err = target - np.array(p).ravel()
             if np.linalg.norm(err) < 1e-10:
                 break
-            jac = robot.tool_jacobian(q)
-            step = jac.T @ np.linalg.solve(jac @ jac.T + lam * np.eye(3), err)
+            jac = np.array(jac)
+            step = jac.T @ np.linalg.solve(jac @ jac.T + damping, err)
             q = np.clip(q + step, lo, hi)
         qs[k] = q
     return qs

@@ -460,7 +460,9 @@ def _track(robot: Robot, target_ref, q_start, q_target, cycle: float, vmax, amax
     # every cycle's target at once (elementwise: the numbers of one row at a time)
     cv, ca_ = _clip_target(rv, ra, vmax, amax, jerk)
     cp = np.clip(rq, lim.position_lower, lim.position_upper)
+    cp, cv, ca_ = cp.tolist(), cv.tolist(), ca_.tolist()
     zero = [0.0] * n
+    working, done = ruckig.Result.Working, ruckig.Result.Finished
 
     otg = ruckig.Ruckig(n, cycle)
     inp = ruckig.InputParameter(n)
@@ -483,9 +485,9 @@ def _track(robot: Robot, target_ref, q_start, q_target, cycle: float, vmax, amax
     while k < k_max:
         k1 = k + 1
         if k1 * cycle < t_ref_end and k1 < rq.shape[0]:
-            inp.target_position = cp[k1].tolist()
-            inp.target_velocity = cv[k1].tolist()
-            inp.target_acceleration = ca_[k1].tolist()
+            inp.target_position = cp[k1]
+            inp.target_velocity = cv[k1]
+            inp.target_acceleration = ca_[k1]
         else:
             inp.target_position, inp.target_velocity, inp.target_acceleration = \
                 q_end, zero, zero
@@ -494,7 +496,7 @@ def _track(robot: Robot, target_ref, q_start, q_target, cycle: float, vmax, amax
         except ruckig.RuckigError as exc:
             raise SolveError(f"smooth: Ruckig failed at cycle {k1} (t = {k1 * cycle:.6f} s): "
                              f"{str(exc).strip()}", status="ruckig_error") from exc
-        if res not in (ruckig.Result.Working, ruckig.Result.Finished):
+        if res != working and res != done:
             raise SolveError(f"smooth: Ruckig returned {res} at cycle {k1} "
                              f"(t = {k1 * cycle:.6f} s)", status=str(res))
         P.append(out.new_position)
@@ -502,7 +504,7 @@ def _track(robot: Robot, target_ref, q_start, q_target, cycle: float, vmax, amax
         A.append(out.new_acceleration)
         out.pass_to_input(inp)
         k = k1
-        if k1 * cycle >= t_ref_end and res == ruckig.Result.Finished:
+        if k1 * cycle >= t_ref_end and res == done:
             finished = True
             break
     if not finished:

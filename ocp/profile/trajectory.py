@@ -94,7 +94,8 @@ class QuarticPieces:
                         self.t_starts.size - 1)
         h = self.h[which][:, None]
         ss = np.clip((t - self.t_starts[which])[:, None] / h, 0.0, 1.0)
-        u0, um, u1 = (self.u[which, j] for j in range(3))
+        uw = self.u[which]  # (M, 3, n): one gather
+        u0, um, u1 = uw[:, 0], uw[:, 1], uw[:, 2]
         acc = (2 * ss**2 - 3 * ss + 1) * u0 + (-4 * ss**2 + 4 * ss) * um + (2 * ss**2 - ss) * u1
         return which, h, ss, u0, um, u1, acc
 
