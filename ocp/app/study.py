@@ -104,6 +104,12 @@ WARM_MODES = (True, False, "auto")
 WARM_TOL = 1e-10
 #: local workers: cases handed to a worker at a time (its next one waits there, not here)
 DISPATCH_DEPTH = 2
+#: local workers run with one BLAS/OpenMP thread each (unless these are set already): one
+#: worker per core is the design, and the libraries' own threads only compete with the other
+#: workers. Measured on the workspace study, 2 workers on 2 cores: 273 -> 317 cases/min
+#: (results/bench/study.md); 1 worker is no slower with one thread (0.31 s per case).
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+              "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
 _KEY_RE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 
 
@@ -781,7 +787,8 @@ def _local_runner(tasks: list[tuple[str, dict, dict | None]], source: str, worke
     (``_chunks``: the cases in study order, grouped by structure), so that a case's neighbours
     tend to finish in the same process before it (warm starts). A worker whose run is done
     takes the last task of the longest run left (so no worker idles while cases wait; it then
-    works backwards through that run's end). A worker holds at most ``DISPATCH_DEPTH`` tasks."""
+    works backwards through that run's end). A worker holds at most ``DISPATCH_DEPTH`` tasks.
+    The workers start with one BLAS/OpenMP thread each (``THREAD_ENV``)."""
     import multiprocessing
     import signal
     from collections import deque
@@ -818,10 +825,18 @@ def _local_runner(tasks: list[tuple[str, dict, dict | None]], source: str, worke
         # the workers start with SIGINT ignored (inherited through exec): a Ctrl-C while they
         # import goes to this process only, not as a traceback from each of them
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        saved = {k: os.environ.get(k) for k in THREAD_ENV}
         try:
+            for k in THREAD_ENV:  # inherited by the workers, which start here
+                os.environ.setdefault(k, "1")
             for i in range(workers):
                 feed(i)
         finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
             signal.signal(signal.SIGINT, previous)
         while running:
             done, _ = wait(list(running), return_when=FIRST_COMPLETED)
