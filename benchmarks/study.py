@@ -49,6 +49,52 @@ TARGET = 300.0  # cases per minute on 2 workers (issue 13, goal 3)
 BEFORE = ("126 cases/min on 2 workers and 73 on 1 (compiled NLP, cold starts, every case the "
           "whole pipeline; commit 2afa161, results/bench/study.md of 2026-12-13)")
 SAME = 1e-6  # relative: the same cycle_time_s
+#: what was measured once, by hand, to choose the design (not re-measured by this script)
+NOTES = """## How the warm start was chosen (measured 2026-12-17 on this machine, in one process)
+
+All on the workspace study at 20 intervals, the 100 cases in two contiguous runs of 50 (as 2
+workers), each case from the nearest finished case of its run, compared with each case solved
+cold (OCP T and `cycle_time_s`). IPOPT iterations over the 100 cases, cold: 4541 (tol 1e-8).
+
+- **The neighbour's primal (and durations) as well as its multipliers**, moved onto the new
+  target (Gauss-Newton steps of the joints onto the new line, velocities and accelerations
+  corrected): 2023-2350 iterations, but the OCP converged to *another local optimum* in 13 to
+  35 of 100 cases (T up to 50 % longer), the error carried on from neighbour to neighbour
+  (the chain 84 -> 85 -> 86 -> 87 drifted 2 %, 12 %, 22 % away). The IK joint path with the
+  neighbour's timing: the same 13; the IK guess slowed or sped to the neighbour's T: 11; the
+  neighbour's primal without multipliers: 36. **Shipped: the cold IK primal with the
+  neighbour's multipliers** (re-scaled to the case's t_ref and parameters): 2561 iterations,
+  the cold optimum in 96 cases, in the 4 others (73, 74, 84, 94) a better one (OCP T 4-14 %
+  shorter), never a worse one. The cold IK primal with zero multipliers (warm-start options
+  only): 6713 iterations.
+- **IPOPT options** of the warm solve (with that start): `warm_start_bound_push` and
+  `warm_start_mult_bound_push` 1e-3: 2561; 1e-6: 2683; 1e-9: 3276 (and a worse optimum in one
+  case); 1e-2: 3420; left unset: 3217; 1e-3 with `mu_strategy monotone`: 3145, with
+  `mu_oracle probing` 3847, `loqo` 3213; `nlp_scaling_method none`: 2561. MUMPS without
+  scaling: the same time per iteration; SPRAL: 12x slower per iteration.
+- **Why solver.tol 1e-10 in the study**: at the default tol 1e-8 IPOPT stops once T is
+  converged; the joints the straight line leaves free (3 of the paper arm's 6), fixed only by
+  the 1e-6 acceleration regulariser, are not (case 74: the cold solve at 1e-8 ends 0.31 rad
+  from the 1e-12 solution, a warm one 0.014 rad; both at 1e-12 agree to 1e-9 rad). The table
+  made from the OCP motion (Ruckig, path repair, TOPP-RA fallback) depends on those joints, so
+  at 1e-8 `cycle_time_s` depends on where IPOPT stopped: cold at 1e-8 against cold at 1e-10
+  agree in 50 of 100 cases, cold at 1e-8 against cold with single-threaded BLAS in 98 (MUMPS'
+  rounding moves the iterates of 8), warm against cold at 1e-8 in 49-50 (the table above), at 1e-9
+  in 94, at 1e-10 and 1e-12 in 96 (the 4 local optima). Cold iterations: 4541 (1e-8), 5173
+  (1e-9), 5274 (1e-10), 5406 (1e-12); warm: 2563, 2599, 2634, 2902.
+- **Lean study cases** (`run_job(lean=True)`): no TOPP-RA table when the law-timed table
+  verified and is kept (`postprocess.timing: law`), no `compare:` strategies, no smoothing
+  diagnostics (path deviations, tracking error: reported as null in the case record's
+  summary); the same `cycle_time_s` and verification figures (checked on 33 cold cases).
+  Exact speed-ups of the smoothing (the same tables, checked on 25-34 cold cases each time,
+  cycle_time_s, OCP T and iterations bit for bit): accelerations only in the FIR window search,
+  the samples of largest jerk checked first, Ruckig's targets clipped in one batch; the robot's
+  reach cached per geometry; one CasADi call for the IK path's position and Jacobian. In one
+  process, per case (warm, tol 1e-8): 1.03 s before (cold), 0.375 s warm, 0.33 s with these.
+- **Threads**: the workers' BLAS/OpenMP libraries ran 1.3 threads per worker; with 2 workers on
+  2 cores they competed (0.39 s per case against 0.31 s with one thread each): local workers
+  now start with one thread each (`THREAD_ENV`).
+"""
 
 
 def load(law: str, tol: float, warm: bool):
@@ -239,7 +285,7 @@ def main() -> None:
                          f"{'met' if met else 'NOT met'}; CPU use {by[2]['cpu_use']:.2f}).")
     lines += ["", "Measured while another engineer benchmarked on the same 2 CPUs (load average "
               "and CPU use columns): rows with a CPU use well below 1 understate what the study "
-              "machinery can do.", ""]
+              "machinery can do.", "", NOTES]
     out = ROOT / "results" / "bench" / "study.md"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")

@@ -17,6 +17,7 @@ A study file (README, "Studies"; DESIGN.md, "Study file")::
         - {name: pick, target: [0.35, -0.25, 0.75]}
         - {name: place, set: {target.position: [0.2, -0.4, 0.6]}, count: 2}
     plots: true
+    warm_start: auto                   # true | false | auto (on when every solver.tol <= 1e-10)
 
 Key paths are dotted names with ``[i]`` list indices. Every segment but the last must exist in the
 base job (the job sections ``law``, ``limits``, ``transcription``, ``solver``, ``postprocess``,
@@ -30,11 +31,15 @@ A case is identified by ``Job.digest`` (a hash of its resolved job). ``run_study
 finished case as ``<out>/cases/<digest>.json`` (atomically, as it finishes), skips cases whose file
 exists, and writes ``study.csv``, ``study.json``, ``line.csv`` (with ``line``) and ``plots/``.
 
-Execution: local worker processes (``concurrent.futures.ProcessPoolExecutor``, spawn context, one
-per usable core by default) or a Dask cluster (``scheduler=ADDRESS``). Workers are long-lived: the
-NLP of a problem structure is built once per worker process (``ocp.problem.transcription``'s cache) and the
-numbers that vary (payload, limits, targets) are NLP parameters and bounds. Cases are dispatched
-grouped by structure. A case that fails, is infeasible or raises is recorded with its reason; a
+Execution: local worker processes (one ``concurrent.futures.ProcessPoolExecutor`` of one spawned
+process each, one per usable core by default, each working through a contiguous run of the cases)
+or a Dask cluster (``scheduler=ADDRESS``). Workers are long-lived: the NLP of a problem structure
+is built once per worker process (``ocp.problem.build``'s cache) and the numbers that vary
+(payload, limits, targets) are NLP parameters and bounds. Cases are dispatched grouped by
+structure. A case runs lean (``run_job(lean=True)``: what its table and verification need) and,
+with ``warm_start`` (``auto``: when every case solves to ``WARM_TOL``), its OCP starts from the
+nearest case of its structure finished in the same worker (``ocp.problem.solve.WarmStart``; the
+distance between the cases' ``features``), or cold from the IK guess if that fails. A case that fails, is infeasible or raises is recorded with its reason; a
 lost worker leaves its case unrecorded (it runs again next time). Ctrl-C cancels what has not
 started, stops the local workers, writes the tables of the finished cases and raises
 ``StudyInterrupted``.
@@ -736,8 +741,10 @@ def _run_case(job_dict: dict, source: str, warm: dict | None = None) -> dict:
         "cycle_time_s": s.get("cycle_time_s"),
         "ocp_cycle_time_s": s.get("ocp_cycle_time_s"),
         "solve_time_s": s.get("solve_time_s"),
-        # NLP set-up paid by this case: 0 when the worker's cached NLP was reused
-        "setup_time_s": float(sum(getattr(tp, "setup_time", 0.0) for tp in built)),
+        # NLP set-up paid by this case: 0 when the worker's cached NLP was reused (and the
+        # warm-start solver, built by the first case that warm-starts in a worker)
+        "setup_time_s": float(sum(getattr(tp, "setup_time", 0.0) for tp in built))
+        + (ws.setup_time if ws is not None else 0.0),
         "nlp_built": len(built),
         "iterations": s.get("iterations"),
         **{k: ver.get(k) for k in VERIFICATION_COLUMNS},

@@ -116,6 +116,7 @@ class WarmStart:
     status: str = "cold"
     reason: str = ""
     iterations: int = 0  # of the warm attempt (also when it failed)
+    setup_time: float = 0.0  # building the warm-start solver, if this solve had to (once)
     store_key: object = None  # set by solve_problem: (scope, the NLP's structure key)
 
     def key(self, tp) -> tuple:
@@ -138,8 +139,11 @@ def _warm_attempt(problem, tp, guess, warm: WarmStart) -> OcpResult | None:
     if near is None:
         return None
     warm.source = near.label
+    first = getattr(tp, "_warm", None) is None
     try:
         res = tp.solve_warm(problem, near.point, guess)
+        if first:
+            warm.setup_time = float(getattr(tp, "warm_setup_time", 0.0))
     except (ValueError, RuntimeError) as exc:  # a point of another size, an IPOPT error
         warm.status, warm.reason = "fallback", f"{type(exc).__name__}: {exc}"
         log.info("warm start from %s failed (%s); cold start", near.label, warm.reason)
