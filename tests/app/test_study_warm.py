@@ -119,9 +119,7 @@ def test_warm_started_cases_take_fewer_iterations(warm_run):
 # ------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("how", ["the warm solve fails", "a point of another structure"])
 def test_failed_warm_start_falls_back_to_cold_and_solves(tmp_path, monkeypatch, how):
-    import ocp.problem.build as build
-    import ocp.problem.solve as solve
-    import ocp.problem.transcription as transcription
+    from ocp.problem import build, solve, transcription
 
     study = load_study(write_study(tmp_path))
     a, b = study.cases[0], study.cases[1]
