@@ -265,6 +265,8 @@ class Robot:
         lo, hi = self.sampling_bounds()
         key = (self.geometry, lo.tobytes(), hi.tobytes(), int(samples), int(seed))
         if key not in _REACH:
+            if len(_REACH) > 64:  # a long-lived process (a study worker) of many robots
+                _REACH.clear()
             q = self.random_configurations(samples, np.random.default_rng(seed))
             _REACH[key] = float(np.max(np.linalg.norm(self.tool_position(q), axis=1)))
         return _REACH[key]

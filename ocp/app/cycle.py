@@ -127,12 +127,14 @@ class MovesSolved:
     failure: tuple[str, str] | None = None
 
 
-def solve_moves(job: Job, setup: CycleSetup) -> MovesSolved:
-    """One move: its own OCP (``stages.solve_ocp``); several: one OCP of all
-    (``ocp.problem.cycle.solve_cycle``), split into the moves' parts."""
+def solve_moves(job: Job, setup: CycleSetup, warm=None) -> MovesSolved:
+    """One move: its own OCP (``stages.solve_ocp``, warm-started from ``warm`` in a study);
+    several: one OCP of all (``ocp.problem.cycle.solve_cycle``), split into the moves'
+    parts."""
     if len(setup.problems) == 1:
         mjob = move_job(job, 0)
-        solved = solve_ocp(mjob, setup.problems[0], setup.hints[0], method=setup.methods[0])
+        solved = solve_ocp(mjob, setup.problems[0], setup.hints[0], method=setup.methods[0],
+                           warm=warm)
         return MovesSolved([solved], solved.summary(mjob, setup.problems[0]),
                            None if solved.ok else solved.failure(mjob))
     from ocp.problem.cycle import solve_cycle
@@ -149,9 +151,10 @@ def solve_moves(job: Job, setup: CycleSetup) -> MovesSolved:
                        summary, failure)
 
 
-def check_moves(job: Job, setup: CycleSetup, solved: MovesSolved):
+def check_moves(job: Job, setup: CycleSetup, solved: MovesSolved, lean: bool = False):
     """(table contexts, OCP check figures per move, (reason, hint) of the first move whose OCP
-    leaves its law's path, or None)."""
+    leaves its law's path, or None). ``lean``: the contexts of a study case
+    (``TableContext.lean``)."""
     from ocp.app.stages import path_hint
 
     ctxs, figures = [], []
@@ -164,7 +167,7 @@ def check_moves(job: Job, setup: CycleSetup, solved: MovesSolved):
         if chk.path_error:
             where = f"moves[{k}] ({job.moves[k].name}): " if job.is_cycle else ""
             return ctxs, figures, (where + chk.path_error, path_hint(mjob))
-        ctxs.append(TableContext(mjob, prob_k, sol, chk))
+        ctxs.append(TableContext(mjob, prob_k, sol, chk, lean=lean))
     return ctxs, figures, None
 
 

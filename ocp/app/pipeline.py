@@ -48,9 +48,17 @@ from ocp.app.stages import (  # noqa: F401  (build_problem: part of this module'
 log = logging.getLogger(__name__)
 
 
-def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = None) -> dict:
+def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = None,
+            warm=None, lean: bool = False) -> dict:
     """Run one job; returns the summary. Bad input raises ConfigError before anything is
-    written; a failed solve or verification writes summary.json with status "failed" only."""
+    written; a failed solve or verification writes summary.json with status "failed" only.
+
+    For study cases (``ocp.app.study``): ``warm`` (``ocp.problem.solve.WarmStart``) starts the
+    OCP from the nearest finished case of the same structure (cold IK start if that fails);
+    ``lean`` skips what neither the chosen table nor its verification needs: the TOPP-RA table
+    when the law's own timing verified and is kept (``postprocess.timing: law``), and the
+    job's ``compare:`` strategies. ``cycle_time_s`` and the verification figures are the same
+    (the summary then has no ``retimed_cycle_time_s`` and no ``compare``)."""
     t_start = time.perf_counter()
     setup = build_cycle(job)
     summary = job_summary(job, setup.problems[0])
@@ -60,13 +68,13 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     def fail(reason: str, **extra) -> dict:
         return failed(summary, reason, t_start, out, write, **extra)
 
-    solved = solve_moves(job, setup)
+    solved = solve_moves(job, setup, warm=warm)
     summary.update(solved.summary)
     if solved.failure:
         reason, hint = solved.failure
         return fail(reason, hint=hint)
 
-    ctxs, checks, path_failure = check_moves(job, setup, solved)
+    ctxs, checks, path_failure = check_moves(job, setup, solved, lean=lean)
     summary["ocp_verification"] = checks if job.is_cycle else checks[0]
     if path_failure:
         reason, hint = path_failure
@@ -81,7 +89,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     if reason:
         return fail(reason, **extra)
     summary["status"] = "solved"
-    if job.compare:
+    if job.compare and not lean:
         _compare(job, summary)
     summary["wall_time_s"] = time.perf_counter() - t_start
     if write:

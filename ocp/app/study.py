@@ -17,6 +17,7 @@ A study file (README, "Studies"; DESIGN.md, "Study file")::
         - {name: pick, target: [0.35, -0.25, 0.75]}
         - {name: place, set: {target.position: [0.2, -0.4, 0.6]}, count: 2}
     plots: true
+    warm_start: auto                   # true | false | auto (on when every solver.tol <= 1e-10)
 
 Key paths are dotted names with ``[i]`` list indices. Every segment but the last must exist in the
 base job (the job sections ``law``, ``limits``, ``transcription``, ``solver``, ``postprocess``,
@@ -30,11 +31,15 @@ A case is identified by ``Job.digest`` (a hash of its resolved job). ``run_study
 finished case as ``<out>/cases/<digest>.json`` (atomically, as it finishes), skips cases whose file
 exists, and writes ``study.csv``, ``study.json``, ``line.csv`` (with ``line``) and ``plots/``.
 
-Execution: local worker processes (``concurrent.futures.ProcessPoolExecutor``, spawn context, one
-per usable core by default) or a Dask cluster (``scheduler=ADDRESS``). Workers are long-lived: the
-NLP of a problem structure is built once per worker process (``ocp.problem.transcription``'s cache) and the
-numbers that vary (payload, limits, targets) are NLP parameters and bounds. Cases are dispatched
-grouped by structure. A case that fails, is infeasible or raises is recorded with its reason; a
+Execution: local worker processes (one ``concurrent.futures.ProcessPoolExecutor`` of one spawned
+process each, one per usable core by default, each working through a contiguous run of the cases)
+or a Dask cluster (``scheduler=ADDRESS``). Workers are long-lived: the NLP of a problem structure
+is built once per worker process (``ocp.problem.build``'s cache) and the numbers that vary
+(payload, limits, targets) are NLP parameters and bounds. Cases are dispatched grouped by
+structure. A case runs lean (``run_job(lean=True)``: what its table and verification need) and,
+with ``warm_start`` (``auto``: when every case solves to ``WARM_TOL``), its OCP starts from the
+nearest case of its structure finished in the same worker (``ocp.problem.solve.WarmStart``; the
+distance between the cases' ``features``), or cold from the IK guess if that fails. A case that fails, is infeasible or raises is recorded with its reason; a
 lost worker leaves its case unrecorded (it runs again next time). Ctrl-C cancels what has not
 started, stops the local workers, writes the tables of the finished cases and raises
 ``StudyInterrupted``.
@@ -69,7 +74,8 @@ from ocp.app.job import job_from_dict, read_job_dict
 
 log = logging.getLogger(__name__)
 
-STUDY_KEYS = ("name", "base", "mode", "set", "axes", "line", "plots", "description")
+STUDY_KEYS = ("name", "base", "mode", "set", "axes", "line", "plots", "warm_start",
+              "description")
 MODES = ("grid", "zip")
 AXIS_KEYS = ("key", "values", "workspace", "name")
 WORKSPACE_KEYS = ("box", "plane", "spacing")
@@ -89,6 +95,26 @@ VERIFICATION_COLUMNS = ("max_torque_ratio", "max_velocity_ratio", "max_accelerat
 RESULT_COLUMNS = ("status", "reason", "cycle_time_s", "ocp_cycle_time_s", "solve_time_s",
                   "setup_time_s", "iterations", *VERIFICATION_COLUMNS, "case_wall_s",
                   "finished_at")
+#: study.csv columns after RESULT_COLUMNS (issue 13): how the case's OCP was started. Not
+#: required in a case record (records written before them stay valid).
+WARM_COLUMNS = ("warm_start", "warm_start_from")
+WARM_STATES = ("cold", "warm", "fallback", "off")
+WARM_MODES = (True, False, "auto")
+#: ``warm_start: auto`` (the default) warm-starts a study whose cases all solve to this IPOPT
+#: tolerance or tighter. At the default solver.tol 1e-8 IPOPT stops once T is converged, but the
+#: joints the law leaves free (fixed only by a 1e-6 regulariser) are not: two cold solves of the
+#: paper workspace study at tol 1e-8 and 1e-10 give the same cycle_time_s in 50 of 100 cases,
+#: and so does a warm start (49); at 1e-10 warm and cold agree in 96 (the 4 others: another
+#: local optimum of the OCP). results/bench/study.md.
+WARM_TOL = 1e-10
+#: local workers: cases handed to a worker at a time (its next one waits there, not here)
+DISPATCH_DEPTH = 2
+#: local workers run with one BLAS/OpenMP thread each (unless these are set already): one
+#: worker per core is the design, and the libraries' own threads only compete with the other
+#: workers. Measured on the workspace study, 2 workers on 2 cores: 273 -> 317 cases/min
+#: (results/bench/study.md); 1 worker is no slower with one thread (0.31 s per case).
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+              "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
 _KEY_RE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 
 
@@ -209,6 +235,8 @@ class Case:
     job: dict  # the resolved job (plain data, as a job file with the robot read in)
     digest: str
     group: str  # problem-structure key: cases of one group reuse one NLP
+    #: the case's swept values as numbers (``_case_features``): warm starts take the nearest
+    features: list = field(default_factory=list)
 
     @property
     def label(self) -> str:
@@ -227,6 +255,8 @@ class Study:
     plots: bool
     cases: list[Case] = field(default_factory=list)
     variants: list[dict] = field(default_factory=list)  # axis name -> value, per variant
+    warm_start: bool = False  # start each case's OCP from the nearest finished case
+    warm_start_mode: object = "auto"  # as in the study file: true, false or "auto"
 
     @property
     def columns(self) -> list[str]:
@@ -446,6 +476,10 @@ def load_study(path) -> Study:
     plots = data.get("plots", True)
     if not isinstance(plots, bool):
         chk.fail("plots", plots, "expected true or false")
+    warm_start = data.get("warm_start", "auto")
+    if warm_start not in WARM_MODES or isinstance(warm_start, (int, float)) and \
+            not isinstance(warm_start, bool):
+        chk.fail("warm_start", warm_start, "expected true, false or auto")
     base_rel = data.get("base")
     base_doc = None
     if isinstance(base_rel, str) and base_rel.strip():
@@ -462,8 +496,11 @@ def load_study(path) -> Study:
     base = _based(chk, base_doc, sets, axes, line, path.parent, base_rel)
     chk.raise_if()
     study = Study(name=name, source=src, base=str(base_rel), mode=mode, axes=axes, line=line,
-                  plots=plots)
-    _expand_cases(study, base, path.parent, src)
+                  plots=plots, warm_start_mode=warm_start)
+    tols = _expand_cases(study, base, path.parent, src)
+    _case_features(study)
+    study.warm_start = warm_start is True or (
+        warm_start == "auto" and bool(tols) and all(t <= WARM_TOL for t in tols))
     return study
 
 
@@ -519,10 +556,10 @@ def _based(chk: Checker, base_doc: dict, sets, axes, line, folder: Path, base_re
     return base
 
 
-def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> None:
+def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> list[float]:
     """study.variants and study.cases: every combination (grid) or pairing (zip) of the axes,
     times the line's operations, each validated as a job; ConfigError listing the problems
-    with the cases they occur in."""
+    with the cases they occur in. Returns every case's solver.tol."""
     axes, line = study.axes, study.line
     if study.mode == "grid":
         n_var = math.prod(len(a.values) for a in axes) if axes else 1
@@ -536,6 +573,7 @@ def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> None:
         raise ConfigError(f"{src}: axes = {n_cases} cases, more than {MAX_CASES}", src)
     problems: dict[str, list[int]] = {}
     robot_files: dict = {}
+    tols: list[float] = []  # every case's solver.tol (``warm_start: auto``)
     for v, combo in enumerate(combos):
         values = {a.name: a.values[k] for a, k in zip(axes, combo)}
         extra = {}
@@ -557,6 +595,7 @@ def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> None:
                     problems.setdefault(p, []).append(index)
                 continue
             cv = ({"operation": op.name} if op else {}) | values
+            tols.append(float(job.solver.get("tol") or 1e-8))
             study.cases.append(Case(index=index, variant=v, operation=op.name if op else None,
                                     values=cv, extra=extra, job=job.raw, digest=job.digest,
                                     group=_group(job)))
@@ -566,6 +605,52 @@ def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> None:
             which = ", ".join(map(str, idx[:5])) + (", ..." if len(idx) > 5 else "")
             lines.append(f"{p} (case{'s' if len(idx) > 1 else ''} {which})")
         raise ConfigError(lines, src)
+    return tols
+
+
+def _numbers(v) -> list | None:
+    """A value as a flat list of floats, or None if it is not all numbers."""
+    if isinstance(v, bool):
+        return [float(v)]
+    if isinstance(v, (int, float)):
+        return [float(v)] if math.isfinite(v) else None
+    if isinstance(v, (list, tuple)) and v:
+        out = []
+        for x in v:
+            sub = _numbers(x)
+            if sub is None:
+                return None
+            out += sub
+        return out
+    return None
+
+
+def _case_features(study: Study) -> None:
+    """Each case's ``features``: its swept values (``Case.values``: the axes, and the
+    operation of a line) as one vector, so that the distance between two cases says how alike
+    their problems are. A numeric axis (numbers or equal-length vectors, e.g. a target point)
+    is divided by its largest span (one factor per axis, so a gripper point keeps its
+    geometry); any other axis (strings, mappings, robot files, operations) is one-hot."""
+    cases = study.cases
+    if not cases:
+        return
+    parts = []
+    for col in cases[0].values:
+        vals = [c.values.get(col) for c in cases]
+        nums = [_numbers(v) for v in vals]
+        if all(x is not None for x in nums) and len({len(x) for x in nums}) == 1:
+            arr = np.array(nums, dtype=float)
+            span = float(np.max(arr.max(axis=0) - arr.min(axis=0)))
+            parts.append((arr - arr.min(axis=0)) / (span if span > 0 else 1.0))
+        else:
+            labels = [_text(v) for v in vals]
+            index = {lab: k for k, lab in enumerate(dict.fromkeys(labels))}
+            onehot = np.zeros((len(cases), len(index)))
+            onehot[np.arange(len(cases)), [index[lab] for lab in labels]] = 1.0
+            parts.append(onehot)
+    feats = np.hstack(parts) if parts else np.zeros((len(cases), 0))
+    for c, f in zip(cases, feats):
+        c.features = [float(x) for x in f]
 
 
 def _case_doc(base: dict, axes, combo, op, folder: Path, robot_files: dict) -> dict:
@@ -612,13 +697,18 @@ def _worker_init() -> None:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
 
 
-def run_case(job: dict, source: str) -> dict:
-    """Run one case job (a resolved job dict); returns its record (plain JSON data)."""
+def run_case(job: dict, source: str, warm: dict | None = None) -> dict:
+    """Run one case job (a resolved job dict); returns its record (plain JSON data).
+
+    ``warm`` (``{"features": [...], "case": index, "scope": str}``, or None: a cold start as
+    ``cycleopt solve``): start the OCP from the nearest case of the same structure finished
+    earlier in this process (``ocp.problem.solve.WarmStart``), falling back to the cold IK start
+    if that fails; the record says which (``warm_start``, ``warm_start_from``)."""
     with _RUN_LOCK:
-        return _run_case(job, source)
+        return _run_case(job, source, warm)
 
 
-def _run_case(job_dict: dict, source: str) -> dict:
+def _run_case(job_dict: dict, source: str, warm: dict | None = None) -> dict:
     from ocp.app.export import _jsonable
     from ocp.app.pipeline import run_job
     from ocp.problem.build import _CACHE
@@ -626,9 +716,16 @@ def _run_case(job_dict: dict, source: str) -> dict:
     t0 = time.perf_counter()
     before = set(_CACHE)
     rec: dict = {"status": "error", "reason": "", "summary": None}
+    ws = None
+    if warm is not None:
+        from ocp.problem.solve import WarmStart
+
+        ws = WarmStart(features=list(warm.get("features") or []), label=warm.get("case"),
+                       scope=warm.get("scope"))
     try:
         job = job_from_dict(job_dict, source)
-        summary = run_job(job, Path("."), write=False)
+        # lean: a study table needs the chosen table and its verification only
+        summary = run_job(job, Path("."), write=False, warm=ws, lean=True)
         rec["status"] = summary.get("status", "failed")
         rec["reason"] = summary.get("reason", "") or ""
         rec["summary"] = summary
@@ -644,14 +741,22 @@ def _run_case(job_dict: dict, source: str) -> dict:
         "cycle_time_s": s.get("cycle_time_s"),
         "ocp_cycle_time_s": s.get("ocp_cycle_time_s"),
         "solve_time_s": s.get("solve_time_s"),
-        # NLP set-up paid by this case: 0 when the worker's cached NLP was reused
-        "setup_time_s": float(sum(getattr(tp, "setup_time", 0.0) for tp in built)),
+        # NLP set-up paid by this case: 0 when the worker's cached NLP was reused (and the
+        # warm-start solver, built by the first case that warm-starts in a worker)
+        "setup_time_s": float(sum(getattr(tp, "setup_time", 0.0) for tp in built))
+        + (ws.setup_time if ws is not None else 0.0),
         "nlp_built": len(built),
         "iterations": s.get("iterations"),
         **{k: ver.get(k) for k in VERIFICATION_COLUMNS},
         "case_wall_s": time.perf_counter() - t0,
         "worker": f"{platform.node()}:{os.getpid()}",
         "finished_at": _now(),
+        # how the OCP started: cold (IK guess: no finished neighbour of its structure here),
+        # warm (from case warm_start_from), fallback (that failed: solved from the IK guess),
+        # off (warm starts switched off); None when no OCP was solved (infeasible, error)
+        "warm_start": (None if s.get("iterations") is None else
+                       "off" if ws is None else ws.status),
+        "warm_start_from": ws.source if ws is not None and ws.status != "cold" else None,
     })
     return _jsonable(rec)
 
@@ -670,37 +775,107 @@ def usable_cpus() -> int:
         return os.cpu_count() or 1
 
 
-def _local_runner(tasks: list[tuple[str, dict]], source: str, workers: int):
+def _chunks(tasks: list, workers: int) -> list[list]:
+    """``tasks`` cut into ``workers`` contiguous runs of (nearly) equal length, in order."""
+    size, extra = divmod(len(tasks), workers)
+    out, at = [], 0
+    for i in range(workers):
+        k = size + (1 if i < extra else 0)
+        out.append(tasks[at:at + k])
+        at += k
+    return out
+
+
+def _local_runner(tasks: list[tuple[str, dict, dict | None]], source: str, workers: int):
+    """Run the tasks on ``workers`` local processes (spawn), yielding (digest, record) as they
+    finish, (digest, None) for a case whose worker died.
+
+    Each worker has its own one-process pool and works through a contiguous run of the tasks
+    (``_chunks``: the cases in study order, grouped by structure), so that a case's neighbours
+    tend to finish in the same process before it (warm starts). A worker whose run is done
+    takes the last task of the longest run left (so no worker idles while cases wait; it then
+    works backwards through that run's end). A worker holds at most ``DISPATCH_DEPTH`` tasks.
+    The workers start with one BLAS/OpenMP thread each (``THREAD_ENV``)."""
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    import signal
+    from collections import deque
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_worker_init)
+    mp = multiprocessing.get_context("spawn")
+    queues = [deque(ch) for ch in _chunks(list(tasks), workers)]
+    pools = [ProcessPoolExecutor(max_workers=1, mp_context=mp, initializer=_worker_init)
+             for _ in range(workers)]
+    alive = [True] * workers
+    held = [0] * workers
+    running: dict = {}  # future -> (worker, digest, submission number)
+    submitted = itertools.count()
+
+    def next_task(i):
+        if queues[i]:
+            return queues[i].popleft()
+        j = max(range(workers), key=lambda k: len(queues[k]))
+        return queues[j].pop() if queues[j] else None
+
+    def feed(i):
+        while alive[i] and held[i] < DISPATCH_DEPTH:
+            task = next_task(i)
+            if task is None:
+                return
+            digest, job, warm = task
+            fut = pools[i].submit(run_case, job, source, warm)
+            running[fut] = (i, digest, next(submitted))
+            held[i] += 1
+
     clean = False
     try:
         # the workers start with SIGINT ignored (inherited through exec): a Ctrl-C while they
         # import goes to this process only, not as a traceback from each of them
-        import signal
-
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        saved = {k: os.environ.get(k) for k in THREAD_ENV}
         try:
-            futs = {ex.submit(run_case, job, source): digest for digest, job in tasks}
+            for k in THREAD_ENV:  # inherited by the workers, which start here
+                os.environ.setdefault(k, "1")
+            for i in range(workers):
+                feed(i)
         finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
             signal.signal(signal.SIGINT, previous)
-        for fut in as_completed(futs):
-            try:
-                yield futs[fut], fut.result()
-            except BrokenProcessPool as exc:
-                log.warning("a worker process died (%s): case %s not recorded", exc, futs[fut])
-                yield futs[fut], None
+        while running:
+            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for fut in sorted(done, key=lambda f: running[f][2]):
+                i, digest, _ = running.pop(fut)
+                held[i] -= 1
+                try:
+                    rec = fut.result()
+                except BrokenProcessPool as exc:
+                    log.warning("a worker process died (%s): case %s not recorded", exc,
+                                digest)
+                    alive[i] = False
+                    rec = None
+                yield digest, rec
+                feed(i)
+            if not any(alive):  # every worker died: what is left is not recorded either
+                for q in queues:
+                    while q:
+                        yield q.popleft()[0], None
+            else:
+                for i in range(workers):  # a dead worker's run goes to the others
+                    if alive[i] and held[i] < DISPATCH_DEPTH:
+                        feed(i)
         clean = True
     finally:
+        procs = [p for pool in pools for p in list(getattr(pool, "_processes", {}).values())]
         if clean:
-            ex.shutdown(wait=True)
+            for pool in pools:
+                pool.shutdown(wait=True)
         else:  # Ctrl-C or an error: drop what has not started, stop the running workers
-            procs = list(getattr(ex, "_processes", {}).values())
-            ex.shutdown(wait=False, cancel_futures=True)
+            for pool in pools:
+                pool.shutdown(wait=False, cancel_futures=True)
             for p in procs:
                 if p.is_alive():
                     p.terminate()
@@ -720,7 +895,7 @@ def _connect(scheduler: str):
         raise CycleoptError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
 
 
-def _dask_runner(tasks: list[tuple[str, dict]], source: str, client):
+def _dask_runner(tasks: list[tuple[str, dict, dict | None]], source: str, client):
     import uuid
 
     from distributed import as_completed
@@ -728,9 +903,9 @@ def _dask_runner(tasks: list[tuple[str, dict]], source: str, client):
     run_id = uuid.uuid4().hex[:8]
     futs = {}
     try:
-        for digest, job in tasks:
-            f = client.submit(run_case, job, source, key=f"cycleopt-case-{digest}-{run_id}",
-                              pure=False)
+        for digest, job, warm in tasks:
+            f = client.submit(run_case, job, source, warm,
+                              key=f"cycleopt-case-{digest}-{run_id}", pure=False)
             futs[f] = digest
         for fut in as_completed(list(futs)):
             try:
@@ -804,6 +979,12 @@ def record_problem(rec, digest: str) -> str | None:
     for k in ("finished_at", "worker"):
         if rec.get(k) is not None and not isinstance(rec.get(k), str):
             return f"{k} = {short(rec.get(k))}, expected a string"
+    if rec.get("warm_start") is not None and rec.get("warm_start") not in WARM_STATES:
+        return (f"warm_start = {short(rec.get('warm_start'))}, expected one of "
+                f"{', '.join(WARM_STATES)}")
+    v = rec.get("warm_start_from")
+    if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 0):
+        return f"warm_start_from = {short(v)}, expected a case index (an integer >= 0)"
     return None
 
 
@@ -880,17 +1061,19 @@ def _run_study(study: Study, out: Path, *, workers, scheduler, retry_failed,
     skipped = sum(1 for c in study.cases if c.digest in records)
     # one task per distinct digest, dispatched grouped by problem structure
     order: dict[str, int] = {}
-    tasks: list[tuple[str, dict, str]] = []
+    tasks: list[tuple[str, dict, str, dict | None]] = []
     seen = set()
     for c in study.cases:
         if c.digest in records or c.digest in seen:
             continue
         seen.add(c.digest)
         order.setdefault(c.group, len(order))
-        tasks.append((c.digest, c.job, c.group))
+        warm = ({"features": c.features, "case": c.index, "scope": study.source}
+                if study.warm_start else None)
+        tasks.append((c.digest, c.job, c.group, warm))
     tasks.sort(key=lambda t: order[t[2]])  # stable: case order within a group
     cluster, n_workers, runner, slots = None, None, None, len(tasks)
-    jobs = [(d, j) for d, j, _ in tasks]
+    jobs = [(d, j, w) for d, j, _, w in tasks]
     if scheduler:
         cluster = {"scheduler": scheduler}
         if tasks:  # a rerun with nothing left to do does not need the cluster
@@ -948,10 +1131,10 @@ def _run_study(study: Study, out: Path, *, workers, scheduler, retry_failed,
 def _row(case: Case, rec: dict | None) -> dict:
     row = {"case": case.index, "digest": case.digest, **case.values, **case.extra}
     if rec is None:
-        row.update({k: None for k in RESULT_COLUMNS})
+        row.update({k: None for k in (*RESULT_COLUMNS, *WARM_COLUMNS)})
         row["status"] = "not_run"
         return row
-    row.update({k: rec.get(k) for k in RESULT_COLUMNS})
+    row.update({k: rec.get(k) for k in (*RESULT_COLUMNS, *WARM_COLUMNS)})
     return row
 
 
@@ -1030,7 +1213,7 @@ def write_tables(study: Study, out: Path, records: dict, *, skipped: int, wall: 
         r = _row(c, records.get(c.digest))
         r["_variant"] = c.variant
         rows.append(r)
-    columns = ["case", "digest", *study.columns, *RESULT_COLUMNS]
+    columns = ["case", "digest", *study.columns, *RESULT_COLUMNS, *WARM_COLUMNS]
     atomic_write(out / "study.csv", rows_csv(rows, columns))
     counts = {s: sum(1 for r in rows if r["status"] == s) for s in (*STATUSES, "not_run")}
     ran = sum(1 for c in study.cases if c.digest in records) - skipped
@@ -1064,6 +1247,10 @@ def write_tables(study: Study, out: Path, records: dict, *, skipped: int, wall: 
         "execution": cluster if cluster else {"local_workers": workers},
         "nlp_builds": sum(int(records[d].get("nlp_built", 0)) for d in
                           {c.digest for c in study.cases} if d in records),
+        # how the cases' OCPs started (issue 13): counts of warm_start over the rows
+        "warm_start": {"enabled": study.warm_start, "mode": study.warm_start_mode,
+                       **{k: sum(1 for r in rows if r.get("warm_start") == k)
+                          for k in WARM_STATES}},
         "versions": versions, "machine": _machine(), "line": line,
     }
     if plots:

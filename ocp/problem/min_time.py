@@ -233,7 +233,8 @@ class MinTimeProblem:
 
 def length_scale(robot: Robot) -> float:
     """The robot's size for length tolerances: its reach [m], at least 1 (so a tolerance given
-    for a metre-sized arm holds as is there, and grows with an arm given in millimetres)."""
+    for a metre-sized arm holds as is there, and grows with an arm given in millimetres).
+    ``robot.reach()`` is remembered per geometry and joint range (a job asks three times)."""
     return max(1.0, float(robot.reach()))
 
 
