@@ -203,9 +203,11 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
                          "iterations": coarse.iterations})
         log.info("coarse solve (%d intervals): %s, T = %.4f s", n_coarse, coarse.status,
                  coarse.cycle_time)
-        spent_iter = res.iterations + coarse.iterations
-        spent_time = res.solve_time + coarse.solve_time
+        # every attempt counts once: the direct solve (res) is kept when the coarse one failed
+        spent_iter, spent_time = coarse.iterations, coarse.solve_time
         if coarse.success:
+            spent_iter += res.iterations
+            spent_time += res.solve_time
             res = tp.solve(problem, guess_from_result(problem, coarse, tp))
             attempts.append({"intervals": method.intervals, "start": "coarse",
                              "status": res.status, "iterations": res.iterations})
