@@ -35,6 +35,7 @@ from ocp.app.stages import (
     _fewer_directions_at,
     build_problem,
     check_ocp,
+    ptp_reference,
     solve_ocp,
 )
 from ocp.problem.min_time import MinTimeProblem, resolve_endpoint
@@ -541,17 +542,9 @@ def reexport_cycle(directory: Path, cycle: float | None, fmt: str, summary: dict
 def _ptp_reference(job: Job, problem: MinTimeProblem, part):
     """A cycle of one free move was solved with the point-to-point reference
     (``stages.solve_ocp``), which may be its table: made again at the export's cycle."""
-    from ocp.profile.ptp import ptp_move
-
     if problem.law != "free" or problem.keep_orientation:
         return None
-    q_end = problem.q_target if problem.q_target is not None else part.q[-1]
-    try:
-        return ptp_move(problem.robot, problem.q_start, q_end, job.cycle,
-                        effort_scale=job.torque_scale)
-    except (SolveError, ValueError, RuntimeError) as exc:
-        log.info("point-to-point reference failed: %s", exc)
-        return None
+    return ptp_reference(job, problem, part)
 
 
 def _stored_part(z, k: int, robot):

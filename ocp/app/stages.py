@@ -188,14 +188,8 @@ def _free_law_with_ptp(job: Job, problem: MinTimeProblem, method, res):
     landed in a poorer local optimum: it is solved again from the move (its motion at the
     mesh's nodes) and that solution kept if it is really better (by 1e-3). Returns (ptp result
     or None, OCP result); ``stats["ptp"]`` says what happened."""
-    from ocp.profile.ptp import ptp_move
-
-    q_end = problem.q_target if problem.q_target is not None else res.q[-1]
-    try:
-        ptp = ptp_move(problem.robot, problem.q_start, q_end, job.cycle,
-                       effort_scale=job.torque_scale)
-    except (SolveError, ValueError, RuntimeError) as exc:
-        log.info("point-to-point reference failed: %s", exc)
+    ptp = ptp_reference(job, problem, res)
+    if ptp is None:
         return None, res
     info = {"status": ptp.status, "cycle_time_s": ptp.duration,
             "continuous_duration_s": ptp.continuous_duration}
@@ -214,6 +208,20 @@ def _free_law_with_ptp(job: Job, problem: MinTimeProblem, method, res):
             res = again
     res.stats["ptp"] = info
     return ptp, res
+
+
+def ptp_reference(job: Job, problem: MinTimeProblem, res: OcpResult):
+    """The effort-limited Ruckig point-to-point move from the start to the OCP's target joints
+    (``ocp.profile.ptp.ptp_move``), or None if it cannot be made (logged)."""
+    from ocp.profile.ptp import ptp_move
+
+    q_end = problem.q_target if problem.q_target is not None else res.q[-1]
+    try:
+        return ptp_move(problem.robot, problem.q_start, q_end, job.cycle,
+                        effort_scale=job.torque_scale)
+    except (SolveError, ValueError, RuntimeError) as exc:
+        log.info("point-to-point reference failed: %s", exc)
+        return None
 
 
 def _resolve_from_move(job: Job, problem: MinTimeProblem, method, table) -> OcpResult:

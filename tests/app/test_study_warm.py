@@ -10,7 +10,6 @@ joints the law leaves free as well (``ocp.app.study.WARM_TOL``).
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import yaml
 from models.errors import ConfigError
 from ocp.app.job import job_from_dict
 from ocp.app.study import _chunks, load_study, run_case, run_study
+from tests.app.test_study import read_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 BASE = ROOT / "configs" / "paper_6dof.yaml"
@@ -38,11 +38,6 @@ def write_study(directory: Path, **over) -> Path:
     path = directory / "study.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
-
-
-def read_csv(path: Path) -> list[dict]:
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
 
 
 def cold(study, case) -> dict:
