@@ -85,6 +85,7 @@ def _child(job: str, out: str, result: str) -> int:
         "compiled": summary.get("compiled_nlp"), "cycle_time_s": summary.get("cycle_time_s"),
         "worker_cpu_s": children.children_user + children.children_system,
         "main_cpu_s": children.user + children.system}))
+    cli.quick_exit(rc)  # what the console script does after main()
     return rc
 
 
@@ -166,6 +167,12 @@ def main(argv=None) -> int:
     machine = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(machine)
     info = machine.machine_info()
+    # the README's set-up writes the sources' bytecode (an editable install does not, and
+    # with PYTHONDONTWRITEBYTECODE nothing else would): time what a user's command does
+    import compileall
+
+    for pkg in ("ocp", "models"):
+        compileall.compile_dir(str(ROOT / pkg), quiet=1)
     tmp = Path(tempfile.mkdtemp(prefix="cycleopt-process-"))
     rows = {}
     try:

@@ -334,6 +334,36 @@ def main(argv=None) -> int:
         return 130
 
 
+def entry() -> None:
+    """The ``cycleopt`` console script and ``python -m ocp``: ``main()``, then ``quick_exit``.
+    (``main`` itself returns, so that tests and other programs can call it in process.)"""
+    quick_exit(main())
+
+
+def quick_exit(code: int) -> None:
+    """End the process with ``code`` once every output is complete: the exit handlers run
+    (plot workers, logging), the standard streams are flushed, then ``os._exit``. This skips
+    the interpreter's teardown of its modules and objects (CasADi's functions, the NLP): 0.1 s
+    of a 1.3 s command (issue 13), with nothing left to write. Every file is written and
+    closed (atomically renamed) before ``main`` returns. With other threads still running
+    (their own exit may matter), or if a handler or a flush fails, the normal exit runs."""
+    import os
+    import threading
+
+    if threading.active_count() > 1:
+        raise SystemExit(code)
+    try:
+        import atexit
+
+        atexit._run_exitfuncs()  # (and clears them: the fallback does not run them twice)
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except BaseException:  # noqa: BLE001 - e.g. a closed pipe: let the normal exit report it
+        raise SystemExit(code) from None
+    os._exit(code)
+
+
 def _main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -367,4 +397,4 @@ def _main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -1,0 +1,62 @@
+"""The command's quick exit (``ocp.app.cli.quick_exit``): exit handlers run, output is complete,
+exit codes are kept, and other threads fall back to the normal exit."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _run(code: str, tmp_path: Path) -> subprocess.CompletedProcess:
+    script = tmp_path / "script.py"
+    script.write_text(textwrap.dedent(code))
+    return subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          cwd=ROOT, timeout=120)
+
+
+def test_exit_handlers_run_and_code_is_kept(tmp_path):
+    flag = tmp_path / "handler_ran"
+    proc = _run(f"""
+        import atexit, sys
+        from ocp.app.cli import quick_exit
+        atexit.register(lambda: open({str(flag)!r}, "w").write("yes"))
+        sys.stdout.write("x" * 100000)  # buffered, must be flushed
+        quick_exit(3)
+        """, tmp_path)
+    assert proc.returncode == 3
+    assert flag.read_text() == "yes"
+    assert proc.stdout == "x" * 100000
+
+
+def test_running_thread_gets_the_normal_exit(tmp_path):
+    out = tmp_path / "thread_done"
+    proc = _run(f"""
+        import threading, time
+        from ocp.app.cli import quick_exit
+        def work():
+            time.sleep(0.3)
+            open({str(out)!r}, "w").write("done")
+        threading.Thread(target=work).start()
+        quick_exit(0)
+        """, tmp_path)
+    assert proc.returncode == 0
+    assert out.read_text() == "done"  # os._exit would have killed the thread
+
+
+def test_console_command_output_and_codes(tmp_path):
+    robot = ROOT / "configs" / "robots" / "paper_6dof.yaml"
+    proc = subprocess.run([sys.executable, "-m", "ocp", "model", str(robot)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith("robot ") and "6 joints" in lines[0]
+    assert any(line.startswith("reach") for line in lines)  # the last lines arrived too
+    assert lines[-1].startswith("tool offset")
+    bad = subprocess.run([sys.executable, "-m", "ocp", "solve", str(tmp_path / "missing.yaml")],
+                         capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert bad.returncode == 2
+    assert bad.stderr.startswith("error:") and len(bad.stderr.strip().splitlines()) == 1
