@@ -57,6 +57,9 @@ FINAL_LABEL = "executable profile"
 OCP_LABEL = "OCP solution (nodes)"
 LIMIT_LABEL = "limit"
 MAX_NODE_MARKERS = 400  # above this many OCP nodes, draw the dashed line only
+#: The plot workers' niceness: they import matplotlib while the job solves and draw while it
+#: writes report.html; the job itself gets the processor first (on 2 cores, three processes).
+WORKER_NICE = 10
 
 
 # ------------------------------------------------------------------------------------------------
@@ -541,6 +544,10 @@ def _worker_main(conn) -> None:
     """A plot worker: import matplotlib at once (while the parent still solves), then draw
     what it is sent: ``(out_dir, data, names)`` -> ``("ok", [paths])`` or ``("error", text)``;
     ``None`` ends it."""
+    try:
+        os.nice(WORKER_NICE)
+    except (AttributeError, OSError):  # (no nice on this platform)
+        pass
     try:
         _warm_up()
         msg = conn.recv()
