@@ -93,7 +93,7 @@ def _cmd_solve(args) -> int:
     if job.plots:
         from ocp.app.plots import prestart_plot_workers
 
-        prestart_plot_workers()  # they import matplotlib while this process solves
+        prestart_plot_workers(n_dof=job.robot.n_dof)  # they set up while this one solves
 
     # the new result is written beside the old one and swapped in at the end (ocp.app.outdir):
     # a kill at any moment leaves the previous complete set or the new one; the folder's lock

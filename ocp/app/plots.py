@@ -484,7 +484,7 @@ def draw_job_plots(out_dir: Path, data: dict, names=JOB_FIGURES) -> list[Path]:
         return None if ocp is None else (ocp.time, getattr(ocp, field))
 
     bound = data["speed_bound"]
-    grids: dict = {}  # the per-joint figures share one Figure
+    grids: dict = _GRIDS if _GRIDS is not None else {}  # the per-joint figures share one
 
     def speed_bound(ax, i):
         if bound is not None and np.any(np.isfinite(bound[:, i])):
@@ -540,18 +540,64 @@ def write_job_plots(out_dir: Path, robot, ocp_traj: Trajectory | None, final_tra
 # ------------------------------------------------------------------------------------------------
 # job figures in worker processes (off the command's critical path)
 # ------------------------------------------------------------------------------------------------
-def _worker_main(conn) -> None:
-    """A plot worker: import matplotlib at once (while the parent still solves), then draw
-    what it is sent: ``(out_dir, data, names)`` -> ``("ok", [paths])`` or ``("error", text)``;
-    ``None`` ends it."""
+#: In a plot worker process: the per-joint Figures kept from one job figure to the next, made
+#: (``_prepare``) before the job's data arrives. None in any other process: a fresh grid per
+#: ``draw_job_plots`` call, so that threads never share a Figure.
+_GRIDS: dict | None = None
+#: The job figures with one subplot per joint (they share one Figure, ``_joint_figure``).
+PER_JOINT_FIGURES = ("joint_velocities", "joint_accelerations", "joint_jerks", "efforts")
+
+
+def _worker_main(conns, groups, n_dof) -> None:
+    """A plot worker process for one or more groups of figures, one connection each. It imports
+    matplotlib at once (while the job still solves) and then, with fork, forks one process per
+    further group: they share that import (0.4-0.5 s of CPU each, issue 13). Each process
+    draws what its connection sends: ``(out_dir, data, names)`` -> ``("ok", [paths])`` or
+    ``("error", text)``; ``None`` or a closed connection ends it."""
     try:
         os.nice(WORKER_NICE)
     except (AttributeError, OSError):  # (no nice on this platform)
         pass
     try:
         _warm_up()
+    except ImportError:
+        return
+    pending = list(zip(conns, groups))
+    forked = []
+    while len(pending) > 1:
+        conn, group = pending.pop()
+        try:
+            pid = os.fork()
+        except OSError:  # no process to spare: this one draws that group too, afterwards
+            pending.append((conn, group))
+            break
+        if pid == 0:  # the new process serves this connection only
+            code = 1
+            try:
+                _serve(conn, group, n_dof)
+                code = 0
+            finally:
+                os._exit(code)
+        forked.append(pid)
+        conn.close()
+    for conn, group in pending:
+        _serve(conn, group, n_dof)
+    for pid in forked:
+        try:
+            os.waitpid(pid, 0)
+        except ChildProcessError:
+            pass
+
+
+def _serve(conn, group, n_dof) -> None:
+    """Prepare ``group``'s figures, then draw the one request ``conn`` sends."""
+    global _GRIDS
+    _GRIDS = {}
+    if n_dof and any(name in PER_JOINT_FIGURES for name in group):
+        _prepare_joint_grid(int(n_dof))
+    try:
         msg = conn.recv()
-    except (EOFError, OSError, ImportError):
+    except (EOFError, OSError):
         return
     if msg is None:
         return
@@ -562,6 +608,19 @@ def _worker_main(conn) -> None:
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
     finally:
         conn.close()
+
+
+def _prepare_joint_grid(n: int) -> None:
+    """The per-joint Figure of ``n`` joints, drawn once with stand-in lines and labels: its
+    axes and their tick artists exist before the job's data arrives (creating them is about
+    a third of the first per-joint figure's drawing time). ``_joint_figure`` empties it."""
+    fig, axs = _joint_figure(n, _GRIDS)
+    for ax in axs:
+        ax.plot([0.0, 1.0], [-1.0, 1.0])
+        ax.set_ylabel("[rad/s]")
+        _panel_title(ax, "joint (revolute)")
+        ax.locator_params(axis="y", nbins=4)
+    fig.canvas.draw()
 
 
 def _warm_up() -> None:
@@ -585,24 +644,54 @@ def _warm_up() -> None:
     fig.savefig(io.BytesIO(), dpi=DPI, format="png")
 
 
+class _Process:
+    """A started plot worker process and how many of its connections are still open."""
+
+    def __init__(self, proc, n_open: int):
+        self.proc, self.n_open = proc, n_open
+
+    def release(self) -> None:
+        """One connection closed; with the last, wait for the process (and its forks)."""
+        self.n_open -= 1
+        if self.n_open > 0:
+            return
+        self.proc.join(timeout=2.0)
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join()
+
+
 class _Worker:
-    def __init__(self, ctx):
-        self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True,
-                                name="cycleopt-plots")
-        self.proc.start()
-        child.close()
+    """This process's end of one plot worker: the connection for one group of figures."""
+
+    def __init__(self, conn, group, process: _Process):
+        self.conn, self.group, self.process = conn, tuple(group), process
 
     def stop(self) -> None:
         try:
             self.conn.send(None)
         except (OSError, ValueError):
             pass
-        self.proc.join(timeout=2.0)
-        if self.proc.is_alive():
-            self.proc.terminate()
-            self.proc.join()
         self.conn.close()
+        self.process.release()
+
+
+def _start_workers(ctx, groups, n_dof=None) -> list[_Worker]:
+    """Plot workers for ``groups``: one process that forks the others (fork start method), else
+    one process per group."""
+    shared = ctx.get_start_method() == "fork" and hasattr(os, "fork")
+    batches = [list(groups)] if shared else [[g] for g in groups]
+    workers = []
+    for batch in batches:
+        pairs = [ctx.Pipe() for _ in batch]
+        proc = ctx.Process(target=_worker_main, args=([c for _, c in pairs], batch, n_dof),
+                           daemon=True, name="cycleopt-plots")
+        proc.start()
+        process = _Process(proc, len(batch))
+        for (parent, child), group in zip(pairs, batch):
+            child.close()
+            workers.append(_Worker(parent, group, process))
+    return workers
 
 
 _IDLE: list[_Worker] = []
@@ -616,8 +705,9 @@ def _context():
     return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
 
 
-def prestart_plot_workers(count: int = len(JOB_FIGURE_GROUPS)) -> None:
-    """Start ``count`` plot workers now, so that they import matplotlib while this process
+def prestart_plot_workers(count: int = len(JOB_FIGURE_GROUPS), n_dof: int | None = None) -> None:
+    """Start plot workers for the first ``count`` figure groups now, so that they import
+    matplotlib (and, given the robot's ``n_dof``, make its per-joint Figure) while this process
     solves; ``start_job_plots`` uses them. Harmless if never used (``stop_plot_workers``, also
     at exit)."""
     import atexit
@@ -625,17 +715,32 @@ def prestart_plot_workers(count: int = len(JOB_FIGURE_GROUPS)) -> None:
     if not _IDLE:
         atexit.register(stop_plot_workers)
     try:
-        ctx = _context()
-        while len(_IDLE) < count:
-            _IDLE.append(_Worker(ctx))
+        if not _IDLE:
+            _IDLE.extend(_start_workers(_context(), JOB_FIGURE_GROUPS[:count], n_dof))
     except OSError as exc:  # no processes to spare: start_job_plots draws in process
         log.info("plot workers not started: %s", exc)
 
 
 def stop_plot_workers() -> None:
     """End the idle plot workers."""
-    while _IDLE:
-        _IDLE.pop().stop()
+    idle = list(_IDLE)
+    _IDLE.clear()
+    for worker in idle:
+        worker.stop()
+
+
+def _take_workers(groups) -> tuple[list, list]:
+    """(worker, names) for each group: an idle worker prepared for it, else any idle one;
+    the groups left without one."""
+    taken, missing = [], []
+    for names in groups:
+        match = [w for w in _IDLE if w.group == tuple(names)] or _IDLE[:1]
+        if match:
+            _IDLE.remove(match[0])
+            taken.append((match[0], tuple(names)))
+        else:
+            missing.append(tuple(names))
+    return taken, missing
 
 
 class JobPlots:
@@ -645,25 +750,22 @@ class JobPlots:
     def __init__(self, out_dir: Path, data: dict, groups):
         self._jobs = []
         self._local = []
-        ctx = None
-        for names in groups:
-            worker = _IDLE.pop() if _IDLE else None
-            if worker is None:
-                try:
-                    ctx = ctx or _context()
-                    worker = _Worker(ctx)
-                except OSError as exc:
-                    log.info("no plot worker (%s): drawing in process", exc)
-                    self._local.append(names)
-                    continue
+        taken, missing = _take_workers(groups)
+        if missing:
             try:
-                worker.conn.send((str(out_dir), data, tuple(names)))
+                taken += list(zip(_start_workers(_context(), missing), missing))
+            except OSError as exc:
+                log.info("no plot worker (%s): drawing in process", exc)
+                self._local += missing
+        for worker, names in taken:
+            try:
+                worker.conn.send((str(out_dir), data, names))
             except (OSError, ValueError) as exc:  # the worker died: draw here instead
                 log.info("plot worker gone (%s): drawing in process", exc)
                 worker.stop()
                 self._local.append(names)
                 continue
-            self._jobs.append((worker, tuple(names)))
+            self._jobs.append((worker, names))
         self._out_dir, self._data = out_dir, data
         self._result: list[Path] | None = None
 
@@ -678,12 +780,13 @@ class JobPlots:
             try:
                 status, value = worker.conn.recv()
             except (EOFError, OSError):
-                status, value = "error", f"the plot worker exited ({worker.proc.exitcode})"
-            worker.stop()
+                status, value = "error", "the plot worker exited"
             if status == "ok":
                 written += [Path(p) for p in value]
             else:
                 errors.append(f"{', '.join(names)}: {value}")
+        for worker, _ in self._jobs:
+            worker.stop()
         if errors:
             raise RuntimeError("job plots failed: " + "; ".join(errors))
         self._result = written

@@ -138,16 +138,19 @@ def test_study_plots_without_grid_or_rows(tmp_path):
 
 
 # -- background drawing (issue 13: plots off the critical path) ----------------------------------
-def test_start_job_plots_writes_every_figure_in_workers(robot, tmp_path):
+@pytest.mark.parametrize("count, prepared", [(1, False), (2, True)])
+def test_start_job_plots_writes_every_figure_in_workers(robot, tmp_path, count, prepared):
     """The worker processes write the same files as drawing in process, and the pixels of a
-    figure are the same (both draw from the same data with the same code)."""
+    figure are the same (both draw from the same data with the same code): with one
+    prestarted worker and one started on demand, and with both prestarted in one process that
+    forks the second, each with its per-joint Figure made before the data arrives."""
     import multiprocessing
 
     from ocp.app.plots import prestart_plot_workers, start_job_plots, stop_plot_workers
 
     final = quintic(robot, 2.0, np.arange(501) * 0.004, with_effort=True)
     ocp = quintic(robot, 1.9, np.linspace(0.0, 1.9, 31), with_effort=False)
-    prestart_plot_workers(1)  # one prestarted worker, one started on demand
+    prestart_plot_workers(count, n_dof=robot.n_dof if prepared else None)
     try:
         handle = start_job_plots(tmp_path / "bg", robot, ocp, final, effort_scale=0.8, title="bg")
         written = handle.wait()
