@@ -345,12 +345,14 @@ def quick_exit(code: int) -> None:
     (plot workers, logging), the standard streams are flushed, then ``os._exit``. This skips
     the interpreter's teardown of its modules and objects (CasADi's functions, the NLP): 0.1 s
     of a 1.3 s command (issue 13), with nothing left to write. Every file is written and
-    closed (atomically renamed) before ``main`` returns. With other threads still running
-    (their own exit may matter), or if a handler or a flush fails, the normal exit runs."""
+    closed (atomically renamed) before ``main`` returns. The normal exit runs instead with
+    other threads still running (their own exit may matter), under a profiler or debugger
+    (``python -m cProfile``, pdb: they write on the way out), or if a handler or flush fails."""
     import os
     import threading
 
-    if threading.active_count() > 1:
+    if threading.active_count() > 1 or sys.getprofile() is not None or \
+            sys.gettrace() is not None:
         raise SystemExit(code)
     try:
         import atexit

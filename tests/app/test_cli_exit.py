@@ -60,3 +60,24 @@ def test_console_command_output_and_codes(tmp_path):
                          capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert bad.returncode == 2
     assert bad.stderr.startswith("error:") and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_profiler_gets_the_normal_exit(tmp_path):
+    """Under a profiler the normal exit runs (cProfile writes its stats after the program
+    returns); without one the process ends at once (a ``finally`` around it does not run)."""
+    code = """
+        import sys
+        from ocp.app.cli import quick_exit
+        {profile}
+        try:
+            quick_exit(0)
+        finally:
+            open({path!r}, "w").write("normal exit")
+        """
+    plain = tmp_path / "plain"
+    proc = _run(code.format(path=str(plain), profile=""), tmp_path)
+    assert proc.returncode == 0 and not plain.exists()
+    profiled = tmp_path / "profiled"
+    proc = _run(code.format(path=str(profiled), profile="sys.setprofile(lambda *a: None)"),
+                tmp_path)
+    assert proc.returncode == 0 and profiled.read_text() == "normal exit"
