@@ -267,7 +267,7 @@ def _near(qdd: np.ndarray, times: np.ndarray, count: int = 64) -> np.ndarray:
 # path deviation
 # ------------------------------------------------------------------------------------------------
 # Below this many (row, segment) pairs, and while scipy.spatial is not imported, every segment
-# is projected onto (numpy only): a typical table (300 rows, 2000 path points) takes ~35 ms
+# is projected onto (numpy only): a typical table (300 rows, 2000 path points) takes ~10 ms
 # so, against 3 ms with a KD-tree plus ~0.3 s to import scipy.spatial, once per process, on
 # the whole command's critical path (issue 13). A study's worker imports it (many cases).
 BRUTE_PAIRS = 4_000_000
@@ -315,22 +315,43 @@ def _nearest_on_polyline(X: np.ndarray, Y: np.ndarray, chunk: int = 4096,
     return out
 
 
-def _nearest_every_segment(X, a, ab, ab2, block_pairs: int = 250_000):
+def _nearest_every_segment(X, a, ab, ab2, block_pairs: int = 1_000_000):
     """``_nearest_on_polyline`` by projecting every row onto every segment (a, a + ab).
 
-    One coordinate at a time on (rows, segments) blocks: numpy is several times faster so
-    than reducing over a short last axis of (rows, segments, d)."""
+    Screened with matrix products: |x - a - t ab|^2 = |x|^2 - 2 x.a + |a|^2 - 2 t (x - a).ab
+    + t^2 |ab|^2 for every (row, segment) pair at once (two (K, d) x (d, L) products, then
+    elementwise), which is exact up to the rounding of its large terms. Every segment within
+    that rounding of a row's least value is projected onto again directly, and the nearest
+    of those kept: the same answer as the direct projection onto every segment (to 1e-12
+    relative), 4-5x faster than it (issue 13)."""
     out = np.empty_like(X)
-    n_seg, dim = a.shape
+    n_seg = a.shape[0]
+    aa = np.einsum("ld,ld->l", a, a)
+    a_ab = np.einsum("ld,ld->l", a, ab)
     step = max(1, block_pairs // n_seg)
     for i in range(0, X.shape[0], step):
         x = X[i:i + step]
-        diff = [x[:, j, None] - a[None, :, j] for j in range(dim)]
-        dot = sum(diff[j] * ab[:, j] for j in range(dim))
-        t = np.clip(dot / ab2, 0.0, 1.0)
-        d2 = sum((diff[j] - t * ab[:, j]) ** 2 for j in range(dim))
-        seg = d2.argmin(axis=1)
-        out[i:i + step] = a[seg] + t[np.arange(x.shape[0]), seg][:, None] * ab[seg]
+        xx = np.einsum("kd,kd->k", x, x)
+        dot = x @ ab.T
+        dot -= a_ab  # (x - a).ab
+        t = dot / ab2
+        np.clip(t, 0.0, 1.0, out=t)
+        d2 = x @ a.T  # (in place from here: each pass over (K, L) counts)
+        d2 *= -2.0
+        d2 += xx[:, None]
+        d2 += aa
+        dot *= -2.0
+        dot += t * ab2
+        dot *= t
+        d2 += dot
+        # the screen's rounding: a few ulps of its largest terms
+        slack = 1e-12 * (xx + aa.max() + ab2.max()) + 1e-300
+        row, seg = np.nonzero(d2 <= (d2.min(axis=1) + slack)[:, None])
+        p = a[seg] + t[row, seg][:, None] * ab[seg]
+        exact = np.einsum("md,md->m", x[row] - p, x[row] - p)
+        order = np.lexsort((exact, row))
+        first = np.searchsorted(row[order], np.arange(x.shape[0]))
+        out[i:i + step] = p[order[first]]
     return out
 
 

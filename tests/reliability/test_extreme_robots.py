@@ -61,6 +61,20 @@ def test_nearest_on_polyline_equals_brute_force(seed, way):
     assert np.max(np.abs(dist_got - dist_ref)) < 1e-9, f"seed {seed}"
 
 
+@pytest.mark.parametrize("offset", [1e3, 1e5])
+def test_nearest_every_segment_far_from_the_origin(offset):
+    """The numpy branch screens with |x|^2 - 2 x.a + |a|^2 (rounding grows with |x|^2): far
+    from the origin (a robot in millimetres, a gantry's long axis) it must still find the
+    nearest segment, against the direct projection onto every one."""
+    rng = np.random.default_rng(7)
+    Y = offset + np.cumsum(rng.normal(size=(800, 3)) * 1e-3 * offset ** 0.5, axis=0)
+    X = Y[rng.integers(0, 800, 200)] + rng.normal(size=(200, 3)) * 1e-4
+    got, ref = _every_segment(X, Y), _brute(X, Y)
+    dist_got = np.linalg.norm(X - got, axis=1)
+    dist_ref = np.linalg.norm(X - ref, axis=1)
+    assert np.max(np.abs(dist_got - dist_ref)) < 1e-9 * offset
+
+
 def _mm_robot():
     """The paper arm in millimetres (lengths and prismatic limits x 1000)."""
     d = read_yaml(ROBOT)
