@@ -13,8 +13,9 @@ Hooks (called by the pipeline and the study runner):
 
 ``write_report(directory)`` (``cycleopt report DIR``) rewrites the report of a job folder
 (``summary.json``) or a study folder (``study.json``) from the files alone, without solving;
-a folder that is neither raises ConfigError. The pages are built by ``report_job`` and
-``report_study`` (plotly, imported there).
+a folder that is neither raises ConfigError. The pages are built by ``report_job`` (figure
+dicts, without importing plotly: ``report_plotly``) and ``report_study`` (plotly, imported
+there).
 """
 
 from __future__ import annotations

@@ -1,12 +1,17 @@
 """Shared pieces of the HTML reports: the page shell (plotly.js embedded once), figures as
 ``<div>`` blocks, key/value tables, decimation of long series.
 
-plotly.js is embedded inline in every report (``plotly.offline.get_plotlyjs()``, ~4.8 MB): a
-report is then one self-contained file that opens from file:// with no network, and can be
-copied or mailed alone (a shared asset beside the reports would break when one is copied out
-of its folder). Series are stored as float32 (plotly's typed arrays) and decimated to at most
-``MAX_POINTS`` values per trace by keeping each bin's minimum and maximum (peaks survive), so
-a job report stays well under 6 MB.
+plotly.js is embedded inline in every report (the installed plotly's ``plotly.min.js``, the
+text ``plotly.offline.get_plotlyjs()`` returns, ~4.8 MB, read by ``report_plotly.plotly_js``
+without importing plotly): a report is then one self-contained file that opens from file://
+with no network, and can be copied or mailed alone (a shared asset beside the reports would
+break when one is copied out of its folder). Series are stored as float32 (plotly's typed
+arrays) and decimated to at most ``MAX_POINTS`` values per trace by keeping each bin's minimum
+and maximum (peaks survive), so a job report stays well under 6 MB.
+
+A figure is either a figure dict (the job report's, built without plotly:
+``report_plotly``), written as ``plotly.io.to_html`` would write it, or a plotly ``Figure``
+(the study report's), written by plotly itself.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from models.errors import ConfigError
+from ocp.app.report_plotly import figure_html, plotly_js
 
 MAX_POINTS = 1200       # values per plotted trace (min/max per bin beyond that)
 PLOT_CONFIG = {"displaylogo": False, "responsive": True, "scrollZoom": True}
@@ -75,24 +81,19 @@ def grid_table(columns, rows, table_id: str = "", row_attrs=None) -> str:
 
 
 def figure_div(fig, div_id: str) -> str:
-    """A plotly figure (a Figure, or a figure dict, e.g. with animation frames built as
-    plain dicts: plotly's validation of 150 frames costs ~0.5 s) as a <div> and its script;
-    plotly.js itself is in the page head."""
+    """A figure as a <div> and its script (plotly.js itself is in the page head): a figure
+    dict (e.g. with animation frames as plain dicts: plotly's validation of 150 frames costs
+    ~0.5 s) without importing plotly, a plotly Figure by plotly."""
     if isinstance(fig, dict):
-        import plotly.io as pio
-
-        return pio.to_html(fig, validate=False, full_html=False, include_plotlyjs=False,
-                           div_id=div_id, config=PLOT_CONFIG, auto_play=False)
+        return figure_html(fig, div_id, PLOT_CONFIG)
     return fig.to_html(full_html=False, include_plotlyjs=False, div_id=div_id,
                        config=PLOT_CONFIG, auto_play=False)
 
 
 def page(title: str, body: str, script: str = "") -> str:
-    from plotly.offline import get_plotlyjs
-
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>{esc(title)}</title><style>{CSS}</style>"
-            f"<script type=\"text/javascript\">{get_plotlyjs()}</script></head>"
+            f"<script type=\"text/javascript\">{plotly_js()}</script></head>"
             f"<body>{body}<script>{script}</script></body></html>\n")
 
 

@@ -9,6 +9,11 @@ with their limits, the limiting band under the time axis), the gripper path in 3
 arm as a stick figure and an animation of the whole table, and, for a work cycle (``moves`` in
 the summary), the timeline of moves and dwells. Plot ids (for the browser test):
 ``plot-summary-compare``, ``plot-table``, ``plot-3d``, ``plot-moves``.
+
+The figures are plain figure dicts (``report_plotly``: plotly's default template, the layout
+of ``make_subplots``), written as plotly would write them, and no plotly module is imported:
+plotly's import, ``make_subplots``, its validation and ``to_html`` were 0.3-0.6 s of each
+solved job (speed issue 13). tests/app/test_report_dicts.py checks them against plotly.
 """
 
 from __future__ import annotations
@@ -24,7 +29,6 @@ from ocp.app.report_html import (
     MAX_POINTS,
     decimate,
     esc,
-    f32,
     figure_div,
     fmt,
     grid_table,
@@ -33,6 +37,7 @@ from ocp.app.report_html import (
     read_json,
     typed,
 )
+from ocp.app.report_plotly import figure_dict, stacked_subplots
 from ocp.profile.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -176,38 +181,39 @@ def _unit(f: JobFolder, quantity: str) -> str:
 # ------------------------------------------------------------------------------------------------
 def table_figure(f: JobFolder, intervals: list) -> dict:
     """Positions, velocities, accelerations, jerks, efforts (table solid, OCP dashed, limits
-    dotted) and the limiting band, on one shared time axis; a figure dict (traces as plain
-    dicts: plotly's validation of ~150 traces was most of the report's time, issue 13)."""
-    from plotly.subplots import make_subplots
-
+    dotted) and the limiting band, on one shared time axis; a figure dict built without
+    plotly (its validation of ~150 traces, then make_subplots, were most of the report's
+    time, issue 13)."""
     rows = len(QUANTITIES) + 1
     points = max(200, min(MAX_POINTS, TABLE_VALUES // max(len(f.names), 1)))
     titles = [f"{q} [{_unit(f, q)}]" + (" (finite differences of the acceleration)"
                                         if q == "jerk" else "") for q in QUANTITIES]
-    fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.03,
-                        subplot_titles=titles + ["what limits the cycle (within 1 %)"],
-                        row_heights=[1] * len(QUANTITIES) + [0.8])
+    layout = stacked_subplots([1] * len(QUANTITIES) + [0.8],
+                              titles + ["what limits the cycle (within 1 %)"], 0.03)
     traces: list[dict] = []
     for r, q in enumerate(QUANTITIES, start=1):
         traces += _quantity_traces(f, q, _axes(r), points)
         if q == "jerk":  # the OCP's jerk spikes at its acceleration steps: scale to the table
             top = _jerk_range(f)
             if top > 0:
-                fig.update_yaxes(range=[-1.1 * top, 1.1 * top], row=r, col=1)
-    traces += _band(fig, intervals, rows)
-    fig.update_xaxes(title_text="time [s]", row=rows, col=1)
-    fig.update_layout(height=260 * len(QUANTITIES) + 260, hovermode="closest",
-                      margin={"l": 60, "r": 20, "t": 40, "b": 40},
-                      legend={"title": {"text": "joints (click to hide)"}})
-    out = fig.to_dict()
-    out["data"] = traces
-    return out
+                _axis(layout, "y", r)["range"] = [-1.1 * top, 1.1 * top]
+    traces += _band(layout, intervals, rows)
+    _axis(layout, "x", rows)["title"] = {"text": "time [s]"}
+    layout.update(height=260 * len(QUANTITIES) + 260, hovermode="closest",
+                  margin={"l": 60, "r": 20, "t": 40, "b": 40},
+                  legend={"title": {"text": "joints (click to hide)"}})
+    return figure_dict(traces, layout)
 
 
 def _axes(row: int) -> dict:
     """The x and y axis references of subplot ``row`` (1-based) of a one-column grid."""
     k = "" if row == 1 else str(row)
     return {"xaxis": f"x{k}", "yaxis": f"y{k}"}
+
+
+def _axis(layout: dict, xy: str, row: int) -> dict:
+    """The layout's x or y axis of subplot ``row`` (1-based; see stacked_subplots)."""
+    return layout[f"{xy}axis{'' if row == 1 else row}"]
 
 
 def _line(t, y, **kw) -> dict:
@@ -253,8 +259,8 @@ def _jerk_range(f: JobFolder) -> float:
     return top
 
 
-def _band(fig, intervals: list, row: int) -> list[dict]:
-    """The limiting band's traces (subplot ``row``); sets its category axis on ``fig``."""
+def _band(layout: dict, intervals: list, row: int) -> list[dict]:
+    """The limiting band's traces (subplot ``row``); sets its category axis in ``layout``."""
     labels = sorted({f"{iv['joint']} {iv['quantity']}" for iv in intervals})
     by_q: dict[str, list] = {}
     for iv in intervals:
@@ -272,8 +278,8 @@ def _band(fig, intervals: list, row: int) -> list[dict]:
     if not labels:  # an empty band still shows its axis (and says why in the title)
         out.append({"type": "scatter", "x": [0.0], "y": ["none"], "mode": "markers",
                     "name": "no binding limit", "marker": {"opacity": 0}, **_axes(row)})
-    fig.update_yaxes(categoryorder="array", categoryarray=labels, row=row, col=1)
-    fig.update_layout(barmode="overlay")
+    _axis(layout, "y", row).update(categoryorder="array", categoryarray=labels)
+    layout["barmode"] = "overlay"
     return out
 
 
@@ -281,115 +287,119 @@ def _frame_rows(n_rows: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_rows - 1, min(MAX_FRAMES, n_rows)).round().astype(int))
 
 
-def path_figure(f: JobFolder):
-    """The gripper path in 3-D (table, OCP, law line), the arm as a stick figure from the
-    joint frames, and an animation of the whole table (play, pause, slider); a figure dict."""
-    import plotly.graph_objects as go
+def _scatter3d(x, y, z, **kw) -> dict:
+    return {"type": "scatter3d", "x": x, "y": y, "z": z, **kw}
 
-    from models.frames import frame_origins
 
-    r, t = f.robot, f.table
-    tool = np.reshape(r.tool_position(t.position), (-1, 3))
-    fig = go.Figure()
+def _path_traces(f: JobFolder, tool: np.ndarray) -> list[dict]:
+    """The gripper's path (table, OCP), the law's line, and the start and target markers."""
     td = decimate(np.arange(tool.shape[0]), tool[:, 0])[0].astype(int)
-    fig.add_trace(go.Scatter3d(x=f32(tool[td, 0]), y=f32(tool[td, 1]), z=f32(tool[td, 2]),
-                               mode="lines", name="gripper (table)",
-                               line={"color": "#1f77b4", "width": 5}))
+    out = [_scatter3d(*(typed(tool[td, i]) for i in range(3)), mode="lines",
+                      name="gripper (table)", line={"color": "#1f77b4", "width": 5})]
     if f.ocp is not None:
-        p = np.reshape(r.tool_position(f.ocp.position), (-1, 3))
-        fig.add_trace(go.Scatter3d(x=f32(p[:, 0]), y=f32(p[:, 1]), z=f32(p[:, 2]),
-                                   mode="lines", name="gripper (OCP)",
-                                   line={"color": "#ff7f0e", "width": 3, "dash": "dash"}))
+        p = np.reshape(f.robot.tool_position(f.ocp.position), (-1, 3))
+        out.append(_scatter3d(*(typed(p[:, i]) for i in range(3)), mode="lines",
+                              name="gripper (OCP)",
+                              line={"color": "#ff7f0e", "width": 3, "dash": "dash"}))
     tgt = f.summary.get("target_position")
     if tgt is not None and f.summary.get("law") in ("path", "accel_decel"):
-        fig.add_trace(go.Scatter3d(x=[tool[0, 0], tgt[0]], y=[tool[0, 1], tgt[1]],
-                                   z=[tool[0, 2], tgt[2]], mode="lines", name="law's path",
-                                   line={"color": "#999", "width": 2, "dash": "dot"}))
-    fig.add_trace(go.Scatter3d(x=tool[[0, -1], 0], y=tool[[0, -1], 1], z=tool[[0, -1], 2],
-                               mode="markers+text", text=["start", "target"], name="start/target",
-                               marker={"size": 4, "color": ["#2ca02c", "#d62728"]}))
-    rows = _frame_rows(t.time.size)
-    pts = frame_origins(r, t.position[rows])  # (F, n + 2, 3)
-    stick = len(fig.data)
-    fig.add_trace(go.Scatter3d(x=pts[0, :, 0], y=pts[0, :, 1], z=pts[0, :, 2],
-                               mode="lines+markers", name="arm (joint frames)",
-                               line={"color": "#333", "width": 7},
-                               marker={"size": 4, "color": "#333"}))
-    frames = [{"name": f"{t.time[k]:.4f}", "traces": [stick],
-               "data": [{"type": "scatter3d", **{a: np.round(p[:, i], 6).tolist()
-                                                 for i, a in enumerate("xyz")}}]}
-              for k, p in zip(rows, pts)]
-    steps = [{"method": "animate", "label": f"{t.time[k]:.3f}",
-              "args": [[f"{t.time[k]:.4f}"], {"mode": "immediate", "frame": {
+        out.append(_scatter3d(*([float(tool[0, i]), float(tgt[i])] for i in range(3)),
+                              mode="lines", name="law's path",
+                              line={"color": "#999", "width": 2, "dash": "dot"}))
+    out.append(_scatter3d(*(tool[[0, -1], i].tolist() for i in range(3)),
+                          mode="markers+text", text=["start", "target"], name="start/target",
+                          marker={"size": 4, "color": ["#2ca02c", "#d62728"]}))
+    return out
+
+
+def _animation_controls(times: np.ndarray) -> dict:
+    """Play and pause buttons and a slider over the frames (named by their time)."""
+    steps = [{"method": "animate", "label": f"{t:.3f}",
+              "args": [[f"{t:.4f}"], {"mode": "immediate", "frame": {
                   "duration": 0, "redraw": True}, "transition": {"duration": 0}}]}
-             for k in rows]
+             for t in times]
     play = {"label": "\u25b6 play", "method": "animate",
             "args": [None, {"frame": {"duration": 40, "redraw": True}, "fromcurrent": True,
                             "transition": {"duration": 0}, "mode": "immediate"}]}
     pause = {"label": "\u275a\u275a pause", "method": "animate",
              "args": [[None], {"frame": {"duration": 0, "redraw": False}, "mode": "immediate",
                                "transition": {"duration": 0}}]}
+    return {"updatemenus": [{"type": "buttons", "direction": "left", "x": 0.0, "y": 0.0,
+                             "xanchor": "left", "yanchor": "top", "showactive": False,
+                             "buttons": [play, pause]}],
+            "sliders": [{"active": 0, "steps": steps, "x": 0.18, "len": 0.8, "y": 0.0,
+                         "currentvalue": {"prefix": "t = ", "suffix": " s"}}]}
+
+
+def path_figure(f: JobFolder) -> dict:
+    """The gripper path in 3-D (table, OCP, law line), the arm as a stick figure from the
+    joint frames, and an animation of the whole table (play, pause, slider); a figure dict."""
+    from models.frames import frame_origins
+
+    r, t = f.robot, f.table
+    tool = np.reshape(r.tool_position(t.position), (-1, 3))
+    traces = _path_traces(f, tool)
+    rows = _frame_rows(t.time.size)
+    pts = frame_origins(r, t.position[rows])  # (F, n + 2, 3)
+    stick = len(traces)
+    traces.append(_scatter3d(*(pts[0, :, i].tolist() for i in range(3)),
+                             mode="lines+markers", name="arm (joint frames)",
+                             line={"color": "#333", "width": 7},
+                             marker={"size": 4, "color": "#333"}))
+    frames = [{"name": f"{t.time[k]:.4f}", "traces": [stick],
+               "data": [{"type": "scatter3d", **{a: np.round(p[:, i], 6).tolist()
+                                                 for i, a in enumerate("xyz")}}]}
+              for k, p in zip(rows, pts)]
     allp = np.vstack([pts.reshape(-1, 3), tool])
     span = float(np.max(allp.max(axis=0) - allp.min(axis=0))) or 1.0
-    fig.update_layout(
-        height=720, margin={"l": 0, "r": 0, "t": 30, "b": 0},
-        scene={"aspectmode": "data", "xaxis_title": "x [m]", "yaxis_title": "y [m]",
-               "zaxis_title": "z [m]",
-               **{f"{a}axis": {"range": [float(allp[:, i].min() - 0.05 * span),
-                                         float(allp[:, i].max() + 0.05 * span)]}
-                  for i, a in enumerate("xyz")}},
-        updatemenus=[{"type": "buttons", "direction": "left", "x": 0.0, "y": 0.0,
-                      "xanchor": "left", "yanchor": "top", "showactive": False,
-                      "buttons": [play, pause]}],
-        sliders=[{"active": 0, "steps": steps, "x": 0.18, "len": 0.8, "y": 0.0,
-                  "currentvalue": {"prefix": "t = ", "suffix": " s"}}])
-    out = fig.to_dict()  # the frames as plain dicts (see report_html.figure_div)
-    out["frames"] = frames
-    return out
+    scene = {"aspectmode": "data"}
+    for i, a in enumerate("xyz"):
+        scene[f"{a}axis"] = {"title": {"text": f"{a} [m]"},
+                             "range": [float(allp[:, i].min() - 0.05 * span),
+                                       float(allp[:, i].max() + 0.05 * span)]}
+    layout = {"height": 720, "margin": {"l": 0, "r": 0, "t": 30, "b": 0}, "scene": scene,
+              **_animation_controls(t.time[rows])}
+    return figure_dict(traces, layout, frames)
 
 
-def compare_figure(entries: list):
-    import plotly.graph_objects as go
-
+def compare_figure(entries: list) -> dict:
+    """The cycle time of each compared strategy (a failed one greyed, at 0, with its reason)."""
     labels = [e["strategy"] if e.get("strategy") != "job" else f"job ({e.get('law')})"
               for e in entries]
     vals = [e.get("cycle_time_s") if e.get("status") == "solved" else None for e in entries]
     text = [fmt(v, 5) + " s" if v is not None else f"failed: {e.get('reason', '')[:60]}"
             for v, e in zip(vals, entries)]
-    fig = go.Figure(go.Bar(x=labels, y=[v if v is not None else 0.0 for v in vals], text=text,
-                           marker={"color": ["#1f77b4" if v is not None else "#ccc"
-                                             for v in vals]},
-                           hovertemplate="%{x}: %{text}<extra></extra>"))
-    fig.update_layout(height=360, yaxis_title="cycle time [s]", title="cycle time per strategy",
-                      margin={"l": 60, "r": 20, "t": 50, "b": 40})
-    return fig
+    bar = {"type": "bar", "x": labels, "y": [v if v is not None else 0.0 for v in vals],
+           "text": text, "marker": {"color": ["#1f77b4" if v is not None else "#ccc"
+                                              for v in vals]},
+           "hovertemplate": "%{x}: %{text}<extra></extra>"}
+    return figure_dict([bar], {"height": 360, "yaxis": {"title": {"text": "cycle time [s]"}},
+                               "title": {"text": "cycle time per strategy"},
+                               "margin": {"l": 60, "r": 20, "t": 50, "b": 40}})
 
 
-def moves_figure(moves: list):
+def moves_figure(moves: list) -> dict:
     """Timeline of a work cycle: each move's motion (start_s to end_s) and dwell (end_s to
-    end_s + dwell_s); a via (fly-by) marked with a diamond at its end."""
-    import plotly.graph_objects as go
-
+    end_s + dwell_s); a via (fly-by) marked with a diamond at its end. A figure dict."""
     names = [str(m.get("name", i)) for i, m in enumerate(moves)]
     start = np.array([float(m["start_s"]) for m in moves])
     end = np.array([float(m["end_s"]) for m in moves])
     dwell = np.array([float(m.get("dwell_s") or 0.0) for m in moves])
-    fig = go.Figure()
-    fig.add_trace(go.Bar(base=start, x=end - start, y=names, orientation="h", name="move",
-                         marker={"color": "#1f77b4"},
-                         hovertemplate="%{y}: %{base:.4f} s to %{x:.4f} s long<extra>move"
-                         "</extra>"))
-    fig.add_trace(go.Bar(base=end, x=dwell, y=names, orientation="h", name="dwell",
-                         marker={"color": "#bbbbbb"},
-                         hovertemplate="%{y}: dwell %{x:.4f} s<extra></extra>"))
     via = [i for i, m in enumerate(moves) if m.get("via")]
-    fig.add_trace(go.Scatter(x=end[via], y=[names[i] for i in via], mode="markers",
-                             name="via (fly-by)", marker={"symbol": "diamond", "size": 11,
-                                                          "color": "#d62728"}))
-    fig.update_layout(barmode="overlay", height=140 + 40 * len(moves), xaxis_title="time [s]",
-                      yaxis={"autorange": "reversed"}, title="moves and dwells",
-                      margin={"l": 100, "r": 20, "t": 50, "b": 40})
-    return fig
+    traces = [
+        {"type": "bar", "base": start.tolist(), "x": (end - start).tolist(), "y": names,
+         "orientation": "h", "name": "move", "marker": {"color": "#1f77b4"},
+         "hovertemplate": "%{y}: %{base:.4f} s to %{x:.4f} s long<extra>move</extra>"},
+        {"type": "bar", "base": end.tolist(), "x": dwell.tolist(), "y": names,
+         "orientation": "h", "name": "dwell", "marker": {"color": "#bbbbbb"},
+         "hovertemplate": "%{y}: dwell %{x:.4f} s<extra></extra>"},
+        {"type": "scatter", "x": end[via].tolist(), "y": [names[i] for i in via],
+         "mode": "markers", "name": "via (fly-by)",
+         "marker": {"symbol": "diamond", "size": 11, "color": "#d62728"}}]
+    return figure_dict(traces, {
+        "barmode": "overlay", "height": 140 + 40 * len(moves),
+        "xaxis": {"title": {"text": "time [s]"}}, "yaxis": {"autorange": "reversed"},
+        "title": {"text": "moves and dwells"}, "margin": {"l": 100, "r": 20, "t": 50, "b": 40}})
 
 
 # ------------------------------------------------------------------------------------------------

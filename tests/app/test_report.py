@@ -135,13 +135,12 @@ MOVES = [{"name": "approach", "start_s": 0.0, "end_s": 0.4, "dwell_s": 0.0, "via
 
 
 def test_moves_timeline_of_a_synthetic_cycle():
-    fig = moves_figure(MOVES)
-    move, dwell, via = fig.data
-    np.testing.assert_allclose(np.asarray(move.base, float), [0.0, 0.4, 1.2])
-    np.testing.assert_allclose(np.asarray(move.x, float), [0.4, 0.5, 0.6])
-    np.testing.assert_allclose(np.asarray(dwell.base, float), [0.4, 0.9, 1.8])
-    np.testing.assert_allclose(np.asarray(dwell.x, float), [0.0, 0.3, 0.1])
-    assert list(via.y) == ["approach"]
+    move, dwell, via = moves_figure(MOVES)["data"]  # a figure dict (no plotly, issue 13)
+    np.testing.assert_allclose(np.asarray(move["base"], float), [0.0, 0.4, 1.2])
+    np.testing.assert_allclose(np.asarray(move["x"], float), [0.4, 0.5, 0.6])
+    np.testing.assert_allclose(np.asarray(dwell["base"], float), [0.4, 0.9, 1.8])
+    np.testing.assert_allclose(np.asarray(dwell["x"], float), [0.0, 0.3, 0.1])
+    assert list(via["y"]) == ["approach"]
 
 
 def cycle_folder(solved, tmp_path) -> Path:
