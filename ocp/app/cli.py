@@ -70,7 +70,26 @@ def _cmd_convert(args) -> int:
     return 0
 
 
+def _plots_expected(path) -> bool:
+    """Whether the job file asks for its figures (``plots``, true by default), read before
+    anything heavy is imported; False if it cannot be read (``load_job`` says why)."""
+    try:
+        import yaml
+
+        with open(path, encoding="utf-8") as f:
+            data = yaml.safe_load(f)
+    except Exception:  # noqa: BLE001 - any problem is load_job's to report
+        return False
+    return isinstance(data, dict) and data.get("plots", True) is not False
+
+
 def _cmd_solve(args) -> int:
+    early = _plots_expected(args.job)
+    if early:  # forked first, while this process is small: a fork after the imports and the
+        # job's set-up costs it 0.05 s of copy-on-write page faults (issue 13)
+        from ocp.app.plots import prestart_plot_workers
+
+        prestart_plot_workers()  # they import matplotlib while this process loads and solves
     from ocp.app.job import load_job
     from ocp.app.outdir import OutputFolderBusy, clear_outputs_atomically, staged_outputs
     from ocp.app.pipeline import run_job
@@ -90,10 +109,14 @@ def _cmd_solve(args) -> int:
     # instead of expanding it to SX in 2.3 s, and solves at most a second slower
     # (results/bench/nlp_serialize.md); a compiled NLP is unaffected, a study still expands.
     job.solver.setdefault("expand", False)
-    if job.plots:
-        from ocp.app.plots import prestart_plot_workers
+    from ocp.app import plots
 
-        prestart_plot_workers(n_dof=job.robot.n_dof)  # they set up while this one solves
+    if job.plots and early:
+        plots.prepare_plot_workers(job.robot.n_dof)
+    elif job.plots:
+        plots.prestart_plot_workers(n_dof=job.robot.n_dof)
+    elif early:
+        plots.stop_plot_workers()
 
     # the new result is written beside the old one and swapped in at the end (ocp.app.outdir):
     # a kill at any moment leaves the previous complete set or the new one; the folder's lock

@@ -590,15 +590,20 @@ def _worker_main(conns, groups, n_dof) -> None:
 
 
 def _serve(conn, group, n_dof) -> None:
-    """Prepare ``group``'s figures, then draw the one request ``conn`` sends."""
+    """Prepare ``group``'s figures (for ``n_dof`` joints, given now or in a later
+    ``{"prepare": n_dof}`` message), then draw the one request ``conn`` sends."""
     global _GRIDS
     _GRIDS = {}
-    if n_dof and any(name in PER_JOINT_FIGURES for name in group):
-        _prepare_joint_grid(int(n_dof))
-    try:
-        msg = conn.recv()
-    except (EOFError, OSError):
-        return
+    while True:
+        if n_dof and any(name in PER_JOINT_FIGURES for name in group) and not _GRIDS:
+            _prepare_joint_grid(int(n_dof))
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if not isinstance(msg, dict):
+            break
+        n_dof = msg.get("prepare")
     if msg is None:
         return
     out_dir, data, names = msg
@@ -650,12 +655,13 @@ class _Process:
     def __init__(self, proc, n_open: int):
         self.proc, self.n_open = proc, n_open
 
-    def release(self) -> None:
-        """One connection closed; with the last, wait for the process (and its forks)."""
+    def release(self, wait: float = 2.0) -> None:
+        """One connection closed; with the last, wait for the process (and its forks) to end,
+        at most ``wait`` seconds before it is terminated."""
         self.n_open -= 1
         if self.n_open > 0:
             return
-        self.proc.join(timeout=2.0)
+        self.proc.join(timeout=wait)
         if self.proc.is_alive():
             self.proc.terminate()
             self.proc.join()
@@ -667,13 +673,13 @@ class _Worker:
     def __init__(self, conn, group, process: _Process):
         self.conn, self.group, self.process = conn, tuple(group), process
 
-    def stop(self) -> None:
+    def stop(self, wait: float = 2.0) -> None:
         try:
             self.conn.send(None)
         except (OSError, ValueError):
             pass
         self.conn.close()
-        self.process.release()
+        self.process.release(wait)
 
 
 def _start_workers(ctx, groups, n_dof=None) -> list[_Worker]:
@@ -721,12 +727,24 @@ def prestart_plot_workers(count: int = len(JOB_FIGURE_GROUPS), n_dof: int | None
         log.info("plot workers not started: %s", exc)
 
 
+def prepare_plot_workers(n_dof: int) -> None:
+    """Tell the idle plot workers the robot's number of joints: they make its per-joint
+    Figure while this process solves (``prestart_plot_workers`` before the job was loaded)."""
+    for worker in _IDLE:
+        try:
+            worker.conn.send({"prepare": int(n_dof)})
+        except (OSError, ValueError):  # a dead worker: JobPlots finds out and draws here
+            pass
+
+
 def stop_plot_workers() -> None:
-    """End the idle plot workers."""
+    """End the idle plot workers. They have nothing to finish (they only ever write while a
+    ``JobPlots`` waits for them): one still importing matplotlib is terminated, so that a job
+    that fails early (bad input, exit 2) does not wait for it."""
     idle = list(_IDLE)
     _IDLE.clear()
     for worker in idle:
-        worker.stop()
+        worker.stop(wait=0.05)
 
 
 def _take_workers(groups) -> tuple[list, list]:
