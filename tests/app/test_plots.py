@@ -177,3 +177,36 @@ def test_start_job_plots_reports_a_failed_figure(robot, tmp_path):
     handle = start_job_plots(tmp_path, robot, None, final)
     with pytest.raises(RuntimeError, match="efforts"):
         handle.wait()
+
+
+@pytest.mark.parametrize("plots", [True, False])
+def test_cli_solve_draws_in_the_early_workers(tmp_path, plots):
+    """``cycleopt solve`` forks the plot workers before it loads the job (when the file asks
+    for plots) and tells them the joints later: every figure is written and no worker is left;
+    with ``plots: false`` none is started and no figure written."""
+    import contextlib
+    import io
+    import multiprocessing
+
+    import yaml
+
+    from ocp.app.cli import main
+
+    robot = {"name": "slide", "gravity": [0.0, 0.0, 0.0], "joints": [
+        {"name": "x", "type": "prismatic_x",
+         "limits": {"position": [-0.2, 1.2], "velocity": 1.0, "acceleration": 4.0, "jerk": 80.0,
+                    "effort": 100.0}, "link": {"mass": 2.0}}]}
+    (tmp_path / "slide.yaml").write_text(yaml.safe_dump(robot))
+    job = {"name": "slide-move", "robot": "slide.yaml", "start": {"joints": [0.0]},
+           "target": {"joints": [0.5]}, "law": {"type": "free"},
+           "transcription": {"intervals": 20}, "postprocess": {"cycle": 0.004}, "plots": plots}
+    (tmp_path / "job.yaml").write_text(yaml.safe_dump(job))
+    out = tmp_path / "out"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["solve", str(tmp_path / "job.yaml"), "--out", str(out)]) == 0
+    if plots:
+        for name in JOB_FILES:
+            assert_png(out / "plots" / name)
+    else:
+        assert not (out / "plots").exists()
+    assert not [c for c in multiprocessing.active_children() if c.name == "cycleopt-plots"]
