@@ -268,6 +268,13 @@ def _joint_figure(n: int, grids: dict | None):
     return fig, axs
 
 
+def _limit_lines(ax, lim: float) -> None:
+    """The dotted ±limit lines across the whole axes: one Line2D in the axes' x and the data's
+    y (what two ``axhline`` draw; each ``axhline`` is ~2 ms of autoscaling, 12 per figure)."""
+    ax.plot([0.0, 1.0, np.nan, 0.0, 1.0], [lim, lim, np.nan, -lim, -lim], ls=":", color="k",
+            lw=1.1, label=f"±{LIMIT_LABEL}", transform=ax.get_yaxis_transform())
+
+
 def _per_joint_figure(robot, final, ocp, what, unit_of, series_final, series_ocp, limits,
                       title, path, extra=None, clip_ocp=False, grids=None):
     """One subplot per joint: final solid, OCP dashed + nodes, ± limits dotted; one legend
@@ -291,8 +298,7 @@ def _per_joint_figure(robot, final, ocp, what, unit_of, series_final, series_ocp
                         note = f", OCP: {off} off scale"
             ax.plot(to, yo[:, i], color="0.25", **_ocp_style(to.size), label=OCP_LABEL)
         if np.isfinite(lim):
-            ax.axhline(lim, ls=":", color="k", lw=1.1, label=f"±{LIMIT_LABEL}")
-            ax.axhline(-lim, ls=":", color="k", lw=1.1)
+            _limit_lines(ax, lim)
             note = f", limit ±{lim:.4g}" + note
         if extra is not None:
             extra(ax, i)
