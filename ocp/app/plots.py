@@ -271,8 +271,13 @@ def _joint_figure(n: int, grids: dict | None):
 def _limit_lines(ax, lim: float) -> None:
     """The dotted ±limit lines across the whole axes: one Line2D in the axes' x and the data's
     y (what two ``axhline`` draw; each ``axhline`` is ~2 ms of autoscaling, 12 per figure)."""
-    ax.plot([0.0, 1.0, np.nan, 0.0, 1.0], [lim, lim, np.nan, -lim, -lim], ls=":", color="k",
-            lw=1.1, label=f"±{LIMIT_LABEL}", transform=ax.get_yaxis_transform())
+    from matplotlib.lines import Line2D
+
+    ax.add_artist(Line2D([0.0, 1.0, np.nan, 0.0, 1.0], [lim, lim, np.nan, -lim, -lim], ls=":",
+                         color="k", lw=1.1, label=f"±{LIMIT_LABEL}",
+                         transform=ax.get_yaxis_transform()))
+    # the y range covers ±lim exactly (a transformed path would carry the view's rounding)
+    ax.update_datalim([(0.0, -lim), (0.0, lim)], updatex=False)
 
 
 def _per_joint_figure(robot, final, ocp, what, unit_of, series_final, series_ocp, limits,
