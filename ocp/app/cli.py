@@ -71,16 +71,22 @@ def _cmd_convert(args) -> int:
 
 
 def _plots_expected(path) -> bool:
-    """Whether the job file asks for its figures (``plots``, true by default), read before
-    anything heavy is imported; False if it cannot be read (``load_job`` says why)."""
-    try:
-        import yaml
+    """Whether the job file asks for its figures (``plots``, true by default), guessed from its
+    text before anything heavy is imported: a top-level ``plots: false`` (or another YAML 1.1
+    false) says no. Not parsed: a hostile file (huge, an alias bomb) is ``load_job``'s to
+    reject with its limits, and a wrong guess only starts the workers at another moment.
+    False if the file is missing, unreadable or larger than 1 MB."""
+    import re
 
-        with open(path, encoding="utf-8") as f:
-            data = yaml.safe_load(f)
-    except Exception:  # noqa: BLE001 - any problem is load_job's to report
+    try:
+        p = Path(path)
+        if p.stat().st_size > 1 << 20:
+            return False
+        text = p.read_text(encoding="utf-8", errors="replace")
+    except OSError:
         return False
-    return isinstance(data, dict) and data.get("plots", True) is not False
+    return re.search(r"(?m)^plots[ \t]*:[ \t]*(false|False|FALSE|no|No|NO|off|Off|OFF)"
+                     r"[ \t]*(#.*)?$", text) is None
 
 
 def _cmd_solve(args) -> int:

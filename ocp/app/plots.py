@@ -591,6 +591,8 @@ def _worker_main(conns, groups, n_dof) -> None:
                 os._exit(code)
         forked.append(pid)
         conn.close()
+    if forked:
+        _end_forks_with_this_process(forked)
     for conn, group in pending:
         _serve(conn, group, n_dof)
     for pid in forked:
@@ -598,6 +600,23 @@ def _worker_main(conns, groups, n_dof) -> None:
             os.waitpid(pid, 0)
         except ChildProcessError:
             pass
+
+
+def _end_forks_with_this_process(pids) -> None:
+    """A worker that is terminated (``multiprocessing`` ends daemonic workers so when the job
+    is interrupted or fails) takes the processes it forked with it: none of them may go on
+    writing figures into a folder the job has given up."""
+    import signal
+
+    def end(signum, frame):
+        for pid in pids:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+        os._exit(128 + signum)
+
+    signal.signal(signal.SIGTERM, end)
 
 
 def _serve(conn, group, n_dof) -> None:

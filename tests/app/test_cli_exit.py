@@ -6,6 +6,8 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
+
+import pytest
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -81,3 +83,23 @@ def test_profiler_gets_the_normal_exit(tmp_path):
     proc = _run(code.format(path=str(profiled), profile="sys.setprofile(lambda *a: None)"),
                 tmp_path)
     assert proc.returncode == 0 and profiled.read_text() == "normal exit"
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("name: x\nplots: false\n", False),
+    ("name: x\nplots: off   # no figures\n", False),
+    ("name: x\nplots: true\n", True),
+    ("name: x\n", True),  # the default
+    ("name: x\nlimits:\n  plots: false\n", True),  # not the top-level key
+])
+def test_plots_guessed_from_the_job_text(tmp_path, text, expected):
+    """``cycleopt solve`` starts its plot workers before it loads the job when the file's text
+    does not say ``plots: false``; a file too large or missing starts none early."""
+    from ocp.app.cli import _plots_expected
+
+    job = tmp_path / "job.yaml"
+    job.write_text(text)
+    assert _plots_expected(job) is expected
+    assert _plots_expected(tmp_path / "missing.yaml") is False
+    job.write_text("name: x\n#" + "x" * (2 << 20) + "\n")
+    assert _plots_expected(job) is False

@@ -210,3 +210,37 @@ def test_cli_solve_draws_in_the_early_workers(tmp_path, plots):
     else:
         assert not (out / "plots").exists()
     assert not [c for c in multiprocessing.active_children() if c.name == "cycleopt-plots"]
+
+
+def test_terminated_worker_takes_its_forks_along(tmp_path, monkeypatch):
+    """The job's end (interrupted, failed) terminates the plot worker process: the process it
+    forked for the second group must end too, not go on writing figures afterwards."""
+    import multiprocessing
+    import time
+
+    from ocp.app import plots
+
+    if multiprocessing.get_all_start_methods()[0] != "fork":
+        pytest.skip("the shared worker process needs fork")
+    late = tmp_path / "late"
+
+    def slow_draw(out_dir, data, names):  # (the workers are forked: they run this)
+        time.sleep(1.5)
+        late.mkdir(exist_ok=True)
+        (late / f"{names[0]}.txt").write_text("drawn")
+        return []
+
+    monkeypatch.setattr(plots, "draw_job_plots", slow_draw)
+    plots.prestart_plot_workers(2)
+    try:
+        handle = plots.JobPlots(tmp_path, {}, plots.JOB_FIGURE_GROUPS)
+        time.sleep(0.5)  # both have their request
+        procs = {id(w.process): w.process.proc for w, _ in handle._jobs}
+        assert len(procs) == 1  # one process, which forked the other
+        for proc in procs.values():
+            proc.terminate()
+            proc.join()
+        time.sleep(2.0)
+        assert not late.exists(), "a forked worker went on drawing"
+    finally:
+        plots.stop_plot_workers()
