@@ -96,11 +96,10 @@ def _cmd_solve(args) -> int:
         from ocp.app.plots import prestart_plot_workers
 
         prestart_plot_workers()  # they import matplotlib while this process loads and solves
+    from models.errors import ConfigError
     from ocp.app.job import load_job
     from ocp.app.outdir import OutputFolderBusy, clear_outputs_atomically, staged_outputs
     from ocp.app.pipeline import run_job
-
-    from models.errors import ConfigError
 
     _out_dir(args.out)
     try:

@@ -1,14 +1,15 @@
-"""The command's quick exit (``ocp.app.cli.quick_exit``): exit handlers run, output is complete,
-exit codes are kept, and other threads fall back to the normal exit."""
+"""The command's quick paths: its exit (``ocp.app.cli.quick_exit``: exit handlers run, output
+is complete, exit codes are kept, other threads and profilers get the normal exit) and the
+early guess of whether a job wants plots."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
-from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 
