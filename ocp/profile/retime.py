@@ -47,12 +47,12 @@ import functools
 import logging
 import time as _time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from models.errors import ConfigError, SolveError
 from models.robot import Robot
-
 from ocp.profile.spline import CubicSpline
 from ocp.profile.trajectory import Trajectory
 
@@ -98,8 +98,17 @@ def _toppra():
 
 @functools.lru_cache(maxsize=1)
 def toppra_version() -> str:
-    """toppra's version from its package metadata (without importing it), or "?"; read once
-    per process (a metadata lookup scans the path: 30-40 ms, and every job asks)."""
+    """toppra's version, without importing it, or "?"; read once per process (every job
+    asks). From the name of its one ``toppra-<version>.dist-info`` folder beside the package
+    (a few ms), else from the package metadata (importing importlib.metadata and scanning the
+    path: 20-40 ms of the whole command, issue 13)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("toppra")
+    if spec is not None and spec.origin:
+        found = list(Path(spec.origin).parent.parent.glob("toppra-*.dist-info"))
+        if len(found) == 1:
+            return found[0].name[len("toppra-"):-len(".dist-info")]
     import importlib.metadata as md
 
     try:

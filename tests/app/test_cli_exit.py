@@ -104,3 +104,15 @@ def test_plots_guessed_from_the_job_text(tmp_path, text, expected):
     assert _plots_expected(tmp_path / "missing.yaml") is False
     job.write_text("name: x\n#" + "x" * (2 << 20) + "\n")
     assert _plots_expected(job) is False
+
+
+def test_toppra_version_without_its_metadata_lookup():
+    """summary.json's toppra version read from its dist-info folder's name: the same as the
+    package metadata says (the reference), and neither toppra nor importlib.metadata imported."""
+    code = ("import sys; from ocp.profile.retime import toppra_version; v = toppra_version(); "
+            "print(v, 'toppra' in sys.modules, 'importlib.metadata' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=ROOT, timeout=120)
+    import importlib.metadata as md
+
+    assert proc.stdout.split() == [md.version("toppra"), "False", "False"], proc.stderr
