@@ -114,14 +114,15 @@ def _cmd_solve(args) -> int:
     # instead of expanding it to SX in 2.3 s, and solves at most a second slower
     # (results/bench/nlp_serialize.md); a compiled NLP is unaffected, a study still expands.
     job.solver.setdefault("expand", False)
-    from ocp.app import plots
+    if job.plots or early:
+        from ocp.app import plots
 
-    if job.plots and early:
-        plots.prepare_plot_workers(job.robot.n_dof)
-    elif job.plots:
-        plots.prestart_plot_workers(n_dof=job.robot.n_dof)
-    elif early:
-        plots.stop_plot_workers()
+        if job.plots and early:
+            plots.prepare_plot_workers(job.robot.n_dof)
+        elif job.plots:
+            plots.prestart_plot_workers(n_dof=job.robot.n_dof)
+        else:
+            plots.stop_plot_workers()
 
     # the new result is written beside the old one and swapped in at the end (ocp.app.outdir):
     # a kill at any moment leaves the previous complete set or the new one; the folder's lock

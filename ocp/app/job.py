@@ -143,7 +143,7 @@ def code_version() -> str:
     """Hash of cycleopt's own source (models/, ocp/) and of the versions of the libraries that
     shape a result (casadi, numpy, toppra, ruckig); computed once per process."""
     if not _CODE_VERSION:
-        import importlib.metadata as md
+        from ocp.versions import dist_version
 
         h = hashlib.sha256()
         root = Path(__file__).resolve().parents[2]
@@ -152,10 +152,7 @@ def code_version() -> str:
                 rel = f.relative_to(root).as_posix()
                 h.update(rel.encode() + b"\0" + f.read_bytes() + b"\1")
         for dist in ("casadi", "numpy", "toppra", "ruckig"):
-            try:
-                h.update(f"{dist}={md.version(dist)}".encode())
-            except md.PackageNotFoundError:
-                h.update(f"{dist}=?".encode())
+            h.update(f"{dist}={dist_version(dist)}".encode())
         _CODE_VERSION.append(h.hexdigest()[:16])
     return _CODE_VERSION[0]
 

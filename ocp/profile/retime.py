@@ -47,7 +47,6 @@ import functools
 import logging
 import time as _time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -96,25 +95,11 @@ def _toppra():
     return toppra
 
 
-@functools.lru_cache(maxsize=1)
 def toppra_version() -> str:
-    """toppra's version, without importing it, or "?"; read once per process (every job
-    asks). From the name of its one ``toppra-<version>.dist-info`` folder beside the package
-    (a few ms), else from the package metadata (importing importlib.metadata and scanning the
-    path: 20-40 ms of the whole command, issue 13)."""
-    import importlib.util
+    """toppra's version, without importing it (``ocp.versions.dist_version``), or "?"."""
+    from ocp.versions import dist_version
 
-    spec = importlib.util.find_spec("toppra")
-    if spec is not None and spec.origin:
-        found = list(Path(spec.origin).parent.parent.glob("toppra-*.dist-info"))
-        if len(found) == 1:
-            return found[0].name[len("toppra-"):-len(".dist-info")]
-    import importlib.metadata as md
-
-    try:
-        return md.version("toppra")
-    except md.PackageNotFoundError:
-        return "?"
+    return dist_version("toppra")
 
 
 class _DeferredModule(type(logging)):

@@ -106,13 +106,17 @@ def test_plots_guessed_from_the_job_text(tmp_path, text, expected):
     assert _plots_expected(job) is False
 
 
-def test_toppra_version_without_its_metadata_lookup():
-    """summary.json's toppra version read from its dist-info folder's name: the same as the
-    package metadata says (the reference), and neither toppra nor importlib.metadata imported."""
-    code = ("import sys; from ocp.profile.retime import toppra_version; v = toppra_version(); "
-            "print(v, 'toppra' in sys.modules, 'importlib.metadata' in sys.modules)")
+def test_versions_without_the_metadata_lookup():
+    """summary.json's versions and the job digest read the libraries' versions from their
+    dist-info folders' names: the same as the package metadata says (the reference), and
+    neither toppra nor importlib.metadata gets imported."""
+    code = ("import sys; from ocp.versions import dist_version; "
+            "v = [dist_version(d) for d in ('casadi', 'numpy', 'toppra', 'ruckig')]; "
+            "print(*v, 'toppra' in sys.modules, 'importlib.metadata' in sys.modules, "
+            "dist_version('no-such-dist'))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           cwd=ROOT, timeout=120)
     import importlib.metadata as md
 
-    assert proc.stdout.split() == [md.version("toppra"), "False", "False"], proc.stderr
+    expected = [md.version(d) for d in ("casadi", "numpy", "toppra", "ruckig")]
+    assert proc.stdout.split() == [*expected, "False", "False", "?"], proc.stderr
