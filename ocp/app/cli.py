@@ -86,7 +86,7 @@ def _plots_expected(path) -> bool:
     except OSError:
         return False
     return re.search(r"(?m)^plots[ \t]*:[ \t]*(false|False|FALSE|no|No|NO|off|Off|OFF)"
-                     r"[ \t]*(#.*)?$", text) is None
+                     r"[ \t\r]*(#.*)?$", text) is None
 
 
 def _cmd_solve(args) -> int:

@@ -89,6 +89,7 @@ def test_profiler_gets_the_normal_exit(tmp_path):
 @pytest.mark.parametrize("text, expected", [
     ("name: x\nplots: false\n", False),
     ("name: x\nplots: off   # no figures\n", False),
+    ("name: x\r\nplots: false\r\n", False),  # Windows line ends
     ("name: x\nplots: true\n", True),
     ("name: x\n", True),  # the default
     ("name: x\nlimits:\n  plots: false\n", True),  # not the top-level key
