@@ -559,12 +559,18 @@ _GRIDS: dict | None = None
 PER_JOINT_FIGURES = ("joint_velocities", "joint_accelerations", "joint_jerks", "efforts")
 
 
-def _worker_main(conns, groups, n_dof) -> None:
+def _worker_main(conns, groups, n_dof, parent_pid=None, inherited=()) -> None:
     """A plot worker process for one or more groups of figures, one connection each. It imports
     matplotlib at once (while the job still solves) and then, with fork, forks one process per
     further group: they share that import (0.4-0.5 s of CPU each, issue 13). Each process
     draws what its connection sends: ``(out_dir, data, names)`` -> ``("ok", [paths])`` or
-    ``("error", text)``; ``None`` or a closed connection ends it."""
+    ``("error", text)``; ``None`` or a closed connection ends it.
+
+    ``inherited``: the job's own ends of these connections, which a forked process holds
+    copies of; closed first, so that the job's end, whenever it comes, closes them for good."""
+    for conn in inherited:
+        conn.close()
+    _die_with(parent_pid)
     try:
         os.nice(WORKER_NICE)
     except (AttributeError, OSError):  # (no nice on this platform)
@@ -575,6 +581,7 @@ def _worker_main(conns, groups, n_dof) -> None:
         return
     pending = list(zip(conns, groups))
     forked = []
+    leader = os.getpid()
     while len(pending) > 1:
         conn, group = pending.pop()
         try:
@@ -585,6 +592,7 @@ def _worker_main(conns, groups, n_dof) -> None:
         if pid == 0:  # the new process serves this connection only
             code = 1
             try:
+                _die_with(leader)
                 _serve(conn, group, n_dof)
                 code = 0
             finally:
@@ -600,6 +608,22 @@ def _worker_main(conns, groups, n_dof) -> None:
             os.waitpid(pid, 0)
         except ChildProcessError:
             pass
+
+
+def _die_with(parent_pid) -> None:
+    """Linux: this process is killed when ``parent_pid``, the process that started it, ends,
+    even by SIGKILL, which runs no exit handler: a plot worker never outlives its job."""
+    if parent_pid is None:
+        return
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the closed connection ends it instead
+        return
+    if os.getppid() != parent_pid:  # it ended before the request took effect
+        os._exit(1)
 
 
 def _end_forks_with_this_process(pids) -> None:
@@ -720,7 +744,11 @@ def _start_workers(ctx, groups, n_dof=None) -> list[_Worker]:
     workers = []
     for batch in batches:
         pairs = [ctx.Pipe() for _ in batch]
-        proc = ctx.Process(target=_worker_main, args=([c for _, c in pairs], batch, n_dof),
+        # a forked process would hold copies of this process's ends (and of the idle workers'):
+        # it closes them (a spawned one gets only what it is given)
+        inherited = [p for p, _ in pairs] + [w.conn for w in _IDLE] if shared else []
+        proc = ctx.Process(target=_worker_main, args=([c for _, c in pairs], batch, n_dof,
+                                                      os.getpid(), inherited),
                            daemon=True, name="cycleopt-plots")
         proc.start()
         process = _Process(proc, len(batch))

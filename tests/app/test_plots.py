@@ -244,3 +244,39 @@ def test_terminated_worker_takes_its_forks_along(tmp_path, monkeypatch):
         assert not late.exists(), "a forked worker went on drawing"
     finally:
         plots.stop_plot_workers()
+
+
+@pytest.mark.parametrize("delay", [0.05, 1.5])  # while importing matplotlib; waiting for data
+def test_plot_workers_do_not_outlive_a_killed_job(tmp_path, delay):
+    """A job process that ends without its exit handlers (SIGKILL, os._exit) leaves no plot
+    worker behind: neither the worker it started nor the process that one forked."""
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    if not Path("/proc/self/cmdline").exists():
+        pytest.skip("needs /proc to find the processes")
+    script = tmp_path / "job_killed_early.py"
+    script.write_text("import os, sys, time\n"
+                      "from ocp.app.plots import prestart_plot_workers\n"
+                      "prestart_plot_workers(n_dof=6)\n"
+                      f"time.sleep({delay})\n"
+                      "os._exit(0)\n")
+    subprocess.run([sys.executable, str(script)], check=True, timeout=60,
+                   cwd=Path(__file__).resolve().parents[2])
+
+    def left():
+        out = []
+        for d in Path("/proc").iterdir():
+            try:
+                if str(script).encode() in (d / "cmdline").read_bytes():
+                    out.append(d.name)
+            except OSError:
+                pass
+        return out
+
+    deadline = time.monotonic() + 10.0
+    while left() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not left()
