@@ -89,6 +89,21 @@ def _plots_expected(path) -> bool:
                      r"[ \t\r]*(#.*)?$", text) is None
 
 
+def _plot_workers_for(job, early: bool) -> None:
+    """The plot workers the job wants, making its per-joint figure while it solves: those
+    started ``early`` are told its joints, else they start now; ``plots: false`` ends them."""
+    if not (job.plots or early):
+        return
+    from ocp.app import plots
+
+    if job.plots and early:
+        plots.prepare_plot_workers(job.robot.n_dof)
+    elif job.plots:
+        plots.prestart_plot_workers(n_dof=job.robot.n_dof)
+    else:
+        plots.stop_plot_workers()
+
+
 def _cmd_solve(args) -> int:
     early = _plots_expected(args.job)
     if early:  # forked first, while this process is small: a fork after the imports and the
@@ -114,15 +129,7 @@ def _cmd_solve(args) -> int:
     # instead of expanding it to SX in 2.3 s, and solves at most a second slower
     # (results/bench/nlp_serialize.md); a compiled NLP is unaffected, a study still expands.
     job.solver.setdefault("expand", False)
-    if job.plots or early:
-        from ocp.app import plots
-
-        if job.plots and early:
-            plots.prepare_plot_workers(job.robot.n_dof)
-        elif job.plots:
-            plots.prestart_plot_workers(n_dof=job.robot.n_dof)
-        else:
-            plots.stop_plot_workers()
+    _plot_workers_for(job, early)
 
     # the new result is written beside the old one and swapped in at the end (ocp.app.outdir):
     # a kill at any moment leaves the previous complete set or the new one; the folder's lock
