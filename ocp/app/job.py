@@ -143,7 +143,7 @@ def code_version() -> str:
     """Hash of cycleopt's own source (models/, ocp/) and of the versions of the libraries that
     shape a result (casadi, numpy, toppra, ruckig); computed once per process."""
     if not _CODE_VERSION:
-        from ocp.versions import dist_version
+        from ocp.profile.versions import dist_version
 
         h = hashlib.sha256()
         root = Path(__file__).resolve().parents[2]

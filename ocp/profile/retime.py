@@ -96,8 +96,8 @@ def _toppra():
 
 
 def toppra_version() -> str:
-    """toppra's version, without importing it (``ocp.versions.dist_version``), or "?"."""
-    from ocp.versions import dist_version
+    """toppra's version, without importing it (``ocp.profile.versions.dist_version``), or "?"."""
+    from ocp.profile.versions import dist_version
 
     return dist_version("toppra")
 

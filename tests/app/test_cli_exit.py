@@ -111,7 +111,7 @@ def test_versions_without_the_metadata_lookup():
     """summary.json's versions and the job digest read the libraries' versions from their
     dist-info folders' names: the same as the package metadata says (the reference), and
     neither toppra nor importlib.metadata gets imported."""
-    code = ("import sys; from ocp.versions import dist_version; "
+    code = ("import sys; from ocp.profile.versions import dist_version; "
             "v = [dist_version(d) for d in ('casadi', 'numpy', 'toppra', 'ruckig')]; "
             "print(*v, 'toppra' in sys.modules, 'importlib.metadata' in sys.modules, "
             "dist_version('no-such-dist'))")
