@@ -18,6 +18,7 @@ TOPP-RA and Ruckig never see more than one section (Ruckig's intermediate waypoi
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 from dataclasses import dataclass
@@ -205,13 +206,14 @@ def write_cycle(out: Path, job: Job, setup: CycleSetup, ctxs, table, move_of_row
     # hook (issue 14): ocp.npz + report.html while the figures are drawn; never raises
     # (failure logged, recorded)
     dwells = [m["dwell_s"] for m in summary["moves"]]
-    report_error = write_job_report(out, ocp=_joined(ctxs, dwells)[0],
-                                    robot=setup.problems[0].robot,
-                                    settings={"effort_scale": float(job.torque_scale)})
-    if report_error:
-        summary["report_error"] = report_error
-    if drawing is not None:
-        drawing.wait()
+    with drawing or contextlib.nullcontext():  # interrupted: the workers end first
+        report_error = write_job_report(out, ocp=_joined(ctxs, dwells)[0],
+                                        robot=setup.problems[0].robot,
+                                        settings={"effort_scale": float(job.torque_scale)})
+        if report_error:
+            summary["report_error"] = report_error
+        if drawing is not None:
+            drawing.wait()
 
 
 # ------------------------------------------------------------------------------------------------

@@ -17,6 +17,7 @@ chooses in ``ocp.app.candidates``, the files in ``ocp.app.export``.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from pathlib import Path
@@ -138,12 +139,13 @@ def write_job(out: Path, ctx: TableContext, chosen: Candidate, summary: dict,
     drawing = _start_plots(out, ctx, chosen, summary) if plots else None
     from ocp.app.report import write_job_report
 
-    report_error = write_job_report(out, ocp=ctx.res.trajectory, robot=robot,
-                                    settings={"effort_scale": float(job.torque_scale)})
-    if report_error:
-        summary["report_error"] = report_error
-    if drawing is not None:
-        drawing.wait()
+    with drawing or contextlib.nullcontext():  # interrupted: the workers end first
+        report_error = write_job_report(out, ocp=ctx.res.trajectory, robot=robot,
+                                        settings={"effort_scale": float(job.torque_scale)})
+        if report_error:
+            summary["report_error"] = report_error
+        if drawing is not None:
+            drawing.wait()
 
 
 def _start_plots(out: Path, ctx: TableContext, chosen: Candidate, summary: dict):

@@ -568,6 +568,11 @@ def _worker_main(conns, groups, n_dof, parent_pid=None, inherited=()) -> None:
 
     ``inherited``: the job's own ends of these connections, which a forked process holds
     copies of; closed first, so that the job's end, whenever it comes, closes them for good."""
+    import signal
+
+    # a terminal's Ctrl-C reaches the whole process group: the job answers it (one line,
+    # exit 130) and ends its workers; they must not die on it with a traceback of their own
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     for conn in inherited:
         conn.close()
     _die_with(parent_pid)
@@ -844,6 +849,25 @@ class JobPlots:
             self._jobs.append((worker, names))
         self._out_dir, self._data = out_dir, data
         self._result: list[Path] | None = None
+
+    def __enter__(self) -> JobPlots:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self.abort()
+
+    def abort(self) -> None:
+        """End the workers at once (the job was interrupted or failed before ``wait``): none
+        may go on writing into a folder the job is about to remove."""
+        for process in {id(w.process): w.process for w, _ in self._jobs}.values():
+            process.proc.terminate()  # (its forks go with it: _end_forks_with_this_process)
+            process.proc.join()
+        for worker, _ in self._jobs:
+            worker.conn.close()
+        self._jobs = []
+        self._local = []
+        self._result = []
 
     def wait(self) -> list[Path]:
         if self._result is not None:

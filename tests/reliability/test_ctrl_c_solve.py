@@ -1,0 +1,56 @@
+"""Ctrl-C in a terminal interrupts the whole process group of ``cycleopt solve``, its plot
+workers included: the command says "interrupted" in one line and exits 130, no worker prints a
+traceback or outlives it, and the output folder keeps its previous content (nothing new)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from .conftest import JOB, ROOT
+
+
+def _session_processes(sid: int) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if os.getsid(int(d.name)) == sid:
+                    out.append(int(d.name))
+            except OSError:
+                pass
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self").exists(), reason="needs /proc")
+def test_ctrl_c_while_the_figures_are_drawn(tmp_path):
+    text = JOB.read_text().replace("robots/paper_6dof.yaml",
+                                   str(ROOT / "configs" / "robots" / "paper_6dof.yaml"))
+    job = tmp_path / "job.yaml"
+    job.write_text(text.replace("intervals: 50", "intervals: 16") + "plots: true\n")
+    out = tmp_path / "out"
+    env = {**os.environ, "CYCLEOPT_CODEGEN": "off", "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "ocp", "solve", str(job), "--out", str(out)],
+                            cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None and \
+            not list(tmp_path.glob(".*/plots")):  # the workers have started drawing
+        time.sleep(0.005)
+    assert proc.poll() is None, "the run ended before its figures were drawn"
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert stderr.strip() == "interrupted", stderr
+    deadline = time.monotonic() + 10
+    while _session_processes(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _session_processes(proc.pid)
+    assert not (out / "summary.json").exists()
+    assert [p.name for p in tmp_path.glob(".*")] == []  # no staging folder left
