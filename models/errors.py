@@ -45,3 +45,24 @@ class VerificationError(CycleoptError):
     def __init__(self, message: str, report=None):
         super().__init__(message)
         self.report = report or {}
+
+
+def is_interrupt(exc: BaseException) -> bool:
+    """True if ``exc`` is a KeyboardInterrupt, or one in disguise: Ctrl-C inside a C
+    extension's call (CasADi's SWIG layer) can surface as a SystemError "returned a result
+    with an exception set" caused by the KeyboardInterrupt."""
+    seen, e = set(), exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
+
+
+def reraise_interrupt(exc: BaseException) -> None:
+    """Raise KeyboardInterrupt if ``exc`` is one in disguise (``is_interrupt``): a broad
+    ``except Exception`` that keeps a job or a study going must not swallow the user's
+    Ctrl-C."""
+    if is_interrupt(exc):
+        raise KeyboardInterrupt from exc

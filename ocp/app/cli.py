@@ -368,6 +368,13 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:  # also while the modules are imported
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        from models.errors import is_interrupt
+
+        if not is_interrupt(exc):  # a bug: its traceback
+            raise
+        print("interrupted", file=sys.stderr)  # Ctrl-C inside a CasADi call
+        return 130
 
 
 def entry() -> None:

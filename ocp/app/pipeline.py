@@ -182,6 +182,9 @@ def _compare(job: Job, summary: dict) -> None:
     try:
         res = compare_strategies(job, base_summary=summary, run=run_job)
     except Exception as exc:  # any failure here: the job itself is solved, keep it
+        from models.errors import reraise_interrupt
+
+        reraise_interrupt(exc)
         log.warning("compare failed: %s", exc, exc_info=True)
         summary["compare_error"] = f"{type(exc).__name__}: {exc}"
         return

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from models.errors import ConfigError
+from models.errors import ConfigError, reraise_interrupt
 
 log = logging.getLogger(__name__)
 
@@ -117,6 +117,7 @@ def write_job_report(out, ocp=None, robot=None, settings: dict | None = None) ->
             atomic_write(out / OCP_FILE, ocp_npz(robot, ocp, settings=settings))
         write_report(out)
     except Exception as exc:  # a report failure must not fail a solved job
+        reraise_interrupt(exc)
         log.warning("report.html of %s not written: %s: %s", out, type(exc).__name__, exc,
                     exc_info=log.isEnabledFor(logging.DEBUG))
         return f"{type(exc).__name__}: {exc}"
@@ -128,6 +129,7 @@ def write_study_report(out) -> str | None:
     try:
         write_report(Path(out))
     except Exception as exc:
+        reraise_interrupt(exc)
         log.warning("study report.html of %s not written: %s: %s", out, type(exc).__name__,
                     exc, exc_info=log.isEnabledFor(logging.DEBUG))
         return f"{type(exc).__name__}: {exc}"

@@ -66,7 +66,7 @@ from pathlib import Path
 
 import numpy as np
 
-from models.errors import ConfigError, CycleoptError
+from models.errors import ConfigError, CycleoptError, reraise_interrupt
 from models.loader import read_robot_file
 from models.validate import Checker, read_yaml, short
 
@@ -732,6 +732,7 @@ def _run_case(job_dict: dict, source: str, warm: dict | None = None) -> dict:
     except ConfigError as exc:  # unreachable target, gravity: this case cannot be run
         rec["status"], rec["reason"] = "infeasible", str(exc)
     except Exception as exc:  # noqa: BLE001 - a case's failure must never stop the study
+        reraise_interrupt(exc)  # (but the user's Ctrl-C does)
         log.debug("case raised", exc_info=True)
         rec["status"], rec["reason"] = "error", f"{type(exc).__name__}: {exc}"
     built = [tp for key, tp in _CACHE.items() if key not in before]

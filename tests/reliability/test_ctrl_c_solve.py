@@ -54,3 +54,46 @@ def test_ctrl_c_while_the_figures_are_drawn(tmp_path):
     assert not _session_processes(proc.pid)
     assert not (out / "summary.json").exists()
     assert [p.name for p in tmp_path.glob(".*")] == []  # no staging folder left
+
+
+def _disguised_interrupt() -> SystemError:
+    """What Ctrl-C inside a CasADi call raises: a SystemError caused by the interrupt."""
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as ki:
+            raise SystemError("<function DM.__array__> returned a result with an exception "
+                              "set") from ki
+    except SystemError as exc:
+        return exc
+
+
+def test_a_disguised_ctrl_c_is_not_swallowed(tmp_path, monkeypatch):
+    """The report writer keeps a solved job going whatever fails in it, but not through the
+    user's Ctrl-C: a SystemError caused by a KeyboardInterrupt is raised as the interrupt, and
+    the CLI answers it as one (one line, 130). A plain error is still only recorded."""
+    import contextlib
+    import io
+
+    from models.errors import is_interrupt
+    from ocp.app import cli, report
+
+    assert is_interrupt(_disguised_interrupt()) and not is_interrupt(ValueError("x"))
+
+    def broken(_d):
+        raise _disguised_interrupt()
+
+    monkeypatch.setattr(report, "write_report", broken)
+    with pytest.raises(KeyboardInterrupt):
+        report.write_job_report(tmp_path)
+    monkeypatch.setattr(report, "write_report", lambda _d: (_ for _ in ()).throw(OSError("x")))
+    assert report.write_job_report(tmp_path) == "OSError: x"
+
+    def interrupted(_argv):
+        raise _disguised_interrupt()
+
+    monkeypatch.setattr(cli, "_main", interrupted)
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert cli.main([]) == 130
+    assert err.getvalue() == "interrupted\n"
