@@ -199,14 +199,14 @@ def write_cycle(out: Path, job: Job, setup: CycleSetup, ctxs, table, move_of_row
     from ocp.app.export import write_outputs
     from ocp.app.report import write_job_report
 
+    write_outputs(out, setup.problems[0].robot, table, summary,
+                  settings={"cycle": float(job.cycle), "timing": "cycle"},
+                  move_index=move_of_row, extra=_cycle_file(job, ctxs))
     drawing = _start_plots(out, job, setup, ctxs, table, summary["moves"]) if plots else None
-    # the tables, then ocp.npz + report.html (hook, issue 14; never raises: a failure is
-    # logged and recorded) while the figures are drawn
+    # hook (issue 14): ocp.npz + report.html while the figures are drawn; never raises
+    # (failure logged, recorded)
     dwells = [m["dwell_s"] for m in summary["moves"]]
     with drawing or contextlib.nullcontext():  # interrupted: the workers end first
-        write_outputs(out, setup.problems[0].robot, table, summary,
-                      settings={"cycle": float(job.cycle), "timing": "cycle"},
-                      move_index=move_of_row, extra=_cycle_file(job, ctxs))
         report_error = write_job_report(out, ocp=_joined(ctxs, dwells)[0],
                                         robot=setup.problems[0].robot,
                                         settings={"effort_scale": float(job.torque_scale)})

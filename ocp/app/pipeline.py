@@ -123,22 +123,23 @@ def _one_section(ctx: TableContext, summary: dict) -> tuple[Candidate, str | Non
 def write_job(out: Path, ctx: TableContext, chosen: Candidate, summary: dict,
               plots: bool) -> None:
     """The files of a solved job: tables, retimed.npz, summary.json (atomically, summary
-    last), ocp.npz and report.html, while worker processes draw the figures."""
+    last), then the figures."""
     from ocp.app.export import write_outputs
-    from ocp.app.report import write_job_report
 
     job, robot, prof = ctx.job, ctx.problem.robot, ctx.profile
     settings = dict(prof.settings) if prof is not None else {
         "cycle": float(job.cycle), "effort_scale": float(job.torque_scale), "margin": 1.0}
     settings.update(chosen.settings)
-    # the figures first (their workers start at once); the report is made from the folder's
-    # files (issue 14; never raises: a failure is logged and recorded, summary.json is not
-    # rewritten); the command returns when both are complete
+    write_outputs(out, robot, chosen.table, summary,
+                  retimed=prof.retimed if prof is not None else None, settings=settings,
+                  ocp_pieces=chosen.ocp_pieces)
+    # the figures are drawn by worker processes while this one writes ocp.npz + report.html
+    # (issue 14: from the folder's files; never raises, a failure is logged and recorded,
+    # summary.json is not rewritten); the command returns when both are complete
     drawing = _start_plots(out, ctx, chosen, summary) if plots else None
+    from ocp.app.report import write_job_report
+
     with drawing or contextlib.nullcontext():  # interrupted: the workers end first
-        write_outputs(out, robot, chosen.table, summary,
-                      retimed=prof.retimed if prof is not None else None, settings=settings,
-                      ocp_pieces=chosen.ocp_pieces)
         report_error = write_job_report(out, ocp=ctx.res.trajectory, robot=robot,
                                         settings={"effort_scale": float(job.torque_scale)})
         if report_error:
