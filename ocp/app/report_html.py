@@ -97,11 +97,6 @@ def page(title: str, body: str, script: str = "") -> str:
             f"<body>{body}<script>{script}</script></body></html>\n")
 
 
-def f32(a) -> np.ndarray:
-    """float32 for plotting (typed arrays half the size of float64)."""
-    return np.asarray(a, dtype=np.float32)
-
-
 def typed(a) -> dict:
     """A float32 series as a plotly.js typed array (what plotly's own figures write for numpy
     arrays), for figures built as plain dicts without plotly's validation."""

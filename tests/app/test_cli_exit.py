@@ -1,6 +1,7 @@
 """The command's quick paths: its exit (``ocp.app.cli.quick_exit``: exit handlers run, output
 is complete, exit codes are kept, other threads and profilers get the normal exit) and the
-early guess of whether a job wants plots."""
+early guess of whether a job wants plots, and the library versions read without
+importlib.metadata."""
 
 from __future__ import annotations
 
