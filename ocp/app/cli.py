@@ -380,7 +380,25 @@ def main(argv=None) -> int:
 def entry() -> None:
     """The ``cycleopt`` console script and ``python -m ocp``: ``main()``, then ``quick_exit``.
     (``main`` itself returns, so that tests and other programs can call it in process.)"""
+    one_blas_thread()
     quick_exit(main())
+
+
+#: what OpenBLAS, OpenMP and MKL read for their thread counts when they are loaded
+BLAS_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def one_blas_thread(environ=None) -> None:
+    """One BLAS thread for the command's process, unless the user set a count. Its matrices are
+    small, and OpenBLAS's idle threads spin after each call: on 2 cores one took a quarter of
+    the process's samples, the core the plot workers and the background compiler draw on.
+    Measured on the paper job, warm: 1.17x wall, 1.22x CPU (results/bench/process.md).
+    Before numpy or CasADi are imported: the libraries read it once, when loaded."""
+    import os
+
+    env = os.environ if environ is None else environ
+    for name in BLAS_THREAD_ENV:
+        env.setdefault(name, "1")
 
 
 def quick_exit(code: int) -> None:

@@ -122,3 +122,35 @@ def test_versions_without_the_metadata_lookup():
 
     expected = [md.version(d) for d in ("casadi", "numpy", "toppra", "ruckig")]
     assert proc.stdout.split() == [*expected, "False", "False", "?"], proc.stderr
+
+
+def _threads_after_numpy_and_casadi(one_thread: bool) -> int:
+    import os
+
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    code = ("import os; from ocp.app.cli import one_blas_thread; "
+            + ("one_blas_thread(); " if one_thread else "")
+            + "import numpy, casadi; numpy.ones((300, 300)) @ numpy.ones((300, 300)); "
+              "print(len(os.listdir('/proc/self/task')))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=ROOT, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    return int(proc.stdout)
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+def test_the_command_runs_one_blas_thread():
+    """The command's process starts no BLAS worker threads (the kernel's thread count of the
+    process is the reference); without ``one_blas_thread`` numpy's OpenBLAS starts one per
+    extra core. A count the user set is kept."""
+    import os
+
+    assert _threads_after_numpy_and_casadi(True) == 1
+    if (os.cpu_count() or 1) > 1:
+        assert _threads_after_numpy_and_casadi(False) > 1
+    from ocp.app.cli import one_blas_thread
+
+    env = {"OPENBLAS_NUM_THREADS": "4"}
+    one_blas_thread(env)
+    assert env == {"OPENBLAS_NUM_THREADS": "4", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
