@@ -46,6 +46,7 @@ def _child(job: str, out: str, result: str) -> int:
     t_main = time.time()
     sys.path.insert(0, str(ROOT))
     import ocp.app.cli as cli  # the CLI's imports: what `cycleopt` pays before any work
+    cli.one_blas_thread()  # what the console script does before main()
     t_imports = time.time()
     import ocp.app.export as export
     import ocp.app.pipeline as pipeline

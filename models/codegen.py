@@ -576,6 +576,23 @@ def compile_nlp_in_background(oracle: ca.Function, cache_dir: Path | None = None
     return proc
 
 
+def background_priority() -> None:
+    """The background compiler yields the processors to the user's work: nice 10 and, on
+    Linux with autogrouping, its session's group at nice 19. It runs in a session of its own
+    (it outlives the job), and the kernel shares the processors between sessions' groups
+    before it looks at a process's own nice value: without this, ``cc1`` took half of a
+    2-core machine from the job's plot workers whatever its nice (issue 13)."""
+    try:
+        os.nice(10)
+    except OSError:
+        pass
+    try:  # (written by the process's owner: raising a group's nice needs no privilege)
+        with open("/proc/self/autogroup", "w") as f:
+            f.write("19")
+    except OSError:  # no autogrouping (kernel option), not Linux, or a read-only /proc
+        pass
+
+
 def process_start(pid: int) -> str | None:
     """The start time of process ``pid`` (clock ticks since boot, ``/proc/<pid>/stat`` field
     22), or None if there is no such process. With the pid it names one process for good (pids
@@ -690,10 +707,7 @@ def _background_main(argv=None) -> int:
     s.add_argument("--flags", default=" ".join(NLP_FLAGS), help="e.g. --flags=-O1")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
-    try:
-        os.nice(10)
-    except OSError:
-        pass
+    background_priority()
     cache, src = Path(args.cache), Path(args.source)
     try:
         oracle = ca.Function.load(str(src))

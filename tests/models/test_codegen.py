@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -206,3 +207,21 @@ def test_buffered_function(robot, cache):
         single(q[0][:5], qd[0], qdd[0])
     with pytest.raises(ModelError, match=r"has shape \(50, 6\), expected \(6, 50\)"):
         mapped(q, qd.T, qdd.T)
+
+
+@pytest.mark.skipif(not Path("/proc/self/autogroup").is_file(),
+                    reason="the kernel groups no sessions (no /proc/self/autogroup)")
+def test_background_compiler_yields_to_the_job():
+    """The background compiler runs in a session of its own; the kernel divides the processors
+    between sessions' groups first, so its own nice value alone would not make it yield. Read
+    back from the kernel: its group's nice is 19 and its own 10 more than it was."""
+    code = ("import os; base = os.nice(0); from models.codegen import background_priority; "
+            "background_priority(); print(open('/proc/self/autogroup').read().split()[-1], "
+            "os.nice(0) - base)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, start_new_session=True,
+                          cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    group_nice, own = proc.stdout.split()
+    assert group_nice == "19"
+    assert int(own) == 10 or int(own) + 10 > 19  # (capped at 19)
