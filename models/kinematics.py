@@ -91,8 +91,13 @@ def _position_and_jacobian(robot):
     return f
 
 
-def follow_path(robot, q_start, points, iterations: int = 8):
-    """Damped least-squares IK along gripper points (M, 3), each seeded by the previous."""
+def follow_path(robot, q_start, points, iterations: int = 8, hold_at_limits: bool = False):
+    """Damped least-squares IK along gripper points (M, 3), each seeded by the previous.
+
+    ``hold_at_limits``: a joint at a limit whose step points out of its range is left out of
+    that step (its column of the Jacobian dropped), so that the other joints make up for it.
+    Plain clipping instead takes many small steps there: from the paper job's start, with
+    its q5 at a limit, 20 steps left 3.5 mm of gap where these reach the line."""
     lo, hi = robot.limits.position_lower, robot.limits.position_upper
     qs = np.zeros((len(points), robot.n_dof))
     q = np.asarray(q_start, float).copy()
@@ -107,6 +112,11 @@ def follow_path(robot, q_start, points, iterations: int = 8):
                 break
             jac = np.array(jac)
             step = jac.T @ np.linalg.solve(jac @ jac.T + damping, err)
+            if hold_at_limits:
+                held = ((q <= lo) & (step < 0)) | ((q >= hi) & (step > 0))
+                if held.any():
+                    jac[:, held] = 0.0
+                    step = jac.T @ np.linalg.solve(jac @ jac.T + damping, err)
             q = np.clip(q + step, lo, hi)
         qs[k] = q
     return qs

@@ -213,7 +213,7 @@ class MinTimeProblem:
         p0, p1 = self.p_start, self.p_target
         s = np.linspace(0.0, 1.0, samples)
         pts = p0 + np.outer(s, p1 - p0)
-        qs = follow_path(self.robot, self.q_start, pts, iterations=20)
+        qs = follow_path(self.robot, self.q_start, pts, iterations=20, hold_at_limits=True)
         gaps = np.linalg.norm(self.robot.tool_position(qs) - pts, axis=1)
         worst = (0.0, None)
         tol = tol * length_scale(self.robot)  # [m] per metre of reach (at least 1 m)
