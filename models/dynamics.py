@@ -32,6 +32,8 @@ prismatic_z: parent z; prismatic_x: child x), which the recursion relies on.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import casadi as ca
@@ -239,7 +241,29 @@ def rnea(geom: Geometry, q, qd, qdd, theta):
     return ca.vertcat(*tau)
 
 
-def build_functions(geom: Geometry) -> dict[str, ca.Function]:
+class FunctionTable(Mapping):
+    """Name -> CasADi Function, where the costlier ones are made on first use: the energy and
+    the paper's Lagrange form are only needed by checks and the paper's own tables, and
+    making them is half of a geometry's set-up (25 of 45 ms for 6 joints, issue 13)."""
+
+    def __init__(self, ready: dict, later: dict):
+        self._ready, self._later = dict(ready), dict(later)  # later: name -> builder
+
+    def __getitem__(self, key: str) -> ca.Function:
+        if key not in self._ready:
+            if key not in self._later:
+                raise KeyError(key)
+            self._ready[key] = self._later.pop(key)()
+        return self._ready[key]
+
+    def __iter__(self):
+        return iter([*self._ready, *self._later])
+
+    def __len__(self) -> int:
+        return len(self._ready) + len(self._later)
+
+
+def build_functions(geom: Geometry) -> FunctionTable:
     """The parametric CasADi Functions of one geometry (theta is the last input where used)."""
     n = geom.n_dof
     q, qd, qdd, tau = (ca.SX.sym(s, n) for s in ("q", "qd", "qdd", "tau"))
@@ -253,7 +277,6 @@ def build_functions(geom: Geometry) -> dict[str, ca.Function]:
     bias = ca.substitute(tau_rnea, qdd, ca.DM.zeros(n))
     grav = ca.substitute(bias, qd, ca.DM.zeros(n))
     qdd_fd = ca.solve(mass, tau - bias)  # linear solve, no explicit inverse
-    kin, pot = energies(geom, q, qd, theta)
     frames = chain_frames(geom, q)
     fns = {
         "forward_kinematics": ca.Function("forward_kinematics", [q], [pose], ["q"], ["pose"]),
@@ -273,19 +296,30 @@ def build_functions(geom: Geometry) -> dict[str, ca.Function]:
         "inverse_dynamics": ca.Function(
             "inverse_dynamics", [q, qd, qdd, theta], [tau_rnea], ["q", "qd", "qdd", "theta"], ["tau"]
         ),
-        "inverse_dynamics_lagrange": ca.Function(
-            "inverse_dynamics_lagrange",
-            [q, qd, qdd, theta],
-            [lagrange_inverse_dynamics(geom, q, qd, qdd, theta)],
-            ["q", "qd", "qdd", "theta"],
-            ["tau"],
-        ),
         "mass_matrix": ca.Function("mass_matrix", [q, theta], [mass], ["q", "theta"], ["M"]),
         "bias": ca.Function("bias", [q, qd, theta], [bias], ["q", "qd", "theta"], ["h"]),
         "gravity": ca.Function("gravity", [q, theta], [grav], ["q", "theta"], ["g"]),
         "forward_dynamics": ca.Function(
             "forward_dynamics", [q, qd, tau, theta], [qdd_fd], ["q", "qd", "tau", "theta"], ["qdd"]
         ),
-        "energy": ca.Function("energy", [q, qd, theta], [kin, pot], ["q", "qd", "theta"], ["T", "P"]),
     }
-    return fns
+    later = {"inverse_dynamics_lagrange": functools.partial(_lagrange_function, geom),
+             "energy": functools.partial(_energy_function, geom)}
+    return FunctionTable(fns, later)
+
+
+def _energy_function(geom: Geometry) -> ca.Function:
+    n = geom.n_dof
+    q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
+    theta = ca.SX.sym("theta", theta_size(n))
+    return ca.Function("energy", [q, qd, theta], list(energies(geom, q, qd, theta)),
+                       ["q", "qd", "theta"], ["T", "P"])
+
+
+def _lagrange_function(geom: Geometry) -> ca.Function:
+    n = geom.n_dof
+    q, qd, qdd = (ca.SX.sym(s, n) for s in ("q", "qd", "qdd"))
+    theta = ca.SX.sym("theta", theta_size(n))
+    return ca.Function("inverse_dynamics_lagrange", [q, qd, qdd, theta],
+                       [lagrange_inverse_dynamics(geom, q, qd, qdd, theta)],
+                       ["q", "qd", "qdd", "theta"], ["tau"])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -10,7 +11,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .dynamics import Geometry, build_functions, link_params, pose_matrix, theta_size
+from .dynamics import (FunctionTable, Geometry, build_functions, link_params, pose_matrix,
+                       theta_size)
 from .transition import REVOLUTE
 
 #: Where a position limit is infinite (a continuous joint), sampling (IK restarts, reach) and
@@ -72,8 +74,18 @@ def transform_body(mass, com, inertia, pose: np.ndarray):
             _six(rot @ _tensor(inertia) @ rot.T))
 
 
+def _embed(parametric: FunctionTable, key: str, theta: ca.DM) -> ca.Function:
+    """``parametric[key]`` with ``theta`` embedded (the same Function if it has no theta)."""
+    f = parametric[key]
+    names = f.name_in()
+    if not names or names[-1] != "theta":
+        return f
+    syms = [ca.SX.sym(nm, f.size_in(i)) for i, nm in enumerate(names[:-1])]
+    return ca.Function(key, syms, f.call([*syms, theta]), names[:-1], f.name_out())
+
+
 @lru_cache(maxsize=32)
-def _functions_for(geom: Geometry) -> dict[str, ca.Function]:
+def _functions_for(geom: Geometry) -> FunctionTable:
     log.debug("building symbolic model for %d joints", geom.n_dof)
     return build_functions(geom)
 
@@ -169,21 +181,14 @@ class Robot:
         return _functions_for(self.geometry)
 
     @property
-    def functions(self) -> dict[str, ca.Function]:
-        """Functions with this robot's numbers embedded: inputs (q[, qd[, qdd|tau]])."""
+    def functions(self) -> FunctionTable:
+        """Functions with this robot's numbers embedded: inputs (q[, qd[, qdd|tau]]), each
+        made on first use."""
         if "functions" not in self._wrapped:
             theta = ca.DM(self.theta)
-            out = {}
-            for key, f in self.parametric_functions.items():
-                names = f.name_in()
-                if names and names[-1] == "theta":
-                    syms = [ca.SX.sym(nm, f.size_in(i)) for i, nm in enumerate(names[:-1])]
-                    out[key] = ca.Function(
-                        key, syms, f.call([*syms, theta]), names[:-1], f.name_out()
-                    )
-                else:
-                    out[key] = f
-            self._wrapped["functions"] = out
+            parametric = self.parametric_functions
+            self._wrapped["functions"] = FunctionTable(
+                {}, {key: functools.partial(_embed, parametric, key, theta) for key in parametric})
         return self._wrapped["functions"]
 
     # ----- numeric wrappers ------------------------------------------------------------------

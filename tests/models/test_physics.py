@@ -179,3 +179,23 @@ def test_paper_robot_drives_hold_it_against_gravity():
         f"gravity torque / effort per joint {np.round(worst, 3).tolist()}")
     # the check has teeth: the shoulder really carries a substantial gravity load
     assert worst[1] > 0.2
+
+
+def test_function_table_made_on_first_use_and_pickled():
+    """A robot's Functions are made when first used, each once; every name is listed before;
+    an unknown one is a KeyError; a robot pickles (a study sends robots to its workers) with
+    functions still to be made, and the copy's Lagrange torques equal the original's RNEA
+    torques (two formulations: the paper's matrix Lagrange form and Newton-Euler)."""
+    import pickle
+
+    robot = load_robot(ROOT / "configs" / "robots" / "paper_6dof.yaml")
+    table = robot.functions
+    assert "inverse_dynamics_lagrange" in list(table) and len(table) == len(list(table))
+    assert table["tool_position"] is table["tool_position"]
+    with pytest.raises(KeyError):
+        table["no_such_function"]
+    copy = pickle.loads(pickle.dumps(robot))
+    rng = np.random.default_rng(3)
+    q, qd, qdd = (rng.uniform(-1, 1, robot.n_dof) for _ in range(3))
+    lag = np.array(copy.functions["inverse_dynamics_lagrange"](q, qd, qdd)).ravel()
+    np.testing.assert_allclose(lag, robot.inverse_dynamics(q, qd, qdd), rtol=1e-9, atol=1e-9)
