@@ -578,14 +578,18 @@ def compile_nlp_in_background(oracle: ca.Function, cache_dir: Path | None = None
 
 def background_priority() -> None:
     """The background compiler yields the processors to the user's work: nice 10 and, on
-    Linux with autogrouping, its session's group at nice 19. It runs in a session of its own
-    (it outlives the job), and the kernel shares the processors between sessions' groups
-    before it looks at a process's own nice value: without this, ``cc1`` took half of a
-    2-core machine from the job's plot workers whatever its nice (issue 13)."""
+    Linux with autogrouping, its session's group at nice 19. ``compile_nlp_in_background``
+    starts it in a session of its own (it outlives the job), and the kernel shares the
+    processors between sessions' groups before it looks at a process's own nice value:
+    without this, ``cc1`` took half of a 2-core machine from the job's plot workers whatever
+    its nice (issue 13). Only a session's leader changes its group (run by hand from a shell,
+    the group is the shell's)."""
     try:
         os.nice(10)
     except OSError:
         pass
+    if not hasattr(os, "getsid") or os.getsid(0) != os.getpid():
+        return
     try:  # (written by the process's owner: raising a group's nice needs no privilege)
         with open("/proc/self/autogroup", "w") as f:
             f.write("19")

@@ -218,10 +218,17 @@ def test_background_compiler_yields_to_the_job():
     code = ("import os; base = os.nice(0); from models.codegen import background_priority; "
             "background_priority(); print(open('/proc/self/autogroup').read().split()[-1], "
             "os.nice(0) - base)")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120, start_new_session=True,
-                          cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr
-    group_nice, own = proc.stdout.split()
+
+    def run(**kw):
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              timeout=120, cwd=ROOT, **kw)
+        assert proc.returncode == 0, proc.stderr
+        return proc.stdout.split()
+
+    group_nice, own = run(start_new_session=True)
     assert group_nice == "19"
     assert int(own) == 10 or int(own) + 10 > 19  # (capped at 19)
+    # not a session's leader (run by hand, in this test's session): its group is left alone
+    before = Path("/proc/self/autogroup").read_text().split()[-1]
+    group_nice, _ = run()
+    assert group_nice == before
