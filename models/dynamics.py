@@ -33,6 +33,7 @@ prismatic_z: parent z; prismatic_x: child x), which the recursion relies on.
 from __future__ import annotations
 
 import functools
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -248,19 +249,34 @@ class FunctionTable(Mapping):
 
     def __init__(self, ready: dict, later: dict):
         self._ready, self._later = dict(ready), dict(later)  # later: name -> builder
+        self._lock = threading.Lock()  # (one geometry's table is shared by every thread)
 
     def __getitem__(self, key: str) -> ca.Function:
-        if key not in self._ready:
-            if key not in self._later:
-                raise KeyError(key)
-            self._ready[key] = self._later.pop(key)()
-        return self._ready[key]
+        f = self._ready.get(key)
+        if f is None:
+            with self._lock:
+                f = self._ready.get(key)
+                if f is None:
+                    if key not in self._later:
+                        raise KeyError(key)
+                    f = self._ready[key] = self._later[key]()
+                    del self._later[key]
+        return f
 
     def __iter__(self):
-        return iter([*self._ready, *self._later])
+        with self._lock:
+            return iter([*self._ready, *self._later])
 
     def __len__(self) -> int:
-        return len(self._ready) + len(self._later)
+        with self._lock:
+            return len(self._ready) + len(self._later)
+
+    def __getstate__(self) -> dict:
+        with self._lock:
+            return {"ready": dict(self._ready), "later": dict(self._later)}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["ready"], state["later"])
 
 
 def build_functions(geom: Geometry) -> FunctionTable:

@@ -199,3 +199,20 @@ def test_function_table_made_on_first_use_and_pickled():
     q, qd, qdd = (rng.uniform(-1, 1, robot.n_dof) for _ in range(3))
     lag = np.array(copy.functions["inverse_dynamics_lagrange"](q, qd, qdd)).ravel()
     np.testing.assert_allclose(lag, robot.inverse_dynamics(q, qd, qdd), rtol=1e-9, atol=1e-9)
+
+
+def test_function_table_shared_by_threads():
+    """Threads asking a geometry's table (shared, ``lru_cache``) for a Function not made yet
+    all get the same one, none a KeyError; its torques equal RNEA's (the reference)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from models.dynamics import build_functions
+
+    robot = load_robot(ROOT / "configs" / "robots" / "paper_6dof.yaml")
+    table = build_functions(robot.geometry)
+    with ThreadPoolExecutor(8) as pool:
+        got = list(pool.map(lambda _: table["inverse_dynamics_lagrange"], range(32)))
+    assert all(f is got[0] for f in got)
+    q, qd, qdd = np.full(6, 0.3), np.full(6, -0.2), np.full(6, 0.5)
+    np.testing.assert_allclose(np.array(got[0](q, qd, qdd, robot.theta)).ravel(),
+                               robot.inverse_dynamics(q, qd, qdd), rtol=1e-9, atol=1e-9)
