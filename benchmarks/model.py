@@ -336,7 +336,9 @@ def build_time(robot) -> float:
     runs = []
     for _ in range(BUILD_REPEATS):
         t0 = time.perf_counter()
-        build_functions(geom)
+        table = build_functions(geom)
+        for key in table:  # every Function, also those made on first use
+            table[key]
         runs.append(time.perf_counter() - t0)
     return statistics.median(runs)
 

@@ -590,11 +590,15 @@ def background_priority() -> None:
         pass
     if not hasattr(os, "getsid") or os.getsid(0) != os.getpid():
         return
-    try:  # (written by the process's owner: raising a group's nice needs no privilege)
-        with open("/proc/self/autogroup", "w") as f:
-            f.write("19")
-    except OSError:  # no autogrouping (kernel option), not Linux, or a read-only /proc
-        pass
+    for attempt in range(3):
+        try:  # (by the process's owner: raising a group's nice needs no privilege)
+            with open("/proc/self/autogroup", "w") as f:
+                f.write("19")
+            return
+        except BlockingIOError:  # EAGAIN: the kernel takes one such write per 0.1 s,
+            time.sleep(0.15)  # machine-wide, from processes without CAP_SYS_ADMIN
+        except OSError:  # no autogrouping (kernel option), not Linux, or a read-only /proc
+            return
 
 
 def process_start(pid: int) -> str | None:

@@ -263,6 +263,10 @@ class FunctionTable(Mapping):
                     del self._later[key]
         return f
 
+    def __contains__(self, key) -> bool:  # (without making it)
+        with self._lock:
+            return key in self._ready or key in self._later
+
     def __iter__(self):
         with self._lock:
             return iter([*self._ready, *self._later])

@@ -113,13 +113,24 @@ def follow_path(robot, q_start, points, iterations: int = 8, hold_at_limits: boo
             jac = np.array(jac)
             step = jac.T @ np.linalg.solve(jac @ jac.T + damping, err)
             if hold_at_limits:
-                held = ((q <= lo) & (step < 0)) | ((q >= hi) & (step > 0))
-                if held.any():
-                    jac[:, held] = 0.0
-                    step = jac.T @ np.linalg.solve(jac @ jac.T + damping, err)
+                step = _held_step(jac, err, damping, q, step, lo, hi)
             q = np.clip(q + step, lo, hi)
         qs[k] = q
     return qs
+
+
+def _held_step(jac, err, damping, q, step, lo, hi):
+    """The damped least-squares step with the joints at a limit that it pushes outward left
+    out, until no further joint is (at most once per joint)."""
+    held = np.zeros(q.shape, bool)
+    for _ in range(q.size):
+        out = ~held & (((q <= lo) & (step < 0)) | ((q >= hi) & (step > 0)))
+        if not out.any():
+            break
+        held |= out
+        jac = np.where(held, 0.0, jac)
+        step = jac.T @ np.linalg.solve(jac @ jac.T + damping, err)
+    return step
 
 
 def follow_pose_path(robot, q_start, points, keyframes: int = 21):

@@ -11,8 +11,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .dynamics import (FunctionTable, Geometry, build_functions, link_params, pose_matrix,
-                       theta_size)
+from .dynamics import FunctionTable, Geometry, build_functions, link_params, pose_matrix, theta_size
 from .transition import REVOLUTE
 
 #: Where a position limit is infinite (a continuous joint), sampling (IK restarts, reach) and
@@ -74,9 +73,11 @@ def transform_body(mass, com, inertia, pose: np.ndarray):
             _six(rot @ _tensor(inertia) @ rot.T))
 
 
-def _embed(parametric: FunctionTable, key: str, theta: ca.DM) -> ca.Function:
-    """``parametric[key]`` with ``theta`` embedded (the same Function if it has no theta)."""
-    f = parametric[key]
+def _embed(geom: Geometry, key: str, theta: ca.DM) -> ca.Function:
+    """The geometry's ``key`` Function with ``theta`` embedded (the same Function if it has
+    no theta). The geometry's table is looked up when it is needed: a robot sent to another
+    process uses that process's."""
+    f = _functions_for(geom)[key]
     names = f.name_in()
     if not names or names[-1] != "theta":
         return f
@@ -176,7 +177,7 @@ class Robot:
         return out
 
     @property
-    def parametric_functions(self) -> dict[str, ca.Function]:
+    def parametric_functions(self) -> FunctionTable:
         """Functions of the geometry with ``theta`` as an input (shared by robots of one geometry)."""
         return _functions_for(self.geometry)
 
@@ -184,12 +185,14 @@ class Robot:
     def functions(self) -> FunctionTable:
         """Functions with this robot's numbers embedded: inputs (q[, qd[, qdd|tau]]), each
         made on first use."""
-        if "functions" not in self._wrapped:
-            theta = ca.DM(self.theta)
-            parametric = self.parametric_functions
-            self._wrapped["functions"] = FunctionTable(
-                {}, {key: functools.partial(_embed, parametric, key, theta) for key in parametric})
-        return self._wrapped["functions"]
+        table = self._wrapped.get("functions")
+        if table is None:
+            theta, geom = ca.DM(self.theta), self.geometry
+            table = FunctionTable(
+                {}, {key: functools.partial(_embed, geom, key, theta)
+                     for key in self.parametric_functions})
+            table = self._wrapped.setdefault("functions", table)  # (another thread's, if first)
+        return table
 
     # ----- numeric wrappers ------------------------------------------------------------------
     def _eval(self, key: str, *args):

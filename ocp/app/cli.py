@@ -384,21 +384,16 @@ def entry() -> None:
     quick_exit(main())
 
 
-#: what OpenBLAS, OpenMP and MKL read for their thread counts when they are loaded
-BLAS_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-
-
 def one_blas_thread(environ=None) -> None:
-    """One BLAS thread for the command's process, unless the user set a count. Its matrices are
-    small, and OpenBLAS's idle threads spin after each call: on 2 cores one took a quarter of
-    the process's samples, the core the plot workers and the background compiler draw on.
-    Measured on the paper job, warm: 1.17x wall, 1.22x CPU (results/bench/process.md).
-    Before numpy or CasADi are imported: the libraries read it once, when loaded."""
-    import os
+    """One BLAS/OpenMP thread for the command's process and its children, unless the user set
+    a count (``ocp.app.threads.single_threaded``). Its matrices are small, and OpenBLAS's idle
+    threads spin after each call: on 2 cores one took a quarter of the process's samples, on
+    the core the plot workers and the background compiler draw on. Measured on the paper job,
+    warm: 1.17x wall, 1.22x CPU (results/bench/process.md). Called before numpy or CasADi
+    are imported: the libraries read it once, when loaded."""
+    from ocp.app.threads import single_threaded
 
-    env = os.environ if environ is None else environ
-    for name in BLAS_THREAD_ENV:
-        env.setdefault(name, "1")
+    single_threaded(environ)
 
 
 def quick_exit(code: int) -> None:

@@ -69,8 +69,8 @@ import numpy as np
 from models.errors import ConfigError, CycleoptError, reraise_interrupt
 from models.loader import read_robot_file
 from models.validate import Checker, read_yaml, short
-
 from ocp.app.job import job_from_dict, read_job_dict
+from ocp.app.threads import THREAD_ENV, single_threaded
 
 log = logging.getLogger(__name__)
 
@@ -109,12 +109,10 @@ WARM_MODES = (True, False, "auto")
 WARM_TOL = 1e-10
 #: local workers: cases handed to a worker at a time (its next one waits there, not here)
 DISPATCH_DEPTH = 2
-#: local workers run with one BLAS/OpenMP thread each (unless these are set already): one
-#: worker per core is the design, and the libraries' own threads only compete with the other
-#: workers. Measured on the workspace study, 2 workers on 2 cores: 273 -> 317 cases/min
-#: (results/bench/study.md); 1 worker is no slower with one thread (0.31 s per case).
-THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-              "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+#: local workers run with one BLAS/OpenMP thread each (``ocp.app.threads``, unless the user
+#: set a count): one worker per core is the design, and the libraries' own threads only
+#: compete with the other workers. Measured on the workspace study, 2 workers on 2 cores:
+#: 273 -> 317 cases/min (results/bench/study.md); 1 worker is no slower with one thread.
 _KEY_RE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 
 
@@ -835,8 +833,7 @@ def _local_runner(tasks: list[tuple[str, dict, dict | None]], source: str, worke
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
         saved = {k: os.environ.get(k) for k in THREAD_ENV}
         try:
-            for k in THREAD_ENV:  # inherited by the workers, which start here
-                os.environ.setdefault(k, "1")
+            single_threaded()  # inherited by the workers, which start here
             for i in range(workers):
                 feed(i)
         finally:

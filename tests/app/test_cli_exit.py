@@ -127,8 +127,9 @@ def test_versions_without_the_metadata_lookup():
 def _threads_after_numpy_and_casadi(one_thread: bool) -> int:
     import os
 
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    from ocp.app.threads import THREAD_ENV
+
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_ENV}
     code = ("import os; from ocp.app.cli import one_blas_thread; "
             + ("one_blas_thread(); " if one_thread else "")
             + "import numpy, casadi; numpy.ones((300, 300)) @ numpy.ones((300, 300)); "
@@ -147,10 +148,13 @@ def test_the_command_runs_one_blas_thread():
     import os
 
     assert _threads_after_numpy_and_casadi(True) == 1
-    if (os.cpu_count() or 1) > 1:
+    if len(os.sched_getaffinity(0)) > 1:  # (the cores OpenBLAS may use, as it counts them)
         assert _threads_after_numpy_and_casadi(False) > 1
     from ocp.app.cli import one_blas_thread
 
-    env = {"OPENBLAS_NUM_THREADS": "4"}
+    env = {"OMP_NUM_THREADS": "2"}  # the user's count holds for every library
     one_blas_thread(env)
-    assert env == {"OPENBLAS_NUM_THREADS": "4", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    assert env == {"OMP_NUM_THREADS": "2"}
+    env = {"PATH": "/bin"}
+    one_blas_thread(env)
+    assert env["OPENBLAS_NUM_THREADS"] == env["OMP_NUM_THREADS"] == "1"

@@ -217,7 +217,7 @@ def test_background_compiler_yields_to_the_job():
     back from the kernel: its group's nice is 19 and its own 10 more than it was."""
     code = ("import os; base = os.nice(0); from models.codegen import background_priority; "
             "background_priority(); print(open('/proc/self/autogroup').read().split()[-1], "
-            "os.nice(0) - base)")
+            "base, os.nice(0))")
 
     def run(**kw):
         proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -225,10 +225,10 @@ def test_background_compiler_yields_to_the_job():
         assert proc.returncode == 0, proc.stderr
         return proc.stdout.split()
 
-    group_nice, own = run(start_new_session=True)
+    group_nice, base, final = run(start_new_session=True)
     assert group_nice == "19"
-    assert int(own) == 10 or int(own) + 10 > 19  # (capped at 19)
+    assert int(final) == min(int(base) + 10, 19)
     # not a session's leader (run by hand, in this test's session): its group is left alone
     before = Path("/proc/self/autogroup").read_text().split()[-1]
-    group_nice, _ = run()
+    group_nice, _, _ = run()
     assert group_nice == before

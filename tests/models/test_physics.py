@@ -216,3 +216,25 @@ def test_function_table_shared_by_threads():
     q, qd, qdd = np.full(6, 0.3), np.full(6, -0.2), np.full(6, 0.5)
     np.testing.assert_allclose(np.array(got[0](q, qd, qdd, robot.theta)).ravel(),
                                robot.inverse_dynamics(q, qd, qdd), rtol=1e-9, atol=1e-9)
+
+
+def test_function_table_makes_each_function_once_on_first_use():
+    """``FunctionTable``: a builder runs when its name is first looked up, once; listing the
+    names, their count and ``in`` make nothing."""
+    from models.dynamics import FunctionTable
+
+    calls = []
+
+    def builder(name):
+        calls.append(name)
+        x = ca.SX.sym("x")
+        return ca.Function(name, [x], [2 * x])
+
+    import functools
+
+    later = {name: functools.partial(builder, name) for name in ("a", "b")}
+    table = FunctionTable({"ready": ca.Function("ready", [], [1])}, later)
+    assert sorted(table) == ["a", "b", "ready"] and len(table) == 3 and "b" in table
+    assert "c" not in table and calls == []
+    assert float(table["a"](3.0)) == 6.0 and table["a"] is table["a"]
+    assert calls == ["a"]
