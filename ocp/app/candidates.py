@@ -352,11 +352,14 @@ def verify(ctx: TableContext, cand: Candidate) -> Candidate:
     return cand
 
 
-def make_candidates(ctx: TableContext, makers: list[Maker] | None = None) -> list[Candidate]:
-    """Every applicable way's candidate, verified, in maker order. ``ctx.lean`` (study cases):
-    once a verified candidate keeps the law's timing where the job asks for it
-    (``law_timing_kept``: ``choose`` takes it whatever the later ways give), the later ways
-    are not made (they cost a TOPP-RA retiming and Ruckig passes per case)."""
+def make_candidates(ctx: TableContext, makers: list[Maker] | None = None,
+                    on_decided=None) -> list[Candidate]:
+    """Every applicable way's candidate, verified, in maker order. Once a verified candidate
+    keeps the law's timing where the job asks for it (``law_timing_kept``: ``choose`` takes
+    it whatever the later ways give): ``on_decided(candidate)`` is called with it at once (the
+    job's figures start while the other ways are made), and for ``ctx.lean`` (study cases)
+    the later ways are not made (they cost a TOPP-RA retiming and Ruckig passes per case)."""
+    decided = False
     for maker in makers or MAKERS:
         if ctx.lean and ctx.law_timing_kept():
             log.debug("lean: %s skipped (the law's timing is kept)", maker.__name__)
@@ -364,6 +367,9 @@ def make_candidates(ctx: TableContext, makers: list[Maker] | None = None) -> lis
         cand = maker(ctx)
         if cand is not None:
             ctx.made.append(verify(ctx, cand))
+        if on_decided is not None and not decided and ctx.law_timing_kept():
+            decided = True
+            on_decided(choose(ctx.job, ctx.made))
     return list(ctx.made)
 
 

@@ -435,13 +435,14 @@ def _stale_tables(out_dir: Path) -> list[Path]:
     return sorted(p for p in out_dir.glob("setpoints*") if p.suffix in (".csv", ".json", ".npz"))
 
 
-def _remove_plots(out_dir: Path) -> list[Path]:
-    """Remove an earlier run's job plots (``plots/*.png``; the folder too if that empties it):
-    plots of another run next to this run's summary would be a wrong picture of it."""
-    plots = out_dir / "plots"
+def remove_plots(out_dir) -> list[Path]:
+    """Remove an earlier run's job plots (``plots/*.png`` and figures left half-written,
+    ``plots/.*.tmp``; the folder too if that empties it): plots of another run next to this
+    run's summary would be a wrong picture of it."""
+    plots = Path(out_dir) / "plots"
     gone = []
     if plots.is_dir():
-        for p in sorted(plots.glob("*.png")):
+        for p in sorted([*plots.glob("*.png"), *plots.glob(".*.tmp")]):
             p.unlink(missing_ok=True)
             gone.append(p)
         try:
@@ -453,9 +454,12 @@ def _remove_plots(out_dir: Path) -> list[Path]:
 
 def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, retimed=None,
                   settings: dict | None = None, ocp_pieces: QuarticPieces | None = None,
-                  move_index=None, extra: dict[str, bytes] | None = None) -> dict[str, Path]:
+                  move_index=None, extra: dict[str, bytes] | None = None,
+                  keep_plots: bool = False) -> dict[str, Path]:
     """Write a solved job: setpoints.csv, setpoints.json, retimed.npz (if ``retimed``) and
-    summary.json, each atomically, summary last (see the module docstring).
+    summary.json, each atomically, summary last (see the module docstring). An earlier run's
+    plots/*.png are removed, unless ``keep_plots``: this run's are being drawn already (the
+    caller removed the earlier ones with ``remove_plots`` before it started them).
 
     traj : the table, already verified by the caller (``verify_table``; this function writes,
     it does not check). retimed : the RetimeResult (or RetimedMotion)
@@ -505,7 +509,8 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
         (out / RETIMED_FILE).unlink(missing_ok=True)
     for name in DERIVED_FILES:  # the report hook writes this run's after the data
         (out / name).unlink(missing_ok=True)
-    _remove_plots(out)  # the caller writes this run's plots after the data
+    if not keep_plots:
+        remove_plots(out)  # the caller writes this run's plots after the data
     _commit(pairs + [(sum_tmp, out / SUMMARY_FILE)])
     written = {name: out / name for name in contents}
     written[SUMMARY_FILE] = out / SUMMARY_FILE
@@ -523,7 +528,7 @@ def write_failure(out_dir, summary: dict) -> Path:
     (out / SUMMARY_FILE).unlink(missing_ok=True)
     for p in _stale_tables(out) + [out / RETIMED_FILE] + [out / n for n in DERIVED_FILES]:
         p.unlink(missing_ok=True)
-    _remove_plots(out)
+    remove_plots(out)
     os.replace(tmp, out / SUMMARY_FILE)
     return out / SUMMARY_FILE
 
@@ -541,7 +546,7 @@ def clear_outputs(out_dir) -> list[Path]:
         if p.exists():
             p.unlink()
             gone.append(p)
-    return gone + _remove_plots(out)
+    return gone + remove_plots(out)
 
 
 # ------------------------------------------------------------------------------------------------

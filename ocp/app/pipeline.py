@@ -65,8 +65,19 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     summary = job_summary(job, setup.problems[0])
     if job.is_cycle:
         summary.update({"law": "cycle", "target_position": setup.problems[-1].p_target.tolist()})
+    draw = write and (job.plots if plots is None else plots)
+    early = _EarlyPlots(out) if draw and not job.is_cycle and not job.compare else None
+    try:
+        return _run(job, out, setup, summary, t_start, write, draw, warm, lean, early)
+    finally:
+        if early is not None:
+            early.abort()  # (nothing to do once write_job has taken the figures over)
 
+
+def _run(job, out, setup, summary, t_start, write, draw, warm, lean, early) -> dict:
     def fail(reason: str, **extra) -> dict:
+        if early is not None:
+            early.abort()  # before the failure's files: no figure may be written after
         return failed(summary, reason, t_start, out, write, **extra)
 
     solved = solve_moves(job, setup, warm=warm)
@@ -85,7 +96,7 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         table, move_of_row, reason = cycle_outputs(job, setup, ctxs, summary)
         extra = {}
     else:
-        chosen, reason = _one_section(ctxs[0], summary)
+        chosen, reason = _one_section(ctxs[0], summary, early)
         extra = chosen.fail_extra if reason else {}
     if reason:
         return fail(reason, **extra)
@@ -94,18 +105,54 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         _compare(job, summary)
     summary["wall_time_s"] = time.perf_counter() - t_start
     if write:
-        draw = job.plots if plots is None else plots
         if job.is_cycle:
             write_cycle(out, job, setup, ctxs, table, move_of_row, summary, draw)
         else:
-            write_job(out, ctxs[0], chosen, summary, draw)
+            drawing = early.take(chosen) if early is not None else None
+            write_job(out, ctxs[0], chosen, summary, draw, drawing=drawing)
     return summary
 
 
-def _one_section(ctx: TableContext, summary: dict) -> tuple[Candidate, str | None]:
+class _EarlyPlots:
+    """The job figures, started as soon as the chosen table is known (``make_candidates``'
+    ``on_decided``: the law's timing kept), while the other tables are made and the files
+    written: that is ~0.1 s the second core was idle for (issue 13). An earlier run's figures
+    are removed first; ``write_job`` takes the handle over (``take``); anything else ends the
+    workers (``abort``) before the job's other files are touched."""
+
+    def __init__(self, out: Path):
+        self.out, self.chosen, self.handle = Path(out), None, None
+
+    def start(self, ctx: TableContext, chosen: Candidate) -> None:
+        from ocp.app.export import remove_plots
+
+        remove_plots(self.out)
+        self.chosen, self.handle = chosen, _start_plots(self.out, ctx, chosen, {})
+
+    def take(self, chosen: Candidate):
+        """The handle drawing ``chosen`` (None if none is: ``write_job`` starts them then)."""
+        handle, self.handle = self.handle, None
+        if handle is not None and chosen is not self.chosen:  # (choose's rule says it cannot)
+            handle.abort()
+            return None
+        return handle
+
+    def abort(self) -> None:
+        if self.handle is not None:
+            self.handle.abort()
+            self.handle = None
+            from ocp.app.export import remove_plots
+
+            remove_plots(self.out)  # (a figure the workers had half written, or all of them)
+
+
+def _one_section(ctx: TableContext, summary: dict,
+                 early: _EarlyPlots | None = None) -> tuple[Candidate, str | None]:
     """A job of one move: its section's candidates, the chosen one (or the fallback whose
-    reason fails the job) and what limits it; fills ``summary``."""
-    candidates = make_candidates(ctx)
+    reason fails the job) and what limits it; fills ``summary``. ``early``: the figures start
+    when the choice is certain."""
+    candidates = make_candidates(
+        ctx, on_decided=(lambda cand: early.start(ctx, cand)) if early is not None else None)
     chosen = choose(ctx.job, candidates)
     reported = chosen or fallback(candidates)
     summary.update(table_summary(ctx, reported, candidates))
@@ -121,22 +168,24 @@ def _one_section(ctx: TableContext, summary: dict) -> tuple[Candidate, str | Non
 
 
 def write_job(out: Path, ctx: TableContext, chosen: Candidate, summary: dict,
-              plots: bool) -> None:
+              plots: bool, drawing=None) -> None:
     """The files of a solved job: tables, retimed.npz, summary.json (atomically, summary
-    last), then the figures."""
+    last), then the figures (``drawing``: the ``JobPlots`` of figures started already)."""
     from ocp.app.export import write_outputs
 
     job, robot, prof = ctx.job, ctx.problem.robot, ctx.profile
     settings = dict(prof.settings) if prof is not None else {
         "cycle": float(job.cycle), "effort_scale": float(job.torque_scale), "margin": 1.0}
     settings.update(chosen.settings)
-    write_outputs(out, robot, chosen.table, summary,
-                  retimed=prof.retimed if prof is not None else None, settings=settings,
-                  ocp_pieces=chosen.ocp_pieces)
+    with drawing or contextlib.nullcontext():  # interrupted: the workers end first
+        write_outputs(out, robot, chosen.table, summary,
+                      retimed=prof.retimed if prof is not None else None, settings=settings,
+                      ocp_pieces=chosen.ocp_pieces, keep_plots=drawing is not None)
     # the figures are drawn by worker processes while this one writes ocp.npz + report.html
     # (issue 14: from the folder's files; never raises, a failure is logged and recorded,
     # summary.json is not rewritten); the command returns when both are complete
-    drawing = _start_plots(out, ctx, chosen, summary) if plots else None
+    if drawing is None and plots:
+        drawing = _start_plots(out, ctx, chosen, summary)
     from ocp.app.report import write_job_report
 
     with drawing or contextlib.nullcontext():  # interrupted: the workers end first

@@ -433,12 +433,13 @@ class _JointInfo:
         return "N m" if self.is_revolute[i] else "N"
 
 
-#: The job figures, in the order they are drawn; ``JOB_FIGURE_GROUPS`` splits them between two
-#: processes with about equal drawing time (measured, results/bench/process.md).
+#: The job figures, in the order they are drawn; ``JOB_FIGURE_GROUPS`` splits them between
+#: three processes (on two cores the seven figures, ~0.13 s each, split 4 to 3 between two;
+#: three share the processors evenly: results/bench/process.md, session 7).
 JOB_FIGURES = ("joint_positions", "joint_velocities", "joint_accelerations", "joint_jerks",
                "efforts", "gripper_xyz", "gripper_path_3d")
-JOB_FIGURE_GROUPS = (("joint_jerks", "joint_positions", "gripper_xyz"),
-                     ("joint_velocities", "joint_accelerations", "efforts", "gripper_path_3d"))
+JOB_FIGURE_GROUPS = (("joint_velocities", "joint_accelerations"), ("efforts", "joint_jerks"),
+                     ("joint_positions", "gripper_xyz", "gripper_path_3d"))
 
 
 def _plain(traj: Trajectory | None) -> Trajectory | None:

@@ -213,8 +213,8 @@ def test_cli_solve_draws_in_the_early_workers(tmp_path, plots):
 
 
 def test_terminated_worker_takes_its_forks_along(tmp_path, monkeypatch):
-    """The job's end (interrupted, failed) terminates the plot worker process: the process it
-    forked for the second group must end too, not go on writing figures afterwards."""
+    """The job's end (interrupted, failed) terminates the plot worker process: the processes
+    it forked for the other groups must end too, not go on writing figures afterwards."""
     import multiprocessing
     import time
 
@@ -231,10 +231,10 @@ def test_terminated_worker_takes_its_forks_along(tmp_path, monkeypatch):
         return []
 
     monkeypatch.setattr(plots, "draw_job_plots", slow_draw)
-    plots.prestart_plot_workers(2)
+    plots.prestart_plot_workers(len(plots.JOB_FIGURE_GROUPS))
     try:
         handle = plots.JobPlots(tmp_path, {}, plots.JOB_FIGURE_GROUPS)
-        time.sleep(0.5)  # both have their request
+        time.sleep(0.5)  # each has its request
         procs = {id(w.process): w.process.proc for w, _ in handle._jobs}
         assert len(procs) == 1  # one process, which forked the other
         for proc in procs.values():
