@@ -14,7 +14,7 @@ own ``main``). The parent measures the whole process from outside (start to exit
   row verification, path checks);
 - writing: ``write_outputs`` (summary, csv, json, npz);
 - plots (wait): time the main process waits for the plot workers after starting them;
-- plots (worker CPU): CPU seconds the two workers spent (import + drawing), off the main path.
+- plots (worker CPU): CPU seconds the plot workers spent (import + drawing), off the main path.
 
 Cases: warm cache (the compiled NLP on disk, the default after a first run), ``plots: false``,
 and the first run of a structure (an empty cache: NLP expanded in process, a background

@@ -108,33 +108,38 @@ def _run(job, out, setup, summary, t_start, write, draw, warm, lean, early) -> d
         if job.is_cycle:
             write_cycle(out, job, setup, ctxs, table, move_of_row, summary, draw)
         else:
-            drawing = early.take(chosen) if early is not None else None
-            write_job(out, ctxs[0], chosen, summary, draw, drawing=drawing)
+            write_job(out, ctxs[0], chosen, summary, draw, early=early)
     return summary
 
 
 class _EarlyPlots:
     """The job figures, started as soon as the chosen table is known (``make_candidates``'
     ``on_decided``: the law's timing kept), while the other tables are made and the files
-    written: that is ~0.1 s the second core was idle for (issue 13). An earlier run's figures
-    are removed first; ``write_job`` takes the handle over (``take``); anything else ends the
-    workers (``abort``) before the job's other files are touched."""
+    written: that is ~0.1 s the second core was idle for (issue 13). An earlier run's outputs
+    are removed first (``clear_outputs``: no earlier summary may stand beside this run's
+    figures); ``write_job`` takes the handle over once the files are written (``take``);
+    anything else ends the workers and removes their figures (``abort``)."""
 
     def __init__(self, out: Path):
         self.out, self.chosen, self.handle = Path(out), None, None
 
     def start(self, ctx: TableContext, chosen: Candidate) -> None:
-        from ocp.app.export import remove_plots
+        from ocp.app.export import clear_outputs
 
-        remove_plots(self.out)
+        clear_outputs(self.out)
         self.chosen, self.handle = chosen, _start_plots(self.out, ctx, chosen, {})
 
+    def drawing(self, chosen: Candidate) -> bool:
+        """True when the figures of ``chosen`` are being drawn (choose's rule: always the
+        candidate the figures were started for)."""
+        return self.handle is not None and chosen is self.chosen
+
     def take(self, chosen: Candidate):
-        """The handle drawing ``chosen`` (None if none is: ``write_job`` starts them then)."""
-        handle, self.handle = self.handle, None
-        if handle is not None and chosen is not self.chosen:  # (choose's rule says it cannot)
-            handle.abort()
+        """The handle drawing ``chosen``, now the caller's to wait for (else None)."""
+        if not self.drawing(chosen):
+            self.abort()
             return None
+        handle, self.handle = self.handle, None
         return handle
 
     def abort(self) -> None:
@@ -168,22 +173,25 @@ def _one_section(ctx: TableContext, summary: dict,
 
 
 def write_job(out: Path, ctx: TableContext, chosen: Candidate, summary: dict,
-              plots: bool, drawing=None) -> None:
+              plots: bool, early: _EarlyPlots | None = None) -> None:
     """The files of a solved job: tables, retimed.npz, summary.json (atomically, summary
-    last), then the figures (``drawing``: the ``JobPlots`` of figures started already)."""
+    last), then the figures (``early``: the figures started already, if they are these)."""
     from ocp.app.export import write_outputs
 
     job, robot, prof = ctx.job, ctx.problem.robot, ctx.profile
     settings = dict(prof.settings) if prof is not None else {
         "cycle": float(job.cycle), "effort_scale": float(job.torque_scale), "margin": 1.0}
     settings.update(chosen.settings)
-    with drawing or contextlib.nullcontext():  # interrupted: the workers end first
-        write_outputs(out, robot, chosen.table, summary,
-                      retimed=prof.retimed if prof is not None else None, settings=settings,
-                      ocp_pieces=chosen.ocp_pieces, keep_plots=drawing is not None)
+    # a failure here leaves ``early`` to the caller, which ends the workers and removes
+    # their figures: no figure of this run beside an earlier run's files
+    write_outputs(out, robot, chosen.table, summary,
+                  retimed=prof.retimed if prof is not None else None, settings=settings,
+                  ocp_pieces=chosen.ocp_pieces,
+                  keep_plots=early is not None and early.drawing(chosen))
     # the figures are drawn by worker processes while this one writes ocp.npz + report.html
     # (issue 14: from the folder's files; never raises, a failure is logged and recorded,
     # summary.json is not rewritten); the command returns when both are complete
+    drawing = early.take(chosen) if early is not None else None
     if drawing is None and plots:
         drawing = _start_plots(out, ctx, chosen, summary)
     from ocp.app.report import write_job_report

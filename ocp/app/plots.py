@@ -860,7 +860,10 @@ class JobPlots:
 
     def abort(self) -> None:
         """End the workers at once (the job was interrupted or failed before ``wait``): none
-        may go on writing into a folder the job is about to remove."""
+        may go on writing into a folder the job is about to remove. After ``wait`` returned,
+        nothing is left to end (its result stays)."""
+        if self._result is not None:
+            return
         for process in {id(w.process): w.process for w, _ in self._jobs}.values():
             process.proc.terminate()  # (its forks go with it: _end_forks_with_this_process)
             process.proc.join()
