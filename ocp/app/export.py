@@ -459,7 +459,7 @@ def write_outputs(out_dir, robot: Robot, traj: Trajectory, summary: dict, *, ret
     """Write a solved job: setpoints.csv, setpoints.json, retimed.npz (if ``retimed``) and
     summary.json, each atomically, summary last (see the module docstring). An earlier run's
     plots/*.png are removed, unless ``keep_plots``: this run's are being drawn already (the
-    caller removed the earlier ones with ``remove_plots`` before it started them).
+    caller removed the earlier ones, ``clear_outputs``, before it started them).
 
     traj : the table, already verified by the caller (``verify_table``; this function writes,
     it does not check). retimed : the RetimeResult (or RetimedMotion)
