@@ -67,49 +67,44 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         summary.update({"law": "cycle", "target_position": setup.problems[-1].p_target.tolist()})
     draw = write and (job.plots if plots is None else plots)
     early = _EarlyPlots(out) if draw and not job.is_cycle and not job.compare else None
-    try:
-        return _run(job, out, setup, summary, t_start, write, draw, warm, lean, early)
-    finally:
-        if early is not None:
-            early.abort()  # (nothing to do once write_job has taken the figures over)
 
-
-def _run(job, out, setup, summary, t_start, write, draw, warm, lean, early) -> dict:
     def fail(reason: str, **extra) -> dict:
         if early is not None:
             early.abort()  # before the failure's files: no figure may be written after
         return failed(summary, reason, t_start, out, write, **extra)
 
-    solved = solve_moves(job, setup, warm=warm)
-    summary.update(solved.summary)
-    if solved.failure:
-        reason, hint = solved.failure
-        return fail(reason, hint=hint)
+    # (an exception, Ctrl-C included, ends early figures: nothing once write_job took them)
+    with early or contextlib.nullcontext():
+        solved = solve_moves(job, setup, warm=warm)
+        summary.update(solved.summary)
+        if solved.failure:
+            reason, hint = solved.failure
+            return fail(reason, hint=hint)
 
-    ctxs, checks, path_failure = check_moves(job, setup, solved, lean=lean)
-    summary["ocp_verification"] = checks if job.is_cycle else checks[0]
-    if path_failure:
-        reason, hint = path_failure
-        return fail(reason, hint=hint)
+        ctxs, checks, path_failure = check_moves(job, setup, solved, lean=lean)
+        summary["ocp_verification"] = checks if job.is_cycle else checks[0]
+        if path_failure:
+            reason, hint = path_failure
+            return fail(reason, hint=hint)
 
-    if job.is_cycle:
-        table, move_of_row, reason = cycle_outputs(job, setup, ctxs, summary)
-        extra = {}
-    else:
-        chosen, reason = _one_section(ctxs[0], summary, early)
-        extra = chosen.fail_extra if reason else {}
-    if reason:
-        return fail(reason, **extra)
-    summary["status"] = "solved"
-    if job.compare and not lean:
-        _compare(job, summary)
-    summary["wall_time_s"] = time.perf_counter() - t_start
-    if write:
         if job.is_cycle:
-            write_cycle(out, job, setup, ctxs, table, move_of_row, summary, draw)
+            table, move_of_row, reason = cycle_outputs(job, setup, ctxs, summary)
+            extra = {}
         else:
-            write_job(out, ctxs[0], chosen, summary, draw, early=early)
-    return summary
+            chosen, reason = _one_section(ctxs[0], summary, early)
+            extra = chosen.fail_extra if reason else {}
+        if reason:
+            return fail(reason, **extra)
+        summary["status"] = "solved"
+        if job.compare and not lean:
+            _compare(job, summary)
+        summary["wall_time_s"] = time.perf_counter() - t_start
+        if write:
+            if job.is_cycle:
+                write_cycle(out, job, setup, ctxs, table, move_of_row, summary, draw)
+            else:
+                write_job(out, ctxs[0], chosen, summary, draw, early=early)
+        return summary
 
 
 class _EarlyPlots:
@@ -122,6 +117,12 @@ class _EarlyPlots:
 
     def __init__(self, out: Path):
         self.out, self.chosen, self.handle = Path(out), None, None
+
+    def __enter__(self) -> _EarlyPlots:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.abort()
 
     def start(self, ctx: TableContext, chosen: Candidate) -> None:
         from ocp.app.export import clear_outputs
