@@ -215,9 +215,11 @@ def test_background_compiler_yields_to_the_job():
     """The background compiler runs in a session of its own; the kernel divides the processors
     between sessions' groups first, so its own nice value alone would not make it yield. Read
     back from the kernel: its group's nice is 19 and its own 10 more than it was."""
+    # a process in the kernel's default group (never in a session of its own since boot, as
+    # under some containers' init) reads the file as empty: "none" then stands for its nice
     code = ("import os; base = os.nice(0); from models.codegen import background_priority; "
-            "background_priority(); print(open('/proc/self/autogroup').read().split()[-1], "
-            "base, os.nice(0))")
+            "background_priority(); print((open('/proc/self/autogroup').read().split() "
+            "or ['none'])[-1], base, os.nice(0))")
 
     def run(**kw):
         proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -229,6 +231,6 @@ def test_background_compiler_yields_to_the_job():
     assert group_nice == "19"
     assert int(final) == min(int(base) + 10, 19)
     # not a session's leader (run by hand, in this test's session): its group is left alone
-    before = Path("/proc/self/autogroup").read_text().split()[-1]
+    before = (Path("/proc/self/autogroup").read_text().split() or ["none"])[-1]
     group_nice, _, _ = run()
     assert group_nice == before
