@@ -53,6 +53,7 @@ import numpy as np
 from models.dynamics import tool_pose
 from models.errors import SolveError
 
+from ocp.problem.lagrangian import PointCalls
 from ocp.problem.min_time import MinTimeProblem
 from ocp.profile.trajectory import QuarticPieces, Trajectory
 
@@ -227,6 +228,7 @@ class TranscribedProblem:
         cols = self._symbols(problem.robot)
         self._rows: list = []
         self._row_scales: list = []
+        self.calls = PointCalls()  # the point functions' calls, for the block Hessian
         self._defects(cols)
         self._efforts(problem, cols)
         self._jerk(problem, cols)
@@ -380,8 +382,8 @@ class TranscribedProblem:
         ivr, iar = 1 / c.v_refc, 1 / c.a_refc  # per interval (h is physical, not a scale)
         one = ca.vertcat(ca.repmat(ivr, nu, 1), ca.repmat(iar, nu, 1)) if radau else \
             ca.vertcat(ivr, ivr, iar, iar)
-        self._add(defect_fn.map(c.n_int)(c.Y[:, c.node_idx], c.Yd[:, c.node_idx],
-                                         c.Ydd[:, c.ctrl_idx], c.h_row, c.v_refc, c.a_refc),
+        self._add(self.calls(defect_fn, c.n_int, c.Y[:, c.node_idx], c.Yd[:, c.node_idx],
+                             c.Ydd[:, c.ctrl_idx], c.h_row, c.v_refc, c.a_refc)[0],
                   "eq", ca.repmat(one, c.n_int, 1))
 
     def _efforts(self, problem: MinTimeProblem, c) -> None:
@@ -389,7 +391,7 @@ class TranscribedProblem:
         the four torque-speed rows of the joints with ``effort_at_max_velocity``."""
         n, cn = self.n, self.mesh.control_nodes
         qc, qdc = c.Y[0:n, cn], c.Yd[0:n, cn]
-        tau_c = c.fns["inverse_dynamics"].map(c.C)(qc, qdc, c.Qdd, c.theta)  # (n, C)
+        tau_c = self.calls(c.fns["inverse_dynamics"], c.C, qc, qdc, c.Qdd, c.theta)[0]  # (n, C)
         self._add(tau_c / c.tau_refc, "effort", ca.repmat(1 / c.tau_refc, c.C, 1))
         if np.any(self.ts_mask):
             k_ts = ca.vec(c.pv["ts_k"])
@@ -416,7 +418,8 @@ class TranscribedProblem:
                               [ca.vertcat((c0 - jl * hj) / arj, (c1 - jl * hj) / arj),
                                ca.vertcat((c0 + jl * hj) / arj, (c1 + jl * hj) / arj)])
         jl_p = ca.vec(c.pv["j_lim"])[jidx]
-        up, lo_ = jerk_fn.map(c.n_int)(c.Qdd[jidx, c.ctrl_idx], c.h_row, jl_p, c.a_refc[jidx])
+        up, lo_ = self.calls(jerk_fn, c.n_int, c.Qdd[jidx, c.ctrl_idx], c.h_row, jl_p,
+                             c.a_refc[jidx])
         iarj = 1 / c.a_refc[jidx]
         per = ca.repmat(ca.vertcat(iarj, iarj), c.n_int, 1)
         self._add(up, "le0", per)
@@ -502,20 +505,20 @@ class TranscribedProblem:
         terms, scales = [], []
         if self.law_nodes:
             ln = self.law_nodes
-            terms.append(law_fn.map(len(ln))(Y[0:n, ln], Yd[0:n, ln], Y[n:, ln], Yd[n:, ln],
-                                             ab[0], ab[1], c.l_ref, v_scale)[0])
+            terms.append(self.calls(law_fn, len(ln), Y[0:n, ln], Yd[0:n, ln], Y[n:, ln],
+                                    Yd[n:, ln], ab[0], ab[1], c.l_ref, v_scale)[0])
             scales.append(ca.repmat(1 / c.l_ref, terms[-1].numel(), 1))
         if self.vel_nodes and self.law != "free":
             vn = self.vel_nodes
-            terms.append(law_fn.map(len(vn))(Y[0:n, vn], Yd[0:n, vn], Y[n:, vn], Yd[n:, vn],
-                                             ab[0], ab[1], c.l_ref, v_scale)[1])
+            terms.append(self.calls(law_fn, len(vn), Y[0:n, vn], Yd[0:n, vn], Y[n:, vn],
+                                    Yd[n:, vn], ab[0], ab[1], c.l_ref, v_scale)[1])
             scales.append(ca.repmat(1 / v_scale, terms[-1].numel(), 1))
         if terms:
             self._add(ca.vertcat(*[ca.vec(t) for t in terms]), "eq", ca.vertcat(*scales))
         if self.end_tolerance:  # |p(T) - target|^2 <= tol^2, scaled
             gap = law.p - b_s
             tol_fn = ca.Function("tol", [law.q, b_s, lr], [ca.sumsqr(gap) / lr**2 - 1.0])
-            self._add(tol_fn(Y[0:n, -1], c.pT, c.pv["tol"][0]), "le0",
+            self._add(self.calls(tol_fn, 1, Y[0:n, -1], c.pT, c.pv["tol"][0])[0], "le0",
                       1 / c.pv["tol"][0] ** 2)
 
     def _initial_velocity(self, c, law) -> None:
@@ -525,7 +528,8 @@ class TranscribedProblem:
         n = self.n
         v0_fn = ca.Function("v0", [law.q, law.qd], [ca.mtimes(law.bt, law.v)])
         v0_ref = ca.fmax(ca.norm_2(c.v0), 1e-3)
-        self._add((v0_fn(c.Y[0:n, 0], c.Yd[0:n, 0]) - ca.mtimes(law.bt, c.v0)) / v0_ref, "eq",
+        v0_tool = self.calls(v0_fn, 1, c.Y[0:n, 0], c.Yd[0:n, 0])[0]
+        self._add((v0_tool - ca.mtimes(law.bt, c.v0)) / v0_ref, "eq",
                   ca.repmat(1 / v0_ref, self.law_rank, 1))
 
     def _orientation(self, c, law) -> None:
@@ -550,11 +554,12 @@ class TranscribedProblem:
         terms = []
         Y, Yd = c.Y, c.Yd
         if on:
-            terms.append(ca.vec(ori_fn.map(len(on))(Y[0:n, on], Yd[0:n, on], r0)[0]))
+            terms.append(ca.vec(self.calls(ori_fn, len(on), Y[0:n, on], Yd[0:n, on], r0)[0]))
         von = self.vel_nodes if self.law != "free" else \
             [i for i in range(1, K) if hs and mesh.nodes[i][2] == 1.0 and i != last]
         if von:
-            terms.append(ca.vec(ori_fn.map(len(von))(Y[0:n, von], Yd[0:n, von], r0)[1]))
+            terms.append(ca.vec(self.calls(ori_fn, len(von), Y[0:n, von], Yd[0:n, von],
+                                           r0)[1]))
         if terms:
             self._add(ca.vertcat(*terms), "eq")
 
@@ -563,7 +568,8 @@ class TranscribedProblem:
         """The rows, and the objective's parts: minimum time; a tiny acceleration regulariser
         makes the joints the law leaves free (and the timing of inactive stretches) unique
         without moving T measurably."""
-        self.g = ca.vertcat(*[expr for expr, _ in self._rows])
+        self.g_calls = ca.vertcat(*[expr for expr, _ in self._rows])  # the calls as symbols
+        self.g = self.calls.substitute(self.g_calls)
         self.g_kinds = [kind for _, kind in self._rows]
         self.ng = self.g.numel()
         # per row: the factor that makes it from a physical quantity (``_add``); warm starts
@@ -601,6 +607,10 @@ class TranscribedProblem:
             opts.pop("expand")
             self.solver = ca.nlpsol("mintime", "ipopt", str(lib), opts)
         else:
+            if not opts["expand"] and solver.get("block_hessian", BLOCK_HESSIAN):
+                hess = self.calls.hessian(c.w, c.p, objective, self.g_calls)
+                if hess is not None:
+                    opts["hess_lag"] = hess
             self.solver = ca.nlpsol("mintime", "ipopt", nlp, opts)
         self.compiled = lib is not None
         # the warm-start solver (``warm_solver``) is built from the same NLP or library, with
@@ -967,6 +977,9 @@ CODEGEN_ENV = "CYCLEOPT_CODEGEN"  # overrides that default: auto | on | off
 CODEGEN_VALUES = {True: "on", False: "off", "true": "on", "false": "off", "on": "on",
                   "off": "off", "auto": "auto"}
 EXPAND = True  # expand the NLP to one SX graph (see results/bench/ocp.md for the trade-off)
+# the MX NLP's Hessian from its point functions' Hessians (``ocp.problem.lagrangian``): nlpsol
+# sets up in a fraction of the time it takes to differentiate the MX graph twice
+BLOCK_HESSIAN = True
 #: IPOPT options of a warm solve (``TranscribedProblem.warm_solver``), on top of the cold ones:
 #: start from the given multipliers (and the IK primal), pushed 1e-3 off the bounds. Measured
 #: on the workspace study (results/bench/study.md): 2561 iterations for 100 cases (cold: 4541);

@@ -1,0 +1,118 @@
+"""The block Hessian of the Lagrangian (ocp.problem.lagrangian) against CasADi's own Hessian of
+the whole NLP graph (``ca.hessian`` of lam_f f + lam_g . g, differentiated through every call:
+an independent algorithmic-differentiation path), at random points, for every constraint group
+the transcription builds; and the solve with it against the solve without it."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+import yaml
+
+from models.loader import robot_from_dict
+from ocp.problem.lagrangian import PointCalls
+from ocp.problem.min_time import MinTimeProblem
+from ocp.problem.solve import solve_problem
+from ocp.problem.transcription import Collocation, TranscribedProblem
+
+ROOT = Path(__file__).resolve().parents[2]
+HESS_REL = 1e-10  # the two Hessians, relative to the largest entry (rounding only)
+
+
+def paper_robot(torque_speed: bool = False):
+    data = yaml.safe_load((ROOT / "configs" / "robots" / "paper_6dof.yaml").read_text())
+    data = copy.deepcopy(data)
+    if torque_speed:  # a torque-speed line on two joints: the "ts" rows
+        for j in data["joints"][:2]:
+            j["limits"]["effort_at_max_velocity"] = 0.5 * j["limits"]["effort"]
+    return robot_from_dict(data, "<paper robot>")
+
+
+Q0 = np.array([0.0, 3.14, 4.71, 0.0, 0.0, 3.14])
+TARGET = np.array([0.35, -0.25, 0.75])
+
+# (label, MinTimeProblem keywords, collocation): together they reach every call site of the
+# transcription (defects, efforts, torque-speed, jerk, law positions and velocities, the end
+# tolerance, the initial velocity, the kept orientation) on both schemes
+CASES = [
+    ("free, jerk, torque-speed, HS", dict(law="free", limit_jerk=True),
+     Collocation(8, "hermite_simpson"), True),
+    ("path, orientation kept, radau", dict(law="path", keep_orientation=True),
+     Collocation(6, "radau", 3), False),
+    ("accel_decel (two phases), HS", dict(law="accel_decel"), Collocation(8, "hermite_simpson"),
+     False),
+    ("constant_acceleration from a moving start, orientation kept",
+     dict(law="constant_acceleration", initial_velocity=np.array([0.1, -0.05, 0.2]),
+          keep_orientation=True), Collocation(8, "hermite_simpson"), False),
+    ("a via passed within a tolerance, moving ends", dict(law="free", end_tolerance=0.02,
+                                                          start_moving=True, end_moving=True),
+     Collocation(8, "radau", 2), False),
+    ("target in joints", dict(law="path", q_target=np.array([0.5, 3.0, 4.5, 0.2, 0.1, 3.0])),
+     Collocation(8, "hermite_simpson"), False),
+]
+
+
+def transcribed(kw: dict, method: Collocation, torque_speed: bool) -> TranscribedProblem:
+    problem = MinTimeProblem(paper_robot(torque_speed), q_start=Q0, p_target=TARGET, **kw)
+    return TranscribedProblem(problem, method, {"codegen": "off", "expand": False},
+                              build_solver=False)
+
+
+@pytest.mark.parametrize("label, kw, method, torque_speed", CASES, ids=[c[0] for c in CASES])
+def test_block_hessian_equals_casadis_hessian(label, kw, method, torque_speed):
+    tp = transcribed(kw, method, torque_speed)
+    c = tp.cols
+    f = ca.sum1(c.v["T"]) + tp.regulariser
+    block = tp.calls.hessian(c.w, c.p, f, tp.g_calls)
+    assert block is not None, f"{label}: fell back to CasADi's Hessian"
+    lam_f, lam_g = ca.MX.sym("lf"), ca.MX.sym("lg", tp.ng)
+    ref = ca.Function("ref", [c.w, c.p, lam_f, lam_g],
+                      [ca.hessian(lam_f * f + ca.dot(lam_g, tp.g), c.w)[0]])
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        w = rng.uniform(-1.0, 1.0, c.w.numel())
+        w[:tp.n_phases] = rng.uniform(0.5, 2.0, tp.n_phases)  # durations > 0
+        p = rng.uniform(0.5, 2.0, c.p.numel())
+        lf, lg = rng.uniform(0.1, 1.0), rng.normal(size=tp.ng)
+        got = np.array(block(w, p, lf, lg).full())
+        want = np.triu(np.array(ref(w, p, lf, lg).full()))
+        assert np.allclose(got, np.triu(got)), f"{label}: not upper triangular"
+        scale = np.abs(want).max()
+        assert scale > 0
+        assert np.abs(got - want).max() <= HESS_REL * scale, label
+
+
+def test_rows_outside_the_form_fall_back_to_casadis_hessian():
+    """A row nonlinear in w outside a call, a row nonlinear in a call's output, and an argument
+    nonlinear in w each leave the Hessian to CasADi (None), instead of a wrong one."""
+    x = ca.SX.sym("x", 2)
+    fn = ca.Function("sq", [x], [x[0] ** 2 * x[1]])
+    w, p = ca.MX.sym("w", 3), ca.MX.sym("p")
+    f = w[0]
+
+    def hess(build):
+        calls = PointCalls()
+        return calls.hessian(w, p, f, build(calls))
+
+    assert hess(lambda calls: calls(fn, 1, w[0:2])[0] + p * w[2]) is not None  # the form
+    assert hess(lambda calls: calls(fn, 1, w[0:2])[0] + w[2] ** 2) is None
+    assert hess(lambda calls: calls(fn, 1, w[0:2])[0] ** 2) is None
+    assert hess(lambda calls: calls(fn, 1, w[2] * w[0:2])[0]) is None
+    assert hess(lambda calls: w[2] * calls(fn, 1, w[0:2])[0]) is None
+
+
+def test_solve_with_the_block_hessian_reaches_the_same_minimum():
+    """The same NLP solved with CasADi's Hessian and with the block one: the same T."""
+    problem = MinTimeProblem(paper_robot(), law="free", q_start=Q0, p_target=TARGET)
+    method = Collocation(12, "hermite_simpson")
+    times = {}
+    for block in (False, True):
+        solver = {"codegen": "off", "expand": False, "block_hessian": block, "tol": 1e-9}
+        res = solve_problem(problem, method, solver)
+        assert res.success, res.status
+        times[block] = res.cycle_time
+    assert times[True] == pytest.approx(times[False], rel=1e-7)
