@@ -39,19 +39,19 @@ TARGET = np.array([0.35, -0.25, 0.75])
 # transcription (defects, efforts, torque-speed, jerk, law positions and velocities, the end
 # tolerance, the initial velocity, the kept orientation) on both schemes
 CASES = [
-    ("free, jerk, torque-speed, HS", dict(law="free", limit_jerk=True),
+    ("free, jerk, torque-speed, HS", {"law": "free", "limit_jerk": True},
      Collocation(8, "hermite_simpson"), True),
-    ("path, orientation kept, radau", dict(law="path", keep_orientation=True),
+    ("path, orientation kept, radau", {"law": "path", "keep_orientation": True},
      Collocation(6, "radau", 3), False),
-    ("accel_decel (two phases), HS", dict(law="accel_decel"), Collocation(8, "hermite_simpson"),
+    ("accel_decel (two phases), HS", {"law": "accel_decel"}, Collocation(8, "hermite_simpson"),
      False),
     ("constant_acceleration from a moving start, orientation kept",
-     dict(law="constant_acceleration", initial_velocity=np.array([0.1, -0.05, 0.2]),
-          keep_orientation=True), Collocation(8, "hermite_simpson"), False),
-    ("a via passed within a tolerance, moving ends", dict(law="free", end_tolerance=0.02,
-                                                          start_moving=True, end_moving=True),
+     {"law": "constant_acceleration", "initial_velocity": np.array([0.1, -0.05, 0.2]),
+          "keep_orientation": True}, Collocation(8, "hermite_simpson"), False),
+    ("a via passed within a tolerance, moving ends", {"law": "free", "end_tolerance": 0.02,
+                                                          "start_moving": True, "end_moving": True},
      Collocation(8, "radau", 2), False),
-    ("target in joints", dict(law="path", q_target=np.array([0.5, 3.0, 4.5, 0.2, 0.1, 3.0])),
+    ("target in joints", {"law": "path", "q_target": np.array([0.5, 3.0, 4.5, 0.2, 0.1, 3.0])},
      Collocation(8, "hermite_simpson"), False),
 ]
 
