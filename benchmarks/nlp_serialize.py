@@ -2,7 +2,10 @@
 -> results/bench/nlp_serialize.md.
 
 The paper job (accel_decel, Hermite-Simpson, 50 intervals), ``codegen: off``. For the expanded
-NLP (the interpreted default, ``expand: true``) and the MX form (``expand: false``):
+NLP (``expand: true``, what a study solves when nothing is compiled), the MX form
+(``expand: false``, what ``cycleopt solve`` uses for an interpreted NLP) with its block Hessian
+(``ocp.problem.lagrangian``, the default), and the MX form with CasADi's own Hessian
+(``block_hessian: false``):
 
 - build: ``TranscribedProblem`` set-up (symbolic NLP + ``nlpsol``: expansion to SX and the
   derivative functions) in a fresh process;
@@ -34,22 +37,33 @@ JOB = ROOT / "configs" / "paper_6dof.yaml"
 TARGET_SETUP = 0.3  # s, issue 13 goal 2
 
 
-def _problem(expand: bool):
+FORMS = {  # name: (expand, block_hessian)
+    "sx": (True, True),
+    "mx-block": (False, True),
+    "mx-casadi": (False, False),
+}
+LABELS = {"sx": "expanded SX", "mx-block": "MX, block Hessian (default of `cycleopt solve`)",
+          "mx-casadi": "MX, CasADi's Hessian"}
+
+
+def _problem(form: str):
     sys.path.insert(0, str(ROOT))
     from ocp.app.job import load_job
     from ocp.app.pipeline import build_problem
     from ocp.problem.transcription import Collocation
 
     job = load_job(JOB)
-    job.solver.update({"codegen": "off", "expand": expand})
+    expand, block = FORMS[form]
+    job.solver.update({"codegen": "off", "expand": expand, "block_hessian": block})
     problem, qh = build_problem(job)
     return job, problem, qh, Collocation(job.intervals, job.scheme, job.degree)
 
 
-def _child(mode: str, expand: bool, path: str) -> dict:
+def _child(mode: str, form: str, path: str) -> dict:
     import casadi as ca
 
-    job, problem, qh, method = _problem(expand)
+    job, problem, qh, method = _problem(form)
+    expand = FORMS[form][0]
     from ocp.problem.build import transcribe
     from ocp.problem.solve import solve_problem
 
@@ -83,10 +97,9 @@ def _child(mode: str, expand: bool, path: str) -> dict:
     return out
 
 
-def _run(mode: str, expand: bool, path: Path) -> dict:
+def _run(mode: str, form: str, path: Path) -> dict:
     env = dict(os.environ, CYCLEOPT_CODEGEN="off")
-    proc = subprocess.run([sys.executable, __file__, "--child", mode, str(int(expand)),
-                           str(path)], capture_output=True, text=True, env=env, cwd=ROOT,
+    proc = subprocess.run([sys.executable, __file__, "--child", mode, form, str(path)], capture_output=True, text=True, env=env, cwd=ROOT,
                           timeout=1200)
     if proc.returncode != 0:
         raise RuntimeError(proc.stderr[-2000:])
@@ -100,7 +113,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "results" / "bench" / "nlp_serialize.md"))
     args = ap.parse_args(argv)
     if args.child:
-        print(json.dumps(_child(args.child[0], args.child[1] == "1", args.child[2])))
+        print(json.dumps(_child(*args.child)))
         return 0
     import importlib.util
 
@@ -110,20 +123,20 @@ def main(argv=None) -> int:
     head = machine.markdown_header("Saving and loading the nlpsol Function (no C compiler)")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for expand in (True, False):
-            path = Path(tmp) / f"nlp_{int(expand)}.casadi"
-            builds = [_run("build", expand, path) for _ in range(args.runs)]
-            loads = [_run("load", expand, path) for _ in range(args.runs)]
-            rows.append((expand, builds, loads))
+        for form in FORMS:
+            path = Path(tmp) / f"nlp_{form}.casadi"
+            builds = [_run("build", form, path) for _ in range(args.runs)]
+            loads = [_run("load", form, path) for _ in range(args.runs)]
+            rows.append((form, builds, loads))
     med = statistics.median
     lines = [head, __doc__.split("\n\n", 1)[1].strip(), "",
              "| NLP form | build CPU [s] | build wall [s] | file [MB] | save CPU [s] | "
              "load CPU [s] | load wall [s] | solve (built) [s] | solve (loaded) [s] | "
              "iterations built / loaded | T built / loaded [s] |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for expand, b, ld in rows:
+    for form, b, ld in rows:
         lines.append(
-            f"| {'expanded SX (default)' if expand else 'MX (expand: false)'} | "
+            f"| {LABELS[form]} | "
             f"{med(r['build_cpu'] for r in b):.3f} | {med(r['build_wall'] for r in b):.3f} | "
             f"{b[0]['bytes'] / 1e6:.1f} | {med(r['save_cpu'] for r in b):.3f} | "
             f"{med(r['load_cpu'] for r in ld):.3f} | {med(r['load_wall'] for r in ld):.3f} | "
@@ -139,10 +152,12 @@ def main(argv=None) -> int:
                      f"{f['deserialize_cpu']:.3f} |")
     b_cpu = med(r["build_cpu"] for r in rows[0][1])
     l_cpu = med(r["load_cpu"] for r in rows[0][2])
+    mx_cpu = med(r["build_cpu"] for r in rows[1][1])
     lines += ["", f"Goal (issue 13): a second run of a structure without a C compiler sets up in "
-              f"<= {TARGET_SETUP} s: loading the saved expanded solver takes {l_cpu:.2f} s CPU "
-              f"against {b_cpu:.2f} s to build it: "
-              f"{'met' if l_cpu <= TARGET_SETUP else 'NOT met by save/load'}.", ""]
+              f"<= {TARGET_SETUP} s. Loading the saved expanded solver takes {l_cpu:.2f} s CPU "
+              f"against {b_cpu:.2f} s to build it (no gain); the MX NLP with its block Hessian "
+              f"builds in {mx_cpu:.2f} s CPU, with no cache: "
+              f"{'met' if mx_cpu <= TARGET_SETUP else 'NOT met'}.", ""]
     text = "\n".join(lines)
     Path(args.out).write_text(text)
     print(text)

@@ -13,8 +13,9 @@ the MX graph instead differentiates the map forward over reverse in as many dire
 Hessian has colours, which made it 0.25 s of the 0.4 s that ``nlpsol`` took to set up the
 interpreted NLP (issue 13, goal 2; results/bench/nlp_serialize.md).
 
-``PointCalls`` records the calls while the rows are built: each call returns a symbol that
-stands for its outputs, so that mu is a plain gradient; ``substitute`` then puts the calls in.
+``PointCalls`` records the calls while the rows are built; for the Hessian, a symbol takes the
+place of each call's output in the rows (``graph_substitute``), so that mu is a plain gradient.
+The rows themselves stay the graph they were (the expanded NLP is the same, to the bit).
 Where a group does not have this form (a row nonlinear in a call's outputs or in w outside a
 call, an argument nonlinear in w), ``hessian`` returns None and CasADi's Hessian is used.
 """
@@ -34,8 +35,8 @@ class _Call:
     fn: ca.Function
     count: int
     args: list  # MX, one per input of fn: a single point's shape or `count` of them side by side
-    symbol: ca.MX  # stands for all its outputs, stacked
-    sizes: list  # per output: (rows, cols) of all points side by side
+    outputs: list  # MX: the call's outputs, all points side by side
+    symbols: list  # MX symbols of the outputs' shapes (``PointCalls.hessian``)
 
 
 class PointCalls:
@@ -45,39 +46,30 @@ class PointCalls:
         self.calls: list[_Call] = []
 
     def __call__(self, fn: ca.Function, count: int, *args) -> list:
-        """``fn.map(count)(*args)``'s outputs, as expressions of a symbol that stands for them
-        (``substitute`` puts the call in)."""
+        """``fn.map(count)(*args)``'s outputs (a list), recorded."""
         args = [ca.MX(a) for a in args]
-        sizes = [(fn.size1_out(o), fn.size2_out(o) * count) for o in range(fn.n_out())]
-        sym = ca.MX.sym(f"{fn.name()}_{len(self.calls)}", sum(r * c for r, c in sizes))
-        self.calls.append(_Call(fn, count, args, sym, sizes))
-        return _split(sym, sizes)
-
-    def substitute(self, expr: ca.MX) -> ca.MX:
-        """``expr`` with the calls themselves in place of their symbols."""
-        if not self.calls:
-            return expr
-        values = []
-        for call in self.calls:
-            fn = call.fn.map(call.count) if call.count > 1 else call.fn
-            res = fn(*call.args)
-            res = [res] if isinstance(res, ca.MX) else list(res)
-            values.append(ca.vertcat(*[ca.vec(r) for r in res]))
-        return ca.substitute([expr], [c.symbol for c in self.calls], values)[0]
+        res = (fn.map(count) if count > 1 else fn)(*args)
+        res = [res] if isinstance(res, ca.MX) else list(res)
+        syms = [ca.MX.sym(f"{fn.name()}_{len(self.calls)}_{o}", r.sparsity())
+                for o, r in enumerate(res)]
+        self.calls.append(_Call(fn, count, args, res, syms))
+        return res
 
     def hessian(self, w: ca.MX, p: ca.MX, f: ca.MX, g: ca.MX) -> ca.Function | None:
         """The Lagrangian's Hessian as ``nlpsol``'s ``hess_lag`` (x, p, lam_f, lam_g) ->
-        triu(H), for ``g`` written in the calls' symbols; None where the rows lack the form
-        of the module docstring."""
+        triu(H); None where the rows ``g`` lack the form of the module docstring."""
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
-        lag_g = ca.dot(lam_g, g)
+        outs = [o for call in self.calls for o in call.outputs]
+        syms = [s for call in self.calls for s in call.symbols]
+        # g with a symbol in place of each call's output: the rows' own dependence on them
+        lag_g = ca.dot(lam_g, ca.graph_substitute([g], outs, syms)[0] if outs else g)
         if ca.depends_on(ca.gradient(lag_g, w), w):
             log.info("block Hessian: rows nonlinear in w outside their point functions")
             return None
         hess = lam_f * ca.hessian(f, w)[0]
         for call in self.calls:
-            mu = ca.gradient(lag_g, call.symbol)  # (lam, p) only where g is affine in Y
-            if any(ca.depends_on(mu, c.symbol) for c in self.calls) or ca.depends_on(mu, w):
+            mu = [ca.gradient(lag_g, s) for s in call.symbols]  # (lam, p) only, if g is
+            if any(ca.depends_on(m, v) for m in mu for v in [w, *syms]):  # affine in them
                 log.info("block Hessian: rows nonlinear in the outputs of %s", call.fn.name())
                 return None
             part = _call_hessian(call, mu, w)
@@ -90,16 +82,7 @@ class PointCalls:
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
 
-def _split(stacked: ca.MX, sizes: list) -> list:
-    """``stacked`` cut into matrices of ``sizes`` (column-major, one after the other)."""
-    out, at = [], 0
-    for r, c in sizes:
-        out.append(ca.reshape(stacked[at:at + r * c], r, c))
-        at += r * c
-    return out
-
-
-def _call_hessian(call: _Call, mu: ca.MX, w: ca.MX) -> ca.MX | None:
+def _call_hessian(call: _Call, mu: list, w: ca.MX) -> ca.MX | None:
     """D^T blockdiag(H_k) D for one call (None: an argument is nonlinear in w)."""
     fn, n = call.fn, call.count
     wdep = [i for i, a in enumerate(call.args) if ca.depends_on(a, w)]
@@ -112,8 +95,7 @@ def _call_hessian(call: _Call, mu: ca.MX, w: ca.MX) -> ca.MX | None:
     x = ca.vertcat(*[ca.vec(ins[i]) for i in wdep])
     point = ca.Function(f"{fn.name()}_hess", ins + mus,
                         [ca.hessian(sum(ca.dot(m, r) for m, r in zip(mus, res)), x)[0]])
-    mu_args = _split(mu, call.sizes)
-    blocks = (point.map(n) if n > 1 else point)(*call.args, *mu_args)
+    blocks = (point.map(n) if n > 1 else point)(*call.args, *mu)
     na = x.numel()
     bd = ca.diagcat(*ca.horzsplit(blocks, na)) if n > 1 else blocks
     cols = []

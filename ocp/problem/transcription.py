@@ -568,8 +568,7 @@ class TranscribedProblem:
         """The rows, and the objective's parts: minimum time; a tiny acceleration regulariser
         makes the joints the law leaves free (and the timing of inactive stretches) unique
         without moving T measurably."""
-        self.g_calls = ca.vertcat(*[expr for expr, _ in self._rows])  # the calls as symbols
-        self.g = self.calls.substitute(self.g_calls)
+        self.g = ca.vertcat(*[expr for expr, _ in self._rows])
         self.g_kinds = [kind for _, kind in self._rows]
         self.ng = self.g.numel()
         # per row: the factor that makes it from a physical quantity (``_add``); warm starts
@@ -608,7 +607,7 @@ class TranscribedProblem:
             self.solver = ca.nlpsol("mintime", "ipopt", str(lib), opts)
         else:
             if not opts["expand"] and solver.get("block_hessian", BLOCK_HESSIAN):
-                hess = self.calls.hessian(c.w, c.p, objective, self.g_calls)
+                hess = self.calls.hessian(c.w, c.p, objective, self.g)
                 if hess is not None:
                     opts["hess_lag"] = hess
             self.solver = ca.nlpsol("mintime", "ipopt", nlp, opts)

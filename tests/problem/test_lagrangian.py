@@ -67,7 +67,7 @@ def test_block_hessian_equals_casadis_hessian(label, kw, method, torque_speed):
     tp = transcribed(kw, method, torque_speed)
     c = tp.cols
     f = ca.sum1(c.v["T"]) + tp.regulariser
-    block = tp.calls.hessian(c.w, c.p, f, tp.g_calls)
+    block = tp.calls.hessian(c.w, c.p, f, tp.g)
     assert block is not None, f"{label}: fell back to CasADi's Hessian"
     lam_f, lam_g = ca.MX.sym("lf"), ca.MX.sym("lg", tp.ng)
     ref = ca.Function("ref", [c.w, c.p, lam_f, lam_g],
