@@ -601,20 +601,29 @@ class TranscribedProblem:
             "expand": bool(solver.get("expand", EXPAND)),
         })
         self.codegen = codegen_mode(solver)
+        self._block_hessian = bool(solver.get("block_hessian", BLOCK_HESSIAN))
+        self._hess = None
         lib = self._library(nlp) if self.codegen != "off" else None
         if lib is not None:
             opts.pop("expand")
             self.solver = ca.nlpsol("mintime", "ipopt", str(lib), opts)
         else:
-            if not opts["expand"] and solver.get("block_hessian", BLOCK_HESSIAN):
-                hess = self.calls.hessian(c.w, c.p, objective, self.g)
-                if hess is not None:
-                    opts["hess_lag"] = hess
+            if not opts["expand"] and self.hessian() is not None:
+                opts["hess_lag"] = self.hessian()
             self.solver = ca.nlpsol("mintime", "ipopt", nlp, opts)
         self.compiled = lib is not None
         # the warm-start solver (``warm_solver``) is built from the same NLP or library, with
         # the warm-start options, once per process when the first warm start asks for it
         self._warm_source = (str(lib) if lib is not None else nlp, opts)
+
+    def hessian(self) -> ca.Function | None:
+        """The block Hessian of the Lagrangian (``ocp.problem.lagrangian``; built once), or
+        None: ``block_hessian`` off, or the rows lack its form (CasADi's Hessian then)."""
+        if self._block_hessian and self._hess is None:
+            c = self.cols
+            objective = ca.sum1(c.v["T"]) + self.regulariser
+            self._hess = self.calls.hessian(c.w, c.p, objective, self.g) or False
+        return self._hess or None
 
     def _library(self, nlp):
         """The compiled NLP library for this structure, or None (build it in process).
@@ -627,16 +636,21 @@ class TranscribedProblem:
         from models.errors import ModelError
 
         self.oracle = codegen.nlp_oracle(nlp)
+        # the library's Hessian is the block one (compiled in a fifth of the time); the key
+        # says so, and the lookup does not need to build it
+        self.variant = codegen.HESSIAN_BLOCKS if self._block_hessian else ""
         if self.codegen == "on":
             try:
-                return codegen.compile_nlp(self.oracle)
+                return codegen.compile_nlp(self.oracle, hess_lag=self.hessian(),
+                                           variant=self.variant)
             except ModelError as err:
                 log.warning("%s; using the interpreted NLP", err)
                 return None
         # reliability (issue 15): verified (size, sha256, key) and trial-loaded, else quarantined
-        lib = codegen.load_nlp_library(self.oracle)
+        lib = codegen.load_nlp_library(self.oracle, variant=self.variant)
         if lib is None:
-            codegen.compile_nlp_in_background(self.oracle)
+            codegen.compile_nlp_in_background(self.oracle, hess_lag=self.hessian(),
+                                              variant=self.variant)
         else:
             codegen.STATS["cache_hits"] += 1
         return lib
@@ -647,7 +661,7 @@ class TranscribedProblem:
         from models import codegen
 
         return (getattr(self, "codegen", "off") == "auto" and not self.compiled
-                and codegen.nlp_library(self.oracle) is not None)
+                and codegen.nlp_library(self.oracle, variant=self.variant) is not None)
 
     # ----- numbers of one problem --------------------------------------------------------
     def parameters(self, problem: MinTimeProblem, t_ref: float) -> np.ndarray:
