@@ -6,6 +6,15 @@ comparison table of every job with ``compare:``, into ``tests/data/golden.json``
 recorded before the packages were reshaped; ``tests/app/test_golden.py`` runs the jobs again
 and compares (times to 1e-6 relative, the same ``profile_timing``). Interpreted NLPs
 (``CYCLEOPT_CODEGEN=off``), as in the test suite.
+
+Machine variants: IPOPT's iterates depend on floating-point rounding, which depends on the
+processor (OpenBLAS and numpy pick their kernels by its instruction set). The same code gives
+other iteration counts and, where the joint path is not unique (a redundant arm), other
+executable tables on an AMD EPYC without AVX-512 than on the Intel Xeon the file was first
+recorded on (5 of 8 jobs; their OCP times agree to 1e-9). So each job holds a list of records,
+one per kind of machine (``recorded_on``), and a run must equal one of them. ``python -m
+tests.golden`` adds this machine's record where it differs from every recorded one (run it on
+the code *before* a change, never to make a change pass); ``--replace`` starts the file anew.
 """
 
 from __future__ import annotations
@@ -39,9 +48,60 @@ def example_jobs() -> list[Path]:
     return sorted((ROOT / "configs").glob("*.yaml"))
 
 
-def main() -> int:
+def machine() -> str:
+    """What the records of one kind of machine are told apart by (``recorded_on``)."""
+    import platform
+
+    import numpy as np
+
+    cpu = "unknown cpu"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    feats = np.show_config.__globals__.get("CONFIG", {})  # (numpy >= 1.26)
+    simd = feats.get("SIMD Extensions", {}).get("found", [])
+    return f"{cpu}, {platform.machine()}" + (f", SIMD {' '.join(simd)}" if simd else "")
+
+
+def same(key: str, got, want, rel: float = 1e-6) -> bool:
+    """Times to ``rel`` relative, anything else exactly."""
+    if key.endswith("_s") and want is not None and got is not None:
+        return abs(got - want) <= rel * abs(want)
+    return got == want
+
+
+def differences(got: dict, want: dict) -> list[str]:
+    """Where the figures of one job ``got`` differ from one record ``want``."""
+    diffs = [f"{k}: {got.get(k)!r} != {want.get(k)!r}" for k in JOB_KEYS
+             if not same(k, got.get(k), want.get(k))]
+    for i, (g, w) in enumerate(zip(got.get("compare") or [], want.get("compare") or [])):
+        diffs += [f"compare[{i}].{k}: {g.get(k)!r} != {w.get(k)!r}" for k in COMPARE_KEYS
+                  if not same(k, g.get(k), w.get(k))]
+    if len(got.get("compare") or []) != len(want.get("compare") or []):
+        diffs.append("compare: another number of strategies")
+    return diffs
+
+
+def records(entry) -> list[dict]:
+    """A job's records (the first file held one dict per job, recorded on Intel)."""
+    return entry if isinstance(entry, list) else [entry]
+
+
+def main(argv=None) -> int:
     os.environ.setdefault("CYCLEOPT_CODEGEN", "off")
-    golden = {p.name: run_example(p) for p in example_jobs()}
+    replace = "--replace" in (sys.argv[1:] if argv is None else argv)
+    golden = {} if replace or not GOLDEN.is_file() else json.loads(GOLDEN.read_text())
+    here = machine()
+    for p in example_jobs():
+        got = run_example(p)
+        known = records(golden.get(p.name, []))
+        if not any(not differences(got, r) for r in known):
+            known.append({**got, "recorded_on": here})
+        golden[p.name] = known
     GOLDEN.write_text(json.dumps(golden, indent=1, sort_keys=True) + "\n")
     print(json.dumps(golden, indent=1, sort_keys=True))
     return 0

@@ -97,8 +97,14 @@ def test_drift_simulation_only_when_asked(tmp_path):
 
 
 def test_cli_solve_interpreted_mx_form_reaches_the_same_optimum(tmp_path):
-    """``cycleopt solve`` runs an interpreted NLP unexpanded (MX form, cheap set-up); its
-    optimum must be the expanded one's (``run_job``, the form the golden file pins)."""
+    """``cycleopt solve`` runs an interpreted NLP unexpanded (MX form, cheap set-up, the block
+    Hessian); its optimum must be the expanded one's (``run_job``, the form the golden file
+    pins), and its table verified. The tables themselves may differ: the paper arm is
+    redundant for a gripper point, the OCP's joint path is unique only up to its tolerance
+    (q5 on its limit, the rest shaped by a tiny regulariser), and which of the table
+    candidates verifies depends on that path (0.828 s TOPP-RA against 1.072 s law-timed for
+    the two forms on an AMD EPYC, the same 1.072 s on the Intel Xeons before the block
+    Hessian)."""
     import json
     import os
 
@@ -119,4 +125,5 @@ def test_cli_solve_interpreted_mx_form_reaches_the_same_optimum(tmp_path):
     assert cli["compiled_nlp"] is False
     ref = run_job(job_from_dict(_job(), "job.yaml"), tmp_path / "ref", write=False)
     assert np.isclose(cli["ocp_cycle_time_s"], ref["ocp_cycle_time_s"], rtol=1e-6, atol=0)
-    assert np.isclose(cli["cycle_time_s"], ref["cycle_time_s"], rtol=1e-6, atol=0)
+    assert cli["status"] == ref["status"] == "solved"
+    assert cli["verification"]["ok"] and ref["verification"]["ok"]
