@@ -53,12 +53,14 @@ def _six(t) -> np.ndarray:
 def combine_bodies(bodies) -> Link:
     """One rigid body from several ``(mass, com (3,), inertia (6,) about the com)`` given in the
     same frame: masses add, the COM is the mass-weighted mean, the inertias are moved to it
-    (parallel axis). Massless parts add nothing; no mass at all is a massless link at 0."""
+    (parallel axis). A massless part adds only its rotational inertia (as in Pinocchio: a URDF
+    link of mass 0 may still have one); no mass at all is a link with its COM at 0."""
     bodies = [(float(m), np.asarray(c, float), np.asarray(i, float)) for m, c, i in bodies]
     mass = sum(m for m, _, _ in bodies)
     if mass <= 0.0:
-        return Link(0.0, np.zeros(3), np.zeros(6))
-    com = sum(m * c for m, c, _ in bodies) / mass
+        mass, com = 0.0, np.zeros(3)
+    else:
+        com = sum(m * c for m, c, _ in bodies) / mass
     tensor = np.zeros((3, 3))
     for m, c, i in bodies:
         d = c - com

@@ -581,3 +581,22 @@ def test_chain_without_a_sane_dh_form_keeps_its_origins(tmp_path):
     robot = load_robot(conv)
     assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=9, n=30),
                   "converted skew chain")
+
+
+def test_zero_mass_link_keeps_its_rotational_inertia(tmp_path):
+    """A URDF link of mass 0 with a rotational inertia (a rotor, a placeholder): Pinocchio keeps
+    the inertia, on a link of its own and merged through a fixed joint into its parent."""
+    text = GOOD.replace('<mass value="1"/>', '<mass value="0"/>').replace(
+        '<link name="other"/>',
+        '<link name="other"/><link name="rotor"><inertial><origin xyz="0.1 0 0" rpy="0.3 0.2 0.1"/>'
+        '<mass value="0"/><inertia ixx="0.2" iyy="0.3" izz="0.4" ixy="0.01" ixz="0" iyz="0"/>'
+        '</inertial></link>').replace(
+        '</robot>', '<joint name="jr" type="fixed"><parent link="l1"/><child link="rotor"/>'
+        '<origin xyz="0 0.1 0.1" rpy="0 0.5 0"/></joint>\n</robot>')
+    path = tmp_path / "rotor.urdf"
+    path.write_text(text)
+    robot = load_robot(path)
+    assert robot.links[1].mass == 0.0
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=4, n=30),
+                  "zero-mass links with inertia")
+
