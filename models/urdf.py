@@ -164,6 +164,22 @@ def parse_urdf(path) -> Urdf:
             rd.fail(_where("joint", jt.name), "child link", jt.child,
                     f"is already the child of joint {seen[jt.child]!r} (a URDF is a tree)")
         seen[jt.child] = jt.name
+    if not rd.problems:  # every link has at most one parent: a loop is a walk up that returns
+        parent = {jt.child: jt for jt in joints.values()}
+        reported: set[str] = set()
+        for start in links:
+            walk, link = [], start
+            while link in parent and link not in walk and link not in reported:
+                walk.append(link)
+                link = parent[link].parent
+            if link in walk:
+                loop = walk[walk.index(link):]
+                reported.update(loop)
+                names = ", ".join(parent[lk].name for lk in reversed(loop))
+                rd.fail(_where("joint", parent[link].name), "parent link", parent[link].parent,
+                        f"closes a loop of joints ({names}), expected a tree (a URDF has no "
+                        "closed chains)")
+            reported.update(walk)
     if rd.problems:
         raise ConfigError(rd.problems, src)
     return Urdf(root.get("name") or p.stem, src, links, joints)

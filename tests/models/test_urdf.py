@@ -600,3 +600,25 @@ def test_zero_mass_link_keeps_its_rotational_inertia(tmp_path):
     assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=4, n=30),
                   "zero-mass links with inertia")
 
+
+@pytest.mark.parametrize("old, new, loop, tip", [
+    ('<joint name="jo" type="fixed"><parent link="base"/><child link="other"/></joint>',
+     '<link name="a"/><link name="b"/>'
+     '<joint name="ja" type="fixed"><parent link="a"/><child link="b"/></joint>'
+     '<joint name="jb" type="revolute"><parent link="b"/><child link="a"/></joint>', "ja, jb", "a"),
+    ('<joint name="jo" type="fixed"><parent link="base"/><child link="other"/></joint>',
+     '<joint name="jo" type="fixed"><parent link="other"/><child link="other"/></joint>', "jo",
+     "other"),
+])
+def test_closed_loop_of_joints_is_one_line_exit_2(tmp_path, old, new, loop, tip):
+    """Joints that close a loop (every link with one parent, so the root check passes) are
+    bad input, not an endless walk up the tree (run as a command: a hang fails by timeout)."""
+    path = _bad(tmp_path, old, new, name="loop.urdf")
+    (tmp_path / "loop.yaml").write_text(yaml.safe_dump(
+        {"name": "loop", "urdf": "loop.urdf", "base_link": "base", "tip_link": tip}))
+    for target in (path, tmp_path / "loop.yaml"):
+        res = run_cli("model", target)
+        assert res.returncode == 2, res.stdout + res.stderr
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+        assert str(path) in lines[0] and f"loop of joints ({loop})" in lines[0], lines[0]
