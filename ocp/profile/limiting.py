@@ -91,8 +91,10 @@ def ratio_series(robot, time, position, velocity, acceleration, effort, *,
         jerk = np.diff(qdd, axis=0) / np.diff(t)[:, None]
         add("jerk", _ratio(jerk, np.broadcast_to(jl, (robot.n_dof,))[None, :]), t[:-1], t[1:])
     lo, hi = np.asarray(lim.position_lower, float), np.asarray(lim.position_upper, float)
-    half = 0.5 * (hi - lo)
-    add("position", _ratio(np.asarray(position, float) - 0.5 * (lo + hi), half[None, :]),
+    half = 0.5 * (hi - lo)  # inf for a joint without a position limit: no ratio
+    bounded = np.isfinite(half)
+    centre = 0.5 * (np.where(bounded, lo, 0.0) + np.where(bounded, hi, 0.0))  # (no inf - inf)
+    add("position", _ratio(np.asarray(position, float) - centre, half[None, :]),
         start, end)
     if path_residual is not None and path_tolerance:
         r = np.asarray(path_residual, float) / float(path_tolerance)

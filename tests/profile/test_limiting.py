@@ -19,6 +19,7 @@ Each share is exact up to the row spans (one cycle c at each edge: tolerance 2 c
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -122,3 +123,25 @@ def test_path_tolerance_and_no_limit():
     res = limiting(robot, calm)
     assert res == {"limiting": [], "limiting_share": {}}
     assert describe(res["limiting_share"]) == "no limit binds within 1 %"
+
+
+def test_unbounded_joint_has_no_position_ratio_and_no_warning():
+    """A continuous joint (position [-inf, inf]) has no position ratio, and no NaN arithmetic
+    (a RuntimeWarning on the user's terminal) on the way; the bounded joint's ratio is
+    |q - centre| / half-range."""
+    bounded = {"name": "x", "type": "prismatic_x",
+               "limits": {"position": [LO, HI], "velocity": V, "effort": F}, "link": {"mass": M}}
+    free = {"name": "r", "type": "revolute_z",
+            "limits": {"position": [-math.inf, math.inf], "velocity": V, "effort": F},
+            "link": {"mass": M}}
+    robot = robot_from_dict({"name": "two", "gravity": [0.0, 0.0, 0.0],
+                             "joints": [bounded, free]}, "<two>")
+    t = np.array([0.0, 0.1, 0.2])
+    q = np.array([[0.0, 5.0], [0.5, 7.0], [1.0, 9.0]])
+    zero = np.zeros_like(q)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        series = ratio_series(robot, t, q, zero, zero, zero)
+    pos = {s.joint: s.ratio for s in series if s.quantity == "position"}
+    np.testing.assert_allclose(pos["x"], np.abs(q[:, 0] - 0.4) / 0.6)
+    np.testing.assert_array_equal(pos["r"], 0.0)
