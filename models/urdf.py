@@ -125,8 +125,9 @@ def parse_urdf(path) -> Urdf:
     p = Path(path)
     src = str(path)
     if p.name.endswith(".xacro"):
+        stem = p.name[:-6].removesuffix(".urdf") or "robot"
         raise ConfigError(f"{src}: is a xacro file, expected a plain URDF: run xacro first "
-                          f"(xacro {p.name} > {p.name[:-6] or 'robot'}.urdf)")
+                          f"(xacro {p.name} > {stem}.urdf)")
     if not p.is_file():
         raise ConfigError(f"{src}: URDF file not found")
     try:
@@ -335,6 +336,8 @@ def default_tip(urdf: Urdf, base: str) -> str:
     def movable_below(link):
         return any(moves(j) or movable_below(j.child) for j in urdf.children(link))
 
+    if base not in urdf.links:
+        raise ConfigError(f"{urdf.path}: base_link {base!r} names no <link> of this URDF")
     link, tip = base, None
     while True:
         down = [j for j in urdf.children(link) if moves(j) or movable_below(j.child)]
@@ -485,8 +488,16 @@ def urdf_robot(data: dict, src: str, base_dir=None) -> tuple[dict, list[str], Ch
     chk = Checker(src)
     chk.mapping(data, "", ROBOT_KEYS, required=("urdf",))
     chk.raise_if()
-    upath = Path(base_dir or ".") / str(data["urdf"])
-    urdf = parse_urdf(upath if not Path(str(data["urdf"])).is_absolute() else data["urdf"])
+    name = chk.string(data["urdf"], "urdf")
+    chk.raise_if()
+    upath = Path(base_dir or ".") / name  # (an absolute name stays itself)
+    direct = Path(src).suffix.lower() in (".urdf", ".xacro")  # a .urdf path given directly
+    if not direct and not name.endswith(".xacro") and not upath.is_file():
+        what = "is a directory" if upath.is_dir() else "not found"
+        chk.fail("urdf", data["urdf"], f"URDF file {upath} {what} (a relative path is "
+                 "relative to the folder of the file that names it)")
+        chk.raise_if()
+    urdf = parse_urdf(upath)
     base = chk.string(data.get("base_link"), "base_link", default=None) or root_link(urdf)
     tip = chk.string(data.get("tip_link"), "tip_link", default=None)
     mount = _mount(chk, data.get("mount"))
@@ -539,7 +550,9 @@ def _overrides(chk: Checker, value, chain: Chain) -> dict:
         if chk.mapping(entry, f"joints.{jname}", OVERRIDE_KEYS) is None:
             continue
         lim = entry.get("limits") or {}
-        if chk.mapping(lim, f"joints.{jname}.limits", OVERRIDE_LIMIT_KEYS) is not None:
+        if chk.mapping(lim, f"joints.{jname}.limits", OVERRIDE_LIMIT_KEYS) is None:
+            entry = {k: v for k, v in entry.items() if k != "limits"}  # (reported)
+        else:
             for key, v in lim.items():  # checked here, so the message names the URDF joint
                 if key == "position":
                     chk.vector(v, f"joints.{jname}.limits.position", 2)

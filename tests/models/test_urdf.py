@@ -497,7 +497,7 @@ BAD_URDFS = {
                          (r"<link name='l2'> <inertial><inertia>, ixx=0.01 iyy=0.01 "
                           r"izz=0.5.*triangle inequality")),
     "xacro-file": (lambda t: _bad(t, "<robot", "<robot", name="arm.urdf.xacro"),
-                   r"arm\.urdf\.xacro: is a xacro file.*run xacro first"),
+                   r"arm\.urdf\.xacro: is a xacro file.*run xacro first \(xacro arm\.urdf\.xacro > arm\.urdf\)"),
     "xacro-content": (lambda t: _bad(t, '<robot name="two">',
                                      '<robot name="two" xmlns:xacro="http://www.ros.org/wiki/xacro">'
                                      '<xacro:property name="l" value="0.3"/>'),
@@ -533,11 +533,17 @@ def _robot_file(tmp_path, **keys) -> Path:
     ({"joints": {"j1": {"limits": {"accel": 3}}}}, r"joints\.j1\.limits\.accel = 3, unknown key"),
     ({"joints": {"j2": {"limits": {"jerk": -3}}}}, r"joints\.j2\.limits\.jerk = -3, must be > 0"),
     ({"colour": "red"}, r"two\.yaml: colour = 'red', unknown key"),
+    ({"joints": {"j1": {"limits": [3]}}}, r"two\.yaml: joints\.j1\.limits = \[3\], expected a mapping"),
+    ({"base_link": "bsae"}, r"base_link 'bsae' names no <link>"),
+    ({"urdf": None}, r"two\.yaml: urdf is missing, expected a string"),
+    ({"urdf": 5}, r"two\.yaml: urdf = 5, expected a non-empty string"),
+    ({"urdf": "nowhere.urdf"}, r"two\.yaml: urdf = '.*nowhere\.urdf', URDF file .*nowhere\.urdf not found"),
 ])
 def test_bad_urdf_robot_file(tmp_path, keys, pattern):
     path = _robot_file(tmp_path, **keys)
-    with pytest.raises(ConfigError, match=pattern):
+    with pytest.raises(ConfigError, match=pattern) as info:
         load_robot(path)
+    assert "\n" not in str(info.value)
 
 
 def test_overrides_and_joint_limits_file(tmp_path):
