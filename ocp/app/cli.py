@@ -307,11 +307,20 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _out_dir(value: str | None) -> None:
-    """--out must be a folder (or not exist yet): ConfigError, exit 2, for a file."""
+    """--out must be a folder (or not exist yet, below a folder): ConfigError, exit 2, for a
+    file, or a path below a file (it cannot be made), before any work."""
     from models.errors import ConfigError
 
-    if value is not None and Path(value).exists() and not Path(value).is_dir():
+    if value is None:
+        return
+    if Path(value).exists() and not Path(value).is_dir():
         raise ConfigError(f"--out {value}: is a file, expected a folder for the outputs")
+    for up in Path(value).absolute().parents:
+        if up.exists():
+            if not up.is_dir():
+                raise ConfigError(f"--out {value}: {up} is a file, expected a folder (the "
+                                  "output folder cannot be made below it)")
+            break
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -204,6 +204,21 @@ def test_cli_usage_errors_are_one_line_exit_2(tmp_path):
     assert len(res.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.parametrize("command, job", [("solve", "paper_6dof.yaml"),
+                                          ("study", "studies/payload.yaml")])
+def test_out_below_a_file_is_one_line_exit_2_before_any_work(tmp_path, command, job):
+    """--out whose parent is a file cannot be made: bad input (exit 2), found before the job
+    runs, not a FileExistsError traceback once the solve is done."""
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("x")
+    res = run_cli(command, str(ROOT / "configs" / job), "--out", str(a_file / "sub" / "out"))
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert f"--out {a_file / 'sub' / 'out'}" in lines[0] and f"{a_file} is a file" in lines[0]
+    assert a_file.read_text() == "x"
+
+
 def test_bad_input_clears_an_earlier_runs_plots(tmp_path):
     out = tmp_path / "out"
     (out / "plots").mkdir(parents=True)
