@@ -568,7 +568,7 @@ def _joint_dict(chk: Checker, cj: ChainJoint, extra: dict, override: dict,
                 notes: list[str]) -> dict:
     """One joint of the robot-file mapping: URDF limits < joint_limits file < overrides."""
     lim = cj.limit
-    where = f"{chk.source}: URDF {_where('joint', cj.name)} <limit>"
+    where = f"{chk.source}: URDF {_where('joint', cj.name)}"
     limits: dict = {}
     if cj.urdf_type == "continuous":
         limits["position"] = [-math.inf, math.inf]
@@ -576,21 +576,27 @@ def _joint_dict(chk: Checker, cj: ChainJoint, extra: dict, override: dict,
         limits["position"] = [lim.get("lower", 0.0), lim.get("upper", 0.0)]
     if lim.get("velocity", 0.0) > 0:
         limits["velocity"] = lim["velocity"]
-    if "effort" in lim:
+    if lim.get("effort", -1.0) >= 0:  # (a negative effort is reported below)
         limits["effort"] = lim["effort"] if lim["effort"] > 0 else math.inf
-        if lim["effort"] <= 0 and "effort" not in (override.get("limits") or {}):
+        if lim["effort"] == 0 and "effort" not in (override.get("limits") or {}):
             notes.append(f"joint {cj.name}: effort {lim['effort']:g} in the URDF is no effort "
                          "limit (cycle times are not torque-limited on this joint)")
     limits.update(extra)
     limits.update(override.get("limits") or {})
-    for key, attr in (("position", "lower/upper"), ("velocity", "velocity"),
-                      ("effort", "effort")):
-        if key not in limits:
-            chk.problems.append(f"{where} has no {attr} (> 0), expected it in the URDF or in "
-                                f"joints.{cj.name}.limits.{key} of the robot file")
+    for key, attr, want in (("position", "lower/upper", "them"), ("velocity", "velocity", "> 0"),
+                            ("effort", "effort", ">= 0 (0: no effort limit)")):
+        if key in limits:
+            continue
+        where_else = f"in the URDF or joints.{cj.name}.limits.{key} of the robot file"
+        if attr in lim:  # there, but not a limit
+            chk.problems.append(f"{where} <limit> {attr} = {lim[attr]!r}, expected {want} "
+                                f"{where_else}")
+        else:
+            chk.problems.append(f"{where} has no <limit> {attr}, expected "
+                                f"{'them' if key == 'position' else 'it'} {where_else}")
     pos = limits.get("position")
     if isinstance(pos, list) and len(pos) == 2 and not pos[0] < pos[1]:
-        chk.problems.append(f"{where} lower = {pos[0]!r}, upper = {pos[1]!r}: expected "
+        chk.problems.append(f"{where} <limit> lower = {pos[0]!r}, upper = {pos[1]!r}: expected "
                             "lower < upper")
     com_link = combine_bodies(cj.bodies)
     xyz, rpy = xyz_rpy(cj.origin)

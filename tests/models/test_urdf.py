@@ -496,6 +496,15 @@ BAD_URDFS = {
                                         'ixx="0.01" iyy="0.01" izz="0.5"'),
                          (r"<link name='l2'> <inertial><inertia>, ixx=0.01 iyy=0.01 "
                           r"izz=0.5.*triangle inequality")),
+    "negative-effort": (lambda t: _bad(t, 'effort="20"', 'effort="-20"'),
+                        r"<joint name='j2'> <limit> effort = -20\.0, expected >= 0 \(0: no effort "
+                        r"limit\) in the URDF or joints\.j2\.limits\.effort"),
+    "negative-velocity": (lambda t: _bad(t, 'effort="20" velocity="2"', 'effort="20" velocity="-2"'),
+                          r"<joint name='j2'> <limit> velocity = -2\.0, expected > 0 in the URDF "
+                          r"or joints\.j2\.limits\.velocity"),
+    "no-limit": (lambda t: _bad(t, '<limit effort="20" velocity="2" lower="-3" upper="3"/>', ''),
+                 r"<joint name='j2'> has no <limit> lower/upper, expected them in the URDF or "
+                 r"joints\.j2\.limits\.position"),
     "xacro-file": (lambda t: _bad(t, "<robot", "<robot", name="arm.urdf.xacro"),
                    r"arm\.urdf\.xacro: is a xacro file.*run xacro first \(xacro arm\.urdf\.xacro > arm\.urdf\)"),
     "xacro-content": (lambda t: _bad(t, '<robot name="two">',
