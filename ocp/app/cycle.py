@@ -302,6 +302,15 @@ def _via_section(job: Job, ctxs: list[TableContext], first: int):
     cand = Candidate(name, smoothed=sm, table=sm.trajectory)
     t_ocp = np.minimum(sm.trajectory.time / slow, traj.duration)
     local = np.clip(np.searchsorted(starts, t_ocp, side="right") - 1, 0, len(ctxs) - 1)
+    # the table's efforts are the first move's robot's: each row gets its own move's payload
+    tab = sm.trajectory
+    effort = np.array(tab.effort, dtype=float)
+    for i in range(1, len(ctxs)):
+        sel = local == i
+        if sel.any():
+            effort[sel] = ctxs[i].problem.robot.inverse_dynamics(
+                tab.position[sel], tab.velocity[sel], tab.acceleration[sel])
+    tab.effort = effort
     return cand, local + first
 
 

@@ -172,6 +172,28 @@ def test_every_row_carries_its_moves_payload(tmp_path):
         np.max(np.abs(5.0 * acc[move == 1])) / 1000.0, rel=1e-9)
 
 
+@pytest.mark.parametrize("jerk", [False, True])
+def test_rows_of_a_via_section_carry_each_moves_payload(tmp_path, jerk):
+    """The same slider check where the payload changes at a via (moves 0 and 1 are one
+    section, flown through): each row's effort is (link + its own move's payload) x
+    acceleration, from the CSV; sampled (jerk in the OCP) and smoothed (Ruckig) sections."""
+    moves = [{"target": {"joints": [0.5]}, "via": True},
+             {"target": {"joints": [1.0]}, "payload": {"mass": 3.0}, "dwell": 0.02},
+             {"target": "start"}]
+    data = cycle_job(slider(mass=2.0), [0.0], moves, payload={"mass": 1.0})
+    data["transcription"]["jerk"] = jerk
+    s = solve(data, tmp_path)
+    assert s["status"] == "solved", s.get("reason")
+    rows = read_table(tmp_path / "setpoints.csv")
+    move = np.array([int(r["move"]) for r in rows])
+    acc = np.array([float(r["x_acceleration"]) for r in rows])
+    eff = np.array([float(r["x_effort"]) for r in rows])
+    mass = np.where(move == 1, 5.0, 3.0)
+    assert np.max(np.abs(acc[move == 1])) > 0.1 * A_MAX  # the loaded move really moves
+    assert np.max(np.abs(eff - mass * acc)) <= 1e-9 * np.max(np.abs(mass * acc))
+    assert [m["payload_kg"] for m in s["moves"]] == [1.0, 3.0, 1.0]
+
+
 def test_cycle_reexports_at_another_cycle(tmp_path):
     """cycleopt export on a cycle's folder: the sections made again from the stored OCP
     motions at 1 ms, checked here from the CSV (rows at k x 1 ms, start and end at rest at the
