@@ -125,8 +125,9 @@ def parse_urdf(path) -> Urdf:
     p = Path(path)
     src = str(path)
     if p.name.endswith(".xacro"):
+        stem = p.name[:-6].removesuffix(".urdf") or "robot"
         raise ConfigError(f"{src}: is a xacro file, expected a plain URDF: run xacro first "
-                          f"(xacro {p.name} > {p.name[:-6] or 'robot'}.urdf)")
+                          f"(xacro {p.name} > {stem}.urdf)")
     if not p.is_file():
         raise ConfigError(f"{src}: URDF file not found")
     try:
@@ -164,6 +165,22 @@ def parse_urdf(path) -> Urdf:
             rd.fail(_where("joint", jt.name), "child link", jt.child,
                     f"is already the child of joint {seen[jt.child]!r} (a URDF is a tree)")
         seen[jt.child] = jt.name
+    if not rd.problems:  # every link has at most one parent: a loop is a walk up that returns
+        parent = {jt.child: jt for jt in joints.values()}
+        reported: set[str] = set()
+        for start in links:
+            walk, link = [], start
+            while link in parent and link not in walk and link not in reported:
+                walk.append(link)
+                link = parent[link].parent
+            if link in walk:
+                loop = walk[walk.index(link):]
+                reported.update(loop)
+                names = ", ".join(parent[lk].name for lk in reversed(loop))
+                rd.fail(_where("joint", parent[link].name), "parent link", parent[link].parent,
+                        f"closes a loop of joints ({names}), expected a tree (a URDF has no "
+                        "closed chains)")
+            reported.update(walk)
     if rd.problems:
         raise ConfigError(rd.problems, src)
     return Urdf(root.get("name") or p.stem, src, links, joints)
@@ -319,6 +336,8 @@ def default_tip(urdf: Urdf, base: str) -> str:
     def movable_below(link):
         return any(moves(j) or movable_below(j.child) for j in urdf.children(link))
 
+    if base not in urdf.links:
+        raise ConfigError(f"{urdf.path}: base_link {base!r} names no <link> of this URDF")
     link, tip = base, None
     while True:
         down = [j for j in urdf.children(link) if moves(j) or movable_below(j.child)]
@@ -469,8 +488,16 @@ def urdf_robot(data: dict, src: str, base_dir=None) -> tuple[dict, list[str], Ch
     chk = Checker(src)
     chk.mapping(data, "", ROBOT_KEYS, required=("urdf",))
     chk.raise_if()
-    upath = Path(base_dir or ".") / str(data["urdf"])
-    urdf = parse_urdf(upath if not Path(str(data["urdf"])).is_absolute() else data["urdf"])
+    name = chk.string(data["urdf"], "urdf")
+    chk.raise_if()
+    upath = Path(base_dir or ".") / name  # (an absolute name stays itself)
+    direct = Path(src).suffix.lower() in (".urdf", ".xacro")  # a .urdf path given directly
+    if not direct and not name.endswith(".xacro") and not upath.is_file():
+        what = "is a directory" if upath.is_dir() else "not found"
+        chk.fail("urdf", data["urdf"], f"URDF file {upath} {what} (a relative path is "
+                 "relative to the folder of the file that names it)")
+        chk.raise_if()
+    urdf = parse_urdf(upath)
     base = chk.string(data.get("base_link"), "base_link", default=None) or root_link(urdf)
     tip = chk.string(data.get("tip_link"), "tip_link", default=None)
     mount = _mount(chk, data.get("mount"))
@@ -523,7 +550,9 @@ def _overrides(chk: Checker, value, chain: Chain) -> dict:
         if chk.mapping(entry, f"joints.{jname}", OVERRIDE_KEYS) is None:
             continue
         lim = entry.get("limits") or {}
-        if chk.mapping(lim, f"joints.{jname}.limits", OVERRIDE_LIMIT_KEYS) is not None:
+        if chk.mapping(lim, f"joints.{jname}.limits", OVERRIDE_LIMIT_KEYS) is None:
+            entry = {k: v for k, v in entry.items() if k != "limits"}  # (reported)
+        else:
             for key, v in lim.items():  # checked here, so the message names the URDF joint
                 if key == "position":
                     chk.vector(v, f"joints.{jname}.limits.position", 2)
@@ -539,7 +568,7 @@ def _joint_dict(chk: Checker, cj: ChainJoint, extra: dict, override: dict,
                 notes: list[str]) -> dict:
     """One joint of the robot-file mapping: URDF limits < joint_limits file < overrides."""
     lim = cj.limit
-    where = f"{chk.source}: URDF {_where('joint', cj.name)} <limit>"
+    where = f"{chk.source}: URDF {_where('joint', cj.name)}"
     limits: dict = {}
     if cj.urdf_type == "continuous":
         limits["position"] = [-math.inf, math.inf]
@@ -547,21 +576,27 @@ def _joint_dict(chk: Checker, cj: ChainJoint, extra: dict, override: dict,
         limits["position"] = [lim.get("lower", 0.0), lim.get("upper", 0.0)]
     if lim.get("velocity", 0.0) > 0:
         limits["velocity"] = lim["velocity"]
-    if "effort" in lim:
+    if lim.get("effort", -1.0) >= 0:  # (a negative effort is reported below)
         limits["effort"] = lim["effort"] if lim["effort"] > 0 else math.inf
-        if lim["effort"] <= 0 and "effort" not in (override.get("limits") or {}):
+        if lim["effort"] == 0 and "effort" not in (override.get("limits") or {}):
             notes.append(f"joint {cj.name}: effort {lim['effort']:g} in the URDF is no effort "
                          "limit (cycle times are not torque-limited on this joint)")
     limits.update(extra)
     limits.update(override.get("limits") or {})
-    for key, attr in (("position", "lower/upper"), ("velocity", "velocity"),
-                      ("effort", "effort")):
-        if key not in limits:
-            chk.problems.append(f"{where} has no {attr} (> 0), expected it in the URDF or in "
-                                f"joints.{cj.name}.limits.{key} of the robot file")
+    for key, attr, want in (("position", "lower/upper", "them"), ("velocity", "velocity", "> 0"),
+                            ("effort", "effort", ">= 0 (0: no effort limit)")):
+        if key in limits:
+            continue
+        where_else = f"in the URDF or joints.{cj.name}.limits.{key} of the robot file"
+        if attr in lim:  # there, but not a limit
+            chk.problems.append(f"{where} <limit> {attr} = {lim[attr]!r}, expected {want} "
+                                f"{where_else}")
+        else:
+            chk.problems.append(f"{where} has no <limit> {attr}, expected "
+                                f"{'them' if key == 'position' else 'it'} {where_else}")
     pos = limits.get("position")
     if isinstance(pos, list) and len(pos) == 2 and not pos[0] < pos[1]:
-        chk.problems.append(f"{where} lower = {pos[0]!r}, upper = {pos[1]!r}: expected "
+        chk.problems.append(f"{where} <limit> lower = {pos[0]!r}, upper = {pos[1]!r}: expected "
                             "lower < upper")
     com_link = combine_bodies(cj.bodies)
     xyz, rpy = xyz_rpy(cj.origin)

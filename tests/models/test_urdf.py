@@ -496,8 +496,17 @@ BAD_URDFS = {
                                         'ixx="0.01" iyy="0.01" izz="0.5"'),
                          (r"<link name='l2'> <inertial><inertia>, ixx=0.01 iyy=0.01 "
                           r"izz=0.5.*triangle inequality")),
+    "negative-effort": (lambda t: _bad(t, 'effort="20"', 'effort="-20"'),
+                        r"<joint name='j2'> <limit> effort = -20\.0, expected >= 0 \(0: no effort "
+                        r"limit\) in the URDF or joints\.j2\.limits\.effort"),
+    "negative-velocity": (lambda t: _bad(t, 'effort="20" velocity="2"', 'effort="20" velocity="-2"'),
+                          r"<joint name='j2'> <limit> velocity = -2\.0, expected > 0 in the URDF "
+                          r"or joints\.j2\.limits\.velocity"),
+    "no-limit": (lambda t: _bad(t, '<limit effort="20" velocity="2" lower="-3" upper="3"/>', ''),
+                 r"<joint name='j2'> has no <limit> lower/upper, expected them in the URDF or "
+                 r"joints\.j2\.limits\.position"),
     "xacro-file": (lambda t: _bad(t, "<robot", "<robot", name="arm.urdf.xacro"),
-                   r"arm\.urdf\.xacro: is a xacro file.*run xacro first"),
+                   r"arm\.urdf\.xacro: is a xacro file.*run xacro first \(xacro arm\.urdf\.xacro > arm\.urdf\)"),
     "xacro-content": (lambda t: _bad(t, '<robot name="two">',
                                      '<robot name="two" xmlns:xacro="http://www.ros.org/wiki/xacro">'
                                      '<xacro:property name="l" value="0.3"/>'),
@@ -533,11 +542,17 @@ def _robot_file(tmp_path, **keys) -> Path:
     ({"joints": {"j1": {"limits": {"accel": 3}}}}, r"joints\.j1\.limits\.accel = 3, unknown key"),
     ({"joints": {"j2": {"limits": {"jerk": -3}}}}, r"joints\.j2\.limits\.jerk = -3, must be > 0"),
     ({"colour": "red"}, r"two\.yaml: colour = 'red', unknown key"),
+    ({"joints": {"j1": {"limits": [3]}}}, r"two\.yaml: joints\.j1\.limits = \[3\], expected a mapping"),
+    ({"base_link": "bsae"}, r"base_link 'bsae' names no <link>"),
+    ({"urdf": None}, r"two\.yaml: urdf is missing, expected a string"),
+    ({"urdf": 5}, r"two\.yaml: urdf = 5, expected a non-empty string"),
+    ({"urdf": "nowhere.urdf"}, r"two\.yaml: urdf = '.*nowhere\.urdf', URDF file .*nowhere\.urdf not found"),
 ])
 def test_bad_urdf_robot_file(tmp_path, keys, pattern):
     path = _robot_file(tmp_path, **keys)
-    with pytest.raises(ConfigError, match=pattern):
+    with pytest.raises(ConfigError, match=pattern) as info:
         load_robot(path)
+    assert "\n" not in str(info.value)
 
 
 def test_overrides_and_joint_limits_file(tmp_path):
@@ -581,3 +596,44 @@ def test_chain_without_a_sane_dh_form_keeps_its_origins(tmp_path):
     robot = load_robot(conv)
     assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=9, n=30),
                   "converted skew chain")
+
+
+def test_zero_mass_link_keeps_its_rotational_inertia(tmp_path):
+    """A URDF link of mass 0 with a rotational inertia (a rotor, a placeholder): Pinocchio keeps
+    the inertia, on a link of its own and merged through a fixed joint into its parent."""
+    text = GOOD.replace('<mass value="1"/>', '<mass value="0"/>').replace(
+        '<link name="other"/>',
+        '<link name="other"/><link name="rotor"><inertial><origin xyz="0.1 0 0" rpy="0.3 0.2 0.1"/>'
+        '<mass value="0"/><inertia ixx="0.2" iyy="0.3" izz="0.4" ixy="0.01" ixz="0" iyz="0"/>'
+        '</inertial></link>').replace(
+        '</robot>', '<joint name="jr" type="fixed"><parent link="l1"/><child link="rotor"/>'
+        '<origin xyz="0 0.1 0.1" rpy="0 0.5 0"/></joint>\n</robot>')
+    path = tmp_path / "rotor.urdf"
+    path.write_text(text)
+    robot = load_robot(path)
+    assert robot.links[1].mass == 0.0
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=4, n=30),
+                  "zero-mass links with inertia")
+
+
+@pytest.mark.parametrize("old, new, loop, tip", [
+    ('<joint name="jo" type="fixed"><parent link="base"/><child link="other"/></joint>',
+     '<link name="a"/><link name="b"/>'
+     '<joint name="ja" type="fixed"><parent link="a"/><child link="b"/></joint>'
+     '<joint name="jb" type="revolute"><parent link="b"/><child link="a"/></joint>', "ja, jb", "a"),
+    ('<joint name="jo" type="fixed"><parent link="base"/><child link="other"/></joint>',
+     '<joint name="jo" type="fixed"><parent link="other"/><child link="other"/></joint>', "jo",
+     "other"),
+])
+def test_closed_loop_of_joints_is_one_line_exit_2(tmp_path, old, new, loop, tip):
+    """Joints that close a loop (every link with one parent, so the root check passes) are
+    bad input, not an endless walk up the tree (run as a command: a hang fails by timeout)."""
+    path = _bad(tmp_path, old, new, name="loop.urdf")
+    (tmp_path / "loop.yaml").write_text(yaml.safe_dump(
+        {"name": "loop", "urdf": "loop.urdf", "base_link": "base", "tip_link": tip}))
+    for target in (path, tmp_path / "loop.yaml"):
+        res = run_cli("model", target)
+        assert res.returncode == 2, res.stdout + res.stderr
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+        assert str(path) in lines[0] and f"loop of joints ({loop})" in lines[0], lines[0]
