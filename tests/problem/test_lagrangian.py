@@ -116,3 +116,32 @@ def test_solve_with_the_block_hessian_reaches_the_same_minimum():
         assert res.success, res.status
         times[block] = res.cycle_time
     assert times[True] == pytest.approx(times[False], rel=1e-7)
+
+
+def test_compiled_library_carries_the_block_hessian(tmp_path, monkeypatch):
+    """``codegen: on`` compiles the block Hessian (the library's key says so) and the compiled
+    ``nlp_hess_l`` equals CasADi's Hessian of the whole graph."""
+    from models import codegen
+
+    monkeypatch.setenv("CYCLEOPT_CACHE", str(tmp_path))
+    problem = MinTimeProblem(paper_robot(), law="free", q_start=Q0, p_target=TARGET)
+    tp = TranscribedProblem(problem, Collocation(6, "hermite_simpson"),
+                            {"codegen": True, "expand": False})
+    if not tp.compiled:
+        pytest.fail("no C compiler: the compiled path cannot be checked here")
+    key = codegen.cache_key(tp.oracle, codegen.NLP_FLAGS, codegen.HESSIAN_BLOCKS)
+    assert (tmp_path / f"nlp_{key}.so").is_file()
+    compiled = tp.solver.get_function("nlp_hess_l")
+    c = tp.cols
+    f = ca.sum1(c.v["T"]) + tp.regulariser
+    lam_f, lam_g = ca.MX.sym("lf"), ca.MX.sym("lg", tp.ng)
+    ref = ca.Function("ref", [c.w, c.p, lam_f, lam_g],
+                      [ca.hessian(lam_f * f + ca.dot(lam_g, tp.g), c.w)[0]])
+    rng = np.random.default_rng(3)
+    w = rng.uniform(-1.0, 1.0, c.w.numel())
+    w[:tp.n_phases] = 1.0
+    p = rng.uniform(0.5, 2.0, c.p.numel())
+    lg = rng.normal(size=tp.ng)
+    got = np.array(compiled(w, p, 0.7, lg).full())
+    want = np.triu(np.array(ref(w, p, 0.7, lg).full()))
+    assert np.abs(got - want).max() <= HESS_REL * np.abs(want).max()
