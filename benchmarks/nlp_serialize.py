@@ -3,9 +3,9 @@
 
 The paper job (accel_decel, Hermite-Simpson, 50 intervals), ``codegen: off``. For the expanded
 NLP (``expand: true``, what a study solves when nothing is compiled), the MX form
-(``expand: false``, what ``cycleopt solve`` uses for an interpreted NLP) with its block Hessian
-(``ocp.problem.lagrangian``, the default), and the MX form with CasADi's own Hessian
-(``block_hessian: false``):
+(``expand: false``, what ``cycleopt solve`` uses for an interpreted NLP) with its constraint
+Jacobian and Lagrangian Hessian assembled from the point functions (``ocp.problem.derivatives``,
+the default), and the MX form with CasADi's own derivatives (``block_derivatives: false``):
 
 - build: ``TranscribedProblem`` set-up (symbolic NLP + ``nlpsol``: expansion to SX and the
   derivative functions) in a fresh process;
@@ -15,8 +15,8 @@ NLP (``expand: true``, what a study solves when nothing is compiled), the MX for
   one's);
 - per function: serialized size and deserialisation time of the expanded derivative functions.
 
-CPU seconds (process time) and wall seconds, medians of ``--runs`` fresh processes each; CPU is
-the figure that the machine's load does not inflate.
+CPU seconds (process time) and wall seconds, medians of ``--runs`` fresh processes each (one
+BLAS thread, as ``cycleopt`` runs); CPU is the figure that the machine's load does not inflate.
 Run: python benchmarks/nlp_serialize.py [--runs 3]
 """
 
@@ -37,13 +37,14 @@ JOB = ROOT / "configs" / "paper_6dof.yaml"
 TARGET_SETUP = 0.3  # s, issue 13 goal 2
 
 
-FORMS = {  # name: (expand, block_hessian)
+FORMS = {  # name: (expand, block_derivatives)
     "sx": (True, True),
     "mx-block": (False, True),
     "mx-casadi": (False, False),
 }
-LABELS = {"sx": "expanded SX", "mx-block": "MX, block Hessian (default of `cycleopt solve`)",
-          "mx-casadi": "MX, CasADi's Hessian"}
+LABELS = {"sx": "expanded SX",
+          "mx-block": "MX, block derivatives (default of `cycleopt solve`)",
+          "mx-casadi": "MX, CasADi's derivatives"}
 
 
 def _problem(form: str):
@@ -54,7 +55,7 @@ def _problem(form: str):
 
     job = load_job(JOB)
     expand, block = FORMS[form]
-    job.solver.update({"codegen": "off", "expand": expand, "block_hessian": block})
+    job.solver.update({"codegen": "off", "expand": expand, "block_derivatives": block})
     problem, qh = build_problem(job)
     return job, problem, qh, Collocation(job.intervals, job.scheme, job.degree)
 
@@ -98,7 +99,11 @@ def _child(mode: str, form: str, path: str) -> dict:
 
 
 def _run(mode: str, form: str, path: Path) -> dict:
+    sys.path.insert(0, str(ROOT))
+    from ocp.app.threads import single_threaded
+
     env = dict(os.environ, CYCLEOPT_CODEGEN="off")
+    single_threaded(env)  # one BLAS thread, as ``cycleopt`` runs (ocp.app.cli.one_blas_thread)
     proc = subprocess.run([sys.executable, __file__, "--child", mode, form, str(path)], capture_output=True, text=True, env=env, cwd=ROOT,
                           timeout=1200)
     if proc.returncode != 0:
@@ -155,7 +160,7 @@ def main(argv=None) -> int:
     mx_cpu = med(r["build_cpu"] for r in rows[1][1])
     lines += ["", f"Goal (issue 13): a second run of a structure without a C compiler sets up in "
               f"<= {TARGET_SETUP} s. Loading the saved expanded solver takes {l_cpu:.2f} s CPU "
-              f"against {b_cpu:.2f} s to build it (no gain); the MX NLP with its block Hessian "
+              f"against {b_cpu:.2f} s to build it (no gain); the MX NLP with its block derivatives "
               f"builds in {mx_cpu:.2f} s CPU, with no cache: "
               f"{'met' if mx_cpu <= TARGET_SETUP else 'NOT met'}.", ""]
     text = "\n".join(lines)

@@ -53,7 +53,7 @@ import numpy as np
 from models.dynamics import tool_pose
 from models.errors import SolveError
 
-from ocp.problem.lagrangian import PointCalls
+from ocp.problem.derivatives import PointCalls
 from ocp.problem.min_time import MinTimeProblem
 from ocp.profile.trajectory import QuarticPieces, Trajectory
 
@@ -228,7 +228,7 @@ class TranscribedProblem:
         cols = self._symbols(problem.robot)
         self._rows: list = []
         self._row_scales: list = []
-        self.calls = PointCalls()  # the point functions' calls, for the block Hessian
+        self.calls = PointCalls()  # the point functions' calls, for the block derivatives
         self._defects(cols)
         self._efforts(problem, cols)
         self._jerk(problem, cols)
@@ -601,29 +601,30 @@ class TranscribedProblem:
             "expand": bool(solver.get("expand", EXPAND)),
         })
         self.codegen = codegen_mode(solver)
-        self._block_hessian = bool(solver.get("block_hessian", BLOCK_HESSIAN))
-        self._hess = None
+        self._blocks = bool(solver.get("block_derivatives", BLOCK_DERIVATIVES))
+        self._derivatives = None
         lib = self._library(nlp) if self.codegen != "off" else None
         if lib is not None:
             opts.pop("expand")
             self.solver = ca.nlpsol("mintime", "ipopt", str(lib), opts)
         else:
-            if not opts["expand"] and self.hessian() is not None:
-                opts["hess_lag"] = self.hessian()
+            if not opts["expand"]:
+                opts.update(self.derivatives())
             self.solver = ca.nlpsol("mintime", "ipopt", nlp, opts)
         self.compiled = lib is not None
         # the warm-start solver (``warm_solver``) is built from the same NLP or library, with
         # the warm-start options, once per process when the first warm start asks for it
         self._warm_source = (str(lib) if lib is not None else nlp, opts)
 
-    def hessian(self) -> ca.Function | None:
-        """The block Hessian of the Lagrangian (``ocp.problem.lagrangian``; built once), or
-        None: ``block_hessian`` off, or the rows lack its form (CasADi's Hessian then)."""
-        if self._block_hessian and self._hess is None:
+    def derivatives(self) -> dict:
+        """nlpsol's ``jac_g`` and ``hess_lag`` assembled from the point functions
+        (``ocp.problem.derivatives``; built once), or {}: ``block_derivatives`` off, or the rows
+        lack their form (CasADi's own derivatives then)."""
+        if self._blocks and self._derivatives is None:
             c = self.cols
             objective = ca.sum1(c.v["T"]) + self.regulariser
-            self._hess = self.calls.hessian(c.w, c.p, objective, self.g) or False
-        return self._hess or None
+            self._derivatives = self.calls.derivatives(c.w, c.p, objective, self.g) or {}
+        return self._derivatives or {}
 
     def _library(self, nlp):
         """The compiled NLP library for this structure, or None (build it in process).
@@ -636,12 +637,12 @@ class TranscribedProblem:
         from models.errors import ModelError
 
         self.oracle = codegen.nlp_oracle(nlp)
-        # the library's Hessian is the block one (compiled in a fifth of the time); the key
-        # says so, and the lookup does not need to build it
-        self.variant = codegen.HESSIAN_BLOCKS if self._block_hessian else ""
+        # the library's derivatives are the block ones (its Hessian compiles in a fifth of the
+        # time); the key says so, and the lookup does not need to build them
+        self.variant = codegen.BLOCK_DERIVATIVES if self._blocks else ""
         if self.codegen == "on":
             try:
-                return codegen.compile_nlp(self.oracle, hess_lag=self.hessian(),
+                return codegen.compile_nlp(self.oracle, derivatives=self.derivatives(),
                                            variant=self.variant)
             except ModelError as err:
                 log.warning("%s; using the interpreted NLP", err)
@@ -649,7 +650,7 @@ class TranscribedProblem:
         # reliability (issue 15): verified (size, sha256, key) and trial-loaded, else quarantined
         lib = codegen.load_nlp_library(self.oracle, variant=self.variant)
         if lib is None:
-            codegen.compile_nlp_in_background(self.oracle, hess_lag=self.hessian(),
+            codegen.compile_nlp_in_background(self.oracle, derivatives=self.derivatives(),
                                               variant=self.variant)
         else:
             codegen.STATS["cache_hits"] += 1
@@ -990,9 +991,10 @@ CODEGEN_ENV = "CYCLEOPT_CODEGEN"  # overrides that default: auto | on | off
 CODEGEN_VALUES = {True: "on", False: "off", "true": "on", "false": "off", "on": "on",
                   "off": "off", "auto": "auto"}
 EXPAND = True  # expand the NLP to one SX graph (see results/bench/ocp.md for the trade-off)
-# the MX NLP's Hessian from its point functions' Hessians (``ocp.problem.lagrangian``): nlpsol
-# sets up in a fraction of the time it takes to differentiate the MX graph twice
-BLOCK_HESSIAN = True
+# the MX NLP's constraint Jacobian and Lagrangian Hessian from its point functions'
+# (``ocp.problem.derivatives``): nlpsol sets up in a fraction of the time it takes to
+# differentiate the MX graph, and they evaluate faster
+BLOCK_DERIVATIVES = True
 #: IPOPT options of a warm solve (``TranscribedProblem.warm_solver``), on top of the cold ones:
 #: start from the given multipliers (and the IK primal), pushed 1e-3 off the bounds. Measured
 #: on the workspace study (results/bench/study.md): 2561 iterations for 100 cases (cold: 4541);

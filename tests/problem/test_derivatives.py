@@ -1,7 +1,9 @@
-"""The block Hessian of the Lagrangian (ocp.problem.lagrangian) against CasADi's own Hessian of
-the whole NLP graph (``ca.hessian`` of lam_f f + lam_g . g, differentiated through every call:
-an independent algorithmic-differentiation path), at random points, for every constraint group
-the transcription builds; and the solve with it against the solve without it."""
+"""The block constraint Jacobian and Lagrangian Hessian (ocp.problem.derivatives) against
+CasADi's own derivatives of the whole NLP graph (``ca.jacobian`` of g and ``ca.hessian`` of
+lam_f f + lam_g . g, differentiated through every call: an independent algorithmic-
+differentiation path), at random points, for every constraint group the transcription builds;
+the solve with them against the solve without them; and the compiled library that carries
+them."""
 
 from __future__ import annotations
 
@@ -14,13 +16,13 @@ import pytest
 import yaml
 
 from models.loader import robot_from_dict
-from ocp.problem.lagrangian import PointCalls
+from ocp.problem.derivatives import PointCalls
 from ocp.problem.min_time import MinTimeProblem
 from ocp.problem.solve import solve_problem
 from ocp.problem.transcription import Collocation, TranscribedProblem
 
 ROOT = Path(__file__).resolve().parents[2]
-HESS_REL = 1e-10  # the two Hessians, relative to the largest entry (rounding only)
+HESS_REL = 1e-10  # the two derivatives, relative to the largest entry (rounding only)
 
 
 def paper_robot(torque_speed: bool = False):
@@ -63,15 +65,17 @@ def transcribed(kw: dict, method: Collocation, torque_speed: bool) -> Transcribe
 
 
 @pytest.mark.parametrize("label, kw, method, torque_speed", CASES, ids=[c[0] for c in CASES])
-def test_block_hessian_equals_casadis_hessian(label, kw, method, torque_speed):
+def test_block_derivatives_equal_casadis(label, kw, method, torque_speed):
     tp = transcribed(kw, method, torque_speed)
     c = tp.cols
     f = ca.sum1(c.v["T"]) + tp.regulariser
-    block = tp.calls.hessian(c.w, c.p, f, tp.g)
-    assert block is not None, f"{label}: fell back to CasADi's Hessian"
+    blocks = tp.calls.derivatives(c.w, c.p, f, tp.g)
+    assert blocks is not None, f"{label}: fell back to CasADi's derivatives"
+    block, jac = blocks["hess_lag"], blocks["jac_g"]
     lam_f, lam_g = ca.MX.sym("lf"), ca.MX.sym("lg", tp.ng)
     ref = ca.Function("ref", [c.w, c.p, lam_f, lam_g],
                       [ca.hessian(lam_f * f + ca.dot(lam_g, tp.g), c.w)[0]])
+    ref_jac = ca.Function("ref_jac", [c.w, c.p], [tp.g, ca.jacobian(tp.g, c.w)])
     rng = np.random.default_rng(7)
     for _ in range(3):
         w = rng.uniform(-1.0, 1.0, c.w.numel())
@@ -84,11 +88,15 @@ def test_block_hessian_equals_casadis_hessian(label, kw, method, torque_speed):
         scale = np.abs(want).max()
         assert scale > 0
         assert np.abs(got - want).max() <= HESS_REL * scale, label
+        (g1, j1), (g2, j2) = jac(w, p), ref_jac(w, p)
+        assert np.array_equal(np.array(g1.full()), np.array(g2.full())), label
+        j1, j2 = np.array(j1.full()), np.array(j2.full())
+        assert np.abs(j1 - j2).max() <= HESS_REL * np.abs(j2).max(), label
 
 
 def test_rows_outside_the_form_fall_back_to_casadis_hessian():
     """A row nonlinear in w outside a call, a row nonlinear in a call's output, and an argument
-    nonlinear in w each leave the Hessian to CasADi (None), instead of a wrong one."""
+    nonlinear in w each leave the derivatives to CasADi (None), instead of wrong ones."""
     x = ca.SX.sym("x", 2)
     fn = ca.Function("sq", [x], [x[0] ** 2 * x[1]])
     w, p = ca.MX.sym("w", 3), ca.MX.sym("p")
@@ -96,7 +104,7 @@ def test_rows_outside_the_form_fall_back_to_casadis_hessian():
 
     def hess(build):
         calls = PointCalls()
-        return calls.hessian(w, p, f, build(calls))
+        return calls.derivatives(w, p, f, build(calls))
 
     assert hess(lambda calls: calls(fn, 1, w[0:2])[0] + p * w[2]) is not None  # the form
     assert hess(lambda calls: calls(fn, 1, w[0:2])[0] + w[2] ** 2) is None
@@ -105,22 +113,22 @@ def test_rows_outside_the_form_fall_back_to_casadis_hessian():
     assert hess(lambda calls: w[2] * calls(fn, 1, w[0:2])[0]) is None
 
 
-def test_solve_with_the_block_hessian_reaches_the_same_minimum():
-    """The same NLP solved with CasADi's Hessian and with the block one: the same T."""
+def test_solve_with_the_block_derivatives_reaches_the_same_minimum():
+    """The same NLP solved with CasADi's derivatives and with the block ones: the same T."""
     problem = MinTimeProblem(paper_robot(), law="free", q_start=Q0, p_target=TARGET)
     method = Collocation(12, "hermite_simpson")
     times = {}
     for block in (False, True):
-        solver = {"codegen": "off", "expand": False, "block_hessian": block, "tol": 1e-9}
+        solver = {"codegen": "off", "expand": False, "block_derivatives": block, "tol": 1e-9}
         res = solve_problem(problem, method, solver)
         assert res.success, res.status
         times[block] = res.cycle_time
     assert times[True] == pytest.approx(times[False], rel=1e-7)
 
 
-def test_compiled_library_carries_the_block_hessian(tmp_path, monkeypatch):
-    """``codegen: on`` compiles the block Hessian (the library's key says so) and the compiled
-    ``nlp_hess_l`` equals CasADi's Hessian of the whole graph."""
+def test_compiled_library_carries_the_block_derivatives(tmp_path, monkeypatch):
+    """``codegen: on`` compiles the block derivatives (the library's key says so), and the
+    compiled ``nlp_hess_l`` and ``nlp_jac_g`` equal CasADi's of the whole graph."""
     from models import codegen
 
     monkeypatch.setenv("CYCLEOPT_CACHE", str(tmp_path))
@@ -129,7 +137,7 @@ def test_compiled_library_carries_the_block_hessian(tmp_path, monkeypatch):
                             {"codegen": True, "expand": False})
     if not tp.compiled:
         pytest.fail("no C compiler: the compiled path cannot be checked here")
-    key = codegen.cache_key(tp.oracle, codegen.NLP_FLAGS, codegen.HESSIAN_BLOCKS)
+    key = codegen.cache_key(tp.oracle, codegen.NLP_FLAGS, codegen.BLOCK_DERIVATIVES)
     assert (tmp_path / f"nlp_{key}.so").is_file()
     compiled = tp.solver.get_function("nlp_hess_l")
     c = tp.cols
@@ -144,4 +152,7 @@ def test_compiled_library_carries_the_block_hessian(tmp_path, monkeypatch):
     lg = rng.normal(size=tp.ng)
     got = np.array(compiled(w, p, 0.7, lg).full())
     want = np.triu(np.array(ref(w, p, 0.7, lg).full()))
+    assert np.abs(got - want).max() <= HESS_REL * np.abs(want).max()
+    got = np.array(tp.solver.get_function("nlp_jac_g")(w, p)[1].full())
+    want = np.array(ca.Function("j", [c.w, c.p], [ca.jacobian(tp.g, c.w)])(w, p).full())
     assert np.abs(got - want).max() <= HESS_REL * np.abs(want).max()
