@@ -603,13 +603,16 @@ def background_priority() -> None:
 
 def process_start(pid: int) -> str | None:
     """The start time of process ``pid`` (clock ticks since boot, ``/proc/<pid>/stat`` field
-    22), or None if there is no such process. With the pid it names one process for good (pids
-    are reused, start times are not)."""
+    22), or None if there is no such process (also one that has ended and that its parent has
+    not yet waited for: a zombie). With the pid it names one process for good (pids are
+    reused, start times are not)."""
     try:
         stat = Path(f"/proc/{int(pid)}/stat").read_text()
     except (OSError, ValueError):
         return None
     fields = stat[stat.rfind(")") + 2:].split()  # the command name may contain spaces
+    if fields[:1] in (["Z"], ["X"]):  # ended, not yet waited for by its parent: no process
+        return None
     return fields[19] if len(fields) > 19 else None
 
 
