@@ -22,11 +22,13 @@ The compiler is ``$CC`` if set, else the first of ``cc``, ``gcc``, ``clang`` on 
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import logging
 import os
 import platform
+import re
 import shlex
 import shutil
 import subprocess
@@ -624,8 +626,9 @@ def lock_text(pid: int | None = None, token: str = "") -> str:
 
 def lock_holder(lock: Path) -> int | None:
     """The pid of the live process that holds ``lock``, or None: no lock, or stale (its
-    process is dead or its pid now names another process). A lock in the old format (a token
-    only) is live while younger than LOCK_MAX_AGE_S."""
+    process is dead or its pid now names another process), or not a lock (empty or cut
+    short: a damaged file; ``create_lock`` never shows a lock before its content). A lock in
+    the old format (a token only) is live while younger than LOCK_MAX_AGE_S."""
     try:
         text = Path(lock).read_text()
         age = time.time() - Path(lock).stat().st_mtime
@@ -638,7 +641,45 @@ def lock_holder(lock: Path) -> int | None:
         if start is not None and (parts[1] == "?" or parts[1] == start):
             return pid
         return None
-    return -1 if age < LOCK_MAX_AGE_S else None
+    if len(parts) == 1 and _OLD_TOKEN.fullmatch(parts[0]):
+        return -1 if age < LOCK_MAX_AGE_S else None
+    return None
+
+
+_OLD_TOKEN = re.compile(r"\d+-[0-9a-f]+")  # an older version's lock: "<pid>-<hex>"
+
+
+def create_lock(lock: Path, text: str) -> bool:
+    """Create ``lock`` holding ``text``, complete from the instant it exists: the text is
+    written to a temporary file that is then hard-linked to the lock's name (which fails if
+    the name exists), so that a kill while it is written leaves no lock, never an empty one.
+    False if ``lock`` exists; OSError if it cannot be written. Where the file system has no
+    hard links, an exclusive create then a write."""
+    lock = Path(lock)
+    tmp = lock.with_name(f".{lock.name}.{os.getpid()}.{os.urandom(4).hex()}.tmp")
+    try:
+        with open(tmp, "x") as fh:
+            fh.write(text)
+        try:
+            os.link(tmp, lock)
+            return True
+        except FileExistsError:
+            return False
+        except OSError as err:
+            if err.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EMLINK):
+                raise
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            return False
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        return True
+    finally:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
 
 
 def _fresh_locks(cache: Path) -> list[Path]:
@@ -653,19 +694,15 @@ def _take_lock(lock: Path, pid: int | None = None) -> str | None:
     import secrets
 
     for _ in range(2):
+        token = f"{os.getpid()}-{secrets.token_hex(8)}"
         try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            if lock_holder(lock) is not None:
-                return None
-            _remove_stale(lock)
-            continue
+            if create_lock(lock, lock_text(pid, token)):
+                return token
         except OSError:
             return None
-        token = f"{os.getpid()}-{secrets.token_hex(8)}"
-        with os.fdopen(fd, "w") as fh:
-            fh.write(lock_text(pid, token))
-        return token
+        if lock_holder(lock) is not None:
+            return None
+        _remove_stale(lock)
     return None
 
 

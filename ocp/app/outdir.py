@@ -29,7 +29,7 @@ import secrets
 import shutil
 from pathlib import Path
 
-from models.codegen import lock_holder, lock_text
+from models.codegen import create_lock, lock_holder, lock_text
 from models.errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -130,24 +130,21 @@ def lock_path(out: Path) -> Path:
 def _take(lock: Path) -> None:
     """Take the output folder's lock, or ConfigError naming the run that holds it."""
     for _ in range(3):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            pid = lock_holder(lock)
-            if pid is not None:
-                raise OutputFolderBusy(
-                    f"{lock.parent / lock.name[1:-5]}: another run (pid {pid}) is writing this "
-                    f"output folder; wait for it or choose another --out (lock {lock})")
-            try:  # stale: its process is dead
-                text = lock.read_text()
-                if lock_holder(lock) is None and lock.read_text() == text:
-                    lock.unlink()
-            except FileNotFoundError:
-                pass
-            continue
-        with os.fdopen(fd, "w") as fh:
-            fh.write(lock_text())
-        return
+        if create_lock(lock, lock_text()):
+            return
+        pid = lock_holder(lock)
+        if pid is not None:
+            raise OutputFolderBusy(
+                f"{lock.parent / lock.name[1:-5]}: another run (pid {pid}) is writing this "
+                f"output folder; wait for it or choose another --out (lock {lock})")
+        try:  # stale: its process is dead
+            text = lock.read_text()
+            if lock_holder(lock) is None and lock.read_text() == text:
+                lock.unlink()
+        except FileNotFoundError:
+            pass
+        except OSError:  # not a file (a folder): cannot be a lock, nor be removed
+            break
     raise ConfigError(f"{lock}: cannot take the output folder's lock")
 
 

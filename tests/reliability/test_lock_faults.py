@@ -1,10 +1,13 @@
 """Locks left by killed runs: a killed process that its parent has not yet waited for (a
-zombie) is dead, so its lock is stale.
+zombie), and a lock file that a kill left empty or cut short, are stale, not a live run.
 
 Before the fix: ``process_start`` read a zombie's ``/proc/<pid>/stat`` as a live process, so
 rerunning ``solve`` into the folder of a run just killed by a script (``Popen.kill()`` without
-``wait()``) exited 2 "another run (pid N) is writing this output folder"; a killed, unreaped
-study or background compiler held its lock the same way.
+``wait()``) exited 2 "another run (pid N) is writing this output folder"; and an empty or
+truncated lock (a kill between creating the lock and writing it, or a damaged file) counted as
+live for 30 minutes ("another run (pid -1)"). The lock is now written complete before it
+appears (a hard link of a finished file), so no reader sees it empty; an output lock that is
+a folder is one line, exit 2 (it raised IsADirectoryError).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import time
 import pytest
 
 from models import codegen
+from ocp.app import outdir
 from ocp.app.outdir import lock_path
 
 from .test_concurrent_solves import _job
@@ -66,6 +70,58 @@ def test_codegen_lock_of_a_killed_unreaped_compiler_is_stale(tmp_path, zombie):
     assert codegen.lock_holder(lock) is None
 
 
+@pytest.mark.parametrize("text", ["", "\n", "123", "12a 7 t", "\0\0\0"])
+def test_empty_or_cut_lock_is_stale(tmp_path, cli, text):
+    lock = tmp_path / "nlp_k.lock"
+    lock.write_text(text)
+    assert codegen.lock_holder(lock) is None
+    out = tmp_path / "out"
+    out.mkdir()
+    lock_path(out).write_text(text)
+    job = _job(tmp_path, "e", t=("[0.35, -0.25, 0.75]", "[3.0, 0.0, 0.5]"))  # unreachable
+    rc, lines, _ = cli("solve", job, "--out", out)
+    assert rc == 2 and len(lines) == 1 and "unreachable" in lines[0], lines
+    assert not lock_path(out).exists()
+
+
+def test_a_lock_of_the_old_format_still_holds_while_young(tmp_path):
+    lock = tmp_path / "nlp_k.lock"
+    lock.write_text("4242-0123456789abcdef\n")  # a token only (older versions)
+    assert codegen.lock_holder(lock) == -1
+
+
+@pytest.mark.parametrize("take", ["output", "codegen"])
+def test_a_lock_never_appears_without_its_content(tmp_path, monkeypatch, take):
+    """A kill while the lock is being written leaves no lock (here: the write fails)."""
+    lock = tmp_path / ".out.lock"
+
+    def cut(*args, **kw):
+        raise KeyboardInterrupt  # as a kill at this instant: nothing after it runs
+
+    monkeypatch.setattr(codegen, "lock_text", cut)
+    monkeypatch.setattr(outdir, "lock_text", cut)
+    with pytest.raises(KeyboardInterrupt):
+        if take == "output":
+            outdir._take(lock)
+        else:
+            codegen._take_lock(lock)
+    assert not lock.exists()
+
+
+def test_two_takers_one_holder(tmp_path):
+    """The link-based creation is still exclusive."""
+    lock = tmp_path / ".out.lock"
+    outdir._take(lock)
+    try:
+        with pytest.raises(outdir.OutputFolderBusy, match=f"pid {os.getpid()}"):
+            outdir._take(lock)
+        assert codegen._take_lock(lock) is None
+        assert codegen.lock_holder(lock) == os.getpid()
+    finally:
+        outdir._release(lock)
+    assert not lock.exists()
+
+
 def test_rerun_after_a_kill_without_wait(tmp_path):
     """End to end: a script kills a solve and, without waiting for it, runs it again."""
     from .conftest import ROOT
@@ -91,3 +147,9 @@ def test_rerun_after_a_kill_without_wait(tmp_path):
     finally:
         first.wait()
 
+
+def test_a_lock_that_is_a_folder_is_one_line(tmp_path, cli):
+    out = tmp_path / "out"
+    lock_path(out).mkdir()
+    rc, lines, _ = cli("solve", _job(tmp_path, "f"), "--out", out)
+    assert rc == 2 and len(lines) == 1 and "lock" in lines[0], lines
