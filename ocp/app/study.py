@@ -687,11 +687,16 @@ def _group(job) -> str:
 _RUN_LOCK = threading.Lock()  # a Dask worker with several threads must not share an NLP at once
 
 
-def _worker_init() -> None:
-    """Local worker processes: Ctrl-C goes to the parent, which stops them."""
+def _worker_init(parent_pid: int | None = None) -> None:
+    """Local worker processes: Ctrl-C goes to the parent, which stops them; and they end
+    with the parent ``parent_pid`` even when it is killed (SIGTERM, SIGKILL: no handler of
+    its runs), instead of living on idle."""
     import signal
 
+    from ocp.app.plots import _die_with
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with(parent_pid)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
 
 
@@ -803,7 +808,8 @@ def _local_runner(tasks: list[tuple[str, dict, dict | None]], source: str, worke
 
     mp = multiprocessing.get_context("spawn")
     queues = [deque(ch) for ch in _chunks(list(tasks), workers)]
-    pools = [ProcessPoolExecutor(max_workers=1, mp_context=mp, initializer=_worker_init)
+    pools = [ProcessPoolExecutor(max_workers=1, mp_context=mp, initializer=_worker_init,
+                                 initargs=(os.getpid(),))
              for _ in range(workers)]
     alive = [True] * workers
     held = [0] * workers

@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -168,3 +169,70 @@ def test_ctrl_c_at_many_moments_then_resume(tmp_path, study_file, cli):
     assert rc == 0, lines
     for c in load_study(study_file).cases:
         assert read_record(out, c.digest)["status"] == "solved"
+
+
+def _children(pid) -> list[int]:
+    """The live processes whose parent is ``pid``."""
+    from models.codegen import process_start
+
+    kids = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                stat = fh.read()
+        except OSError:
+            continue
+        fields = stat[stat.rfind(")") + 2:].split()
+        if fields[1] == str(pid) and process_start(int(d)) is not None:
+            kids.append(int(d))
+    return kids
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_workers_end_with_a_killed_study(tmp_path, sig):
+    """A study killed by a signal it cannot handle (``kill PID``, a supervisor's SIGKILL):
+    its worker processes end too. Before the fix they lived on for good (idle, holding the
+    study's stdout open, so a caller reading it waited forever)."""
+    from models.codegen import process_start
+
+    study_file = tmp_path / "study.yaml"
+    study_file.write_text(STUDY.format(base=ROOT / "configs" / "paper_6dof.yaml").replace(
+        "[0.9, 1.0]", "[0.8, 0.9, 1.0, 1.1, 1.2, 1.3]"))
+    env = {**os.environ, "CYCLEOPT_CODEGEN": "off", "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "ocp", "study", str(study_file), "--out",
+                             str(tmp_path / "out"), "--workers", "2", "--quiet"], cwd=ROOT,
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    workers: set[int] = set()
+
+    def look():
+        for k in _children(proc.pid):
+            try:
+                if b"spawn_main" in Path(f"/proc/{k}/cmdline").read_bytes():
+                    workers.add(k)
+            except OSError:
+                pass
+
+    try:
+        deadline = time.monotonic() + 60
+        while not workers and proc.poll() is None and time.monotonic() < deadline:
+            look()
+            time.sleep(0.05)
+        assert workers, f"the study's workers never started (exit {proc.poll()})"
+        time.sleep(0.5)  # (running their initializer or a case by now)
+        look()
+        os.kill(proc.pid, sig)
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 20
+        while any(process_start(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [w for w in workers if process_start(w)], "workers outlived the study"
+    finally:
+        for w in workers:  # never leave them behind, whatever happened
+            if process_start(w):
+                os.kill(w, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
