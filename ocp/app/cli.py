@@ -254,15 +254,28 @@ def _cmd_paper(args) -> int:
 def _cmd_export(args) -> int:
     from ocp.app.export import reexport
 
-    summary = _solved_cycle_summary(Path(args.dir))
-    if summary is not None:  # a work cycle: its sections are made again (ocp.app.cycle)
-        from ocp.app.cycle import reexport_cycle
+    with _folder_lock(Path(args.dir)):
+        summary = _solved_cycle_summary(Path(args.dir))
+        if summary is not None:  # a work cycle: its sections are made again (ocp.app.cycle)
+            from ocp.app.cycle import reexport_cycle
 
-        path = reexport_cycle(Path(args.dir), args.cycle, args.format, summary)
-    else:
-        path = reexport(Path(args.dir), cycle=args.cycle, fmt=args.format)
+            path = reexport_cycle(Path(args.dir), args.cycle, args.format, summary)
+        else:
+            path = reexport(Path(args.dir), cycle=args.cycle, fmt=args.format)
     print(f"wrote {path}")
     return 0
+
+
+def _folder_lock(d: Path):
+    """The output folder's lock while ``export``/``report`` read it and write into it: with
+    a solve or study writing the folder (about to swap a new result in) they refuse, exit 2,
+    instead of writing a file made from the old result into the new one. Nothing for a path
+    that is not a folder (the command says what is wrong)."""
+    import contextlib
+
+    from ocp.app.outdir import staged_outputs_lock
+
+    return staged_outputs_lock(d) if d.is_dir() else contextlib.nullcontext()
 
 
 def _solved_cycle_summary(d: Path) -> dict | None:
@@ -280,7 +293,8 @@ def _solved_cycle_summary(d: Path) -> dict | None:
 def _cmd_report(args) -> int:
     from ocp.app.report import write_report
 
-    path = write_report(Path(args.dir))
+    with _folder_lock(Path(args.dir)):
+        path = write_report(Path(args.dir))
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
     return 0
 

@@ -92,3 +92,30 @@ def test_law_timing_is_kept_or_refused(cli, folder):
     _refused(cli, folder, "--cycle", "0.002", match="law's timing")
     (folder / "setpoints.csv").unlink()
     _refused(cli, folder, match="law's timing")
+
+
+@pytest.mark.parametrize("command", ["export", "report"])
+def test_a_folder_being_written_is_refused(cli, folder, command):
+    """``export`` and ``report`` write into a job's folder: while a solve holds the folder's
+    lock (it is about to swap a new result in) they refuse in one line, exit 2, instead of
+    writing a table or report made from the old result into the new one."""
+    import subprocess
+    import sys
+
+    from models.codegen import lock_text
+    from ocp.app.outdir import lock_path
+
+    before = (folder / "report.html").read_bytes()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        lock_path(folder).write_text(lock_text(live.pid, ""))
+        rc, lines, _ = cli(command, folder)
+        assert rc == 2 and len(lines) == 1 and f"pid {live.pid}" in lines[0], lines
+        assert not list(folder.glob("setpoints_*"))
+        assert (folder / "report.html").read_bytes() == before
+    finally:
+        live.kill()
+        live.wait()
+    rc, lines, _ = cli(command, folder)  # the lock's process has ended: stale
+    assert rc == 0, lines
+    assert not lock_path(folder).exists()
