@@ -130,8 +130,14 @@ def lock_path(out: Path) -> Path:
 def _take(lock: Path) -> None:
     """Take the output folder's lock, or ConfigError naming the run that holds it."""
     for _ in range(3):
-        if create_lock(lock, lock_text()):
-            return
+        try:
+            if create_lock(lock, lock_text()):
+                return
+        except OSError as err:  # a read-only or otherwise unwritable parent folder
+            raise ConfigError(
+                f"{lock.parent / lock.name[1:-5]}: cannot write this output folder's lock "
+                f"{lock} ({err.strerror or err}): is the folder read-only? Choose another "
+                "--out") from err
         pid = lock_holder(lock)
         if pid is not None:
             raise OutputFolderBusy(
@@ -146,6 +152,15 @@ def _take(lock: Path) -> None:
         except OSError:  # not a file (a folder): cannot be a lock, nor be removed
             break
     raise ConfigError(f"{lock}: cannot take the output folder's lock")
+
+
+def _make_parent(out: Path) -> None:
+    """Create ``out``'s parent folder; ConfigError (one line) if that is not possible."""
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ConfigError(f"{out}: cannot create its parent folder {out.parent} "
+                          f"({err.strerror or err}); choose another --out") from err
 
 
 def _release(lock: Path) -> None:
@@ -204,7 +219,7 @@ def staged_outputs(out, *, lock: bool = True):
     out = Path(out)
     if out.is_symlink():  # swap the folder it points to, keep the link
         out = out.resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
+    _make_parent(out)
     lk = lock_path(out)
     if lock:
         _take(lk)
@@ -242,7 +257,7 @@ def staged_outputs_lock(out):
     """Only the lock of ``out`` (``OutputFolderBusy`` if a live run holds it), for writers that
     manage their own files (a study's case records and tables)."""
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    _make_parent(out)
     lk = lock_path(out.resolve() if out.is_symlink() else out)
     _take(lk)
     try:

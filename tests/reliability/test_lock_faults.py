@@ -153,3 +153,11 @@ def test_a_lock_that_is_a_folder_is_one_line(tmp_path, cli):
     lock_path(out).mkdir()
     rc, lines, _ = cli("solve", _job(tmp_path, "f"), "--out", out)
     assert rc == 2 and len(lines) == 1 and "lock" in lines[0], lines
+
+
+def test_an_output_folder_that_cannot_be_written_is_one_line(tmp_path, cli, read_only):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    read_only(ro)
+    rc, lines, _ = cli("solve", _job(tmp_path, "r"), "--out", ro / "out")
+    assert rc == 2 and len(lines) == 1 and "read-only" in lines[0].lower(), lines
