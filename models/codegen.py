@@ -283,17 +283,36 @@ def compile_function(
 
 
 def _work_dir(cache: Path, prefix: str) -> Path:
-    """A fresh temporary folder inside the cache (created if needed): the compiler writes
-    there, and the result is moved into place with ``os.replace``."""
+    """A fresh temporary folder inside the cache (created if needed), named
+    ``<prefix><pid>.<random>``: the compiler writes there, and the result is moved into place
+    with ``os.replace``. Work folders of processes that died (killed while compiling) are
+    removed first."""
     try:
         cache.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise ModelError(f"codegen: cannot create the cache directory {cache}: {err}") from err
+    _remove_dead_work_dirs(cache)
     try:
-        return Path(tempfile.mkdtemp(prefix=prefix, dir=cache))
+        return Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}.", dir=cache))
     except OSError as err:  # a read-only cache
         raise ModelError(f"codegen: cannot write into the cache directory {cache}: "
                          f"{err.strerror or err}") from err
+
+
+_WORK_DIR = re.compile(r"\.(?:nlp)?[0-9a-f]{32}\.(\d+)\..+")  # _work_dir's names
+
+
+def _remove_dead_work_dirs(cache: Path) -> None:
+    """Remove the work folders (``_work_dir``) of processes that are no longer alive."""
+    try:
+        entries = list(cache.iterdir())
+    except OSError:
+        return
+    for d in entries:
+        m = _WORK_DIR.fullmatch(d.name)
+        if m and d.is_dir() and not d.is_symlink() and process_start(int(m.group(1))) is None:
+            shutil.rmtree(d, ignore_errors=True)
+            log.info("codegen: removed %s (left by a compiler that was killed)", d)
 
 
 def _clear_the_way(lib: Path) -> None:

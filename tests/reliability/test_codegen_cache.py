@@ -168,3 +168,26 @@ def test_lock_of_a_live_process_holds(tmp_path):
     finally:
         live.kill()
         live.wait()
+
+
+def test_work_folders_of_killed_compilers_are_removed(tmp_path):
+    """A compiler killed mid-way (SIGKILL, or SIGTERM: no handler runs) left its work
+    folder (the generated C, 14-22 MB for the paper job) in the cache for good; the next
+    compilation in that cache removes those of dead processes, and spares a live one's."""
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    key = "0" * 32
+    left = tmp_path / f".nlp{key}.{dead.pid}.abcd1234"
+    left.mkdir()
+    (left / f"nlp_{key}.c").write_text("int x;\n")
+    live = tmp_path / f".nlp{key}.{os.getpid()}.efgh5678"
+    live.mkdir()
+    old = tmp_path / f".nlp{key}.k2j3h4g5"  # an older version's name, without a pid: kept
+    old.mkdir()
+    work = codegen._work_dir(tmp_path, f".nlp{key}.")
+    try:
+        assert not left.exists()
+        assert live.is_dir() and old.is_dir()
+        assert work.name.startswith(f".nlp{key}.{os.getpid()}.")
+    finally:
+        shutil.rmtree(work)
