@@ -47,10 +47,34 @@ class VerificationError(CycleoptError):
         self.report = report or {}
 
 
+_INTERRUPTED = [False]
+
+
+def watch_interrupts(reset_only: bool = False) -> None:
+    """Note every Ctrl-C of this process (then raise KeyboardInterrupt, as Python's own
+    handler): inside a CasADi call SWIG can turn it into an unrelated error
+    (NotImplementedError "Wrong number or type of arguments") without the KeyboardInterrupt
+    attached, and ``is_interrupt`` must still see it. Call from the main thread (the CLI);
+    ``reset_only``: forget earlier Ctrl-Cs, keep the handler."""
+    _INTERRUPTED[0] = False
+    if reset_only:
+        return
+    import signal
+
+    def on_sigint(signum, frame):
+        _INTERRUPTED[0] = True
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, on_sigint)
+
+
 def is_interrupt(exc: BaseException) -> bool:
     """True if ``exc`` is a KeyboardInterrupt, or one in disguise: Ctrl-C inside a C
     extension's call (CasADi's SWIG layer) can surface as a SystemError "returned a result
-    with an exception set" caused by the KeyboardInterrupt."""
+    with an exception set" caused by the KeyboardInterrupt, or (``watch_interrupts``) as any
+    error once this process has had a Ctrl-C."""
+    if _INTERRUPTED[0]:
+        return True
     seen, e = set(), exc
     while e is not None and id(e) not in seen:
         if isinstance(e, KeyboardInterrupt):

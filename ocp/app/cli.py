@@ -377,7 +377,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    import signal
+    import threading
+
+    watched, previous = False, None
     try:
+        if threading.current_thread() is threading.main_thread():
+            from models.errors import watch_interrupts  # a Ctrl-C that CasADi hides is one too
+
+            previous = signal.getsignal(signal.SIGINT)
+            watch_interrupts()
+            watched = True
         return _main(argv)
     except KeyboardInterrupt:  # also while the modules are imported
         print("interrupted", file=sys.stderr)
@@ -389,6 +399,13 @@ def main(argv=None) -> int:
             raise
         print("interrupted", file=sys.stderr)  # Ctrl-C inside a CasADi call
         return 130
+    finally:
+        if watched:
+            from models.errors import watch_interrupts
+
+            signal.signal(signal.SIGINT, previous if previous is not None
+                          else signal.default_int_handler)
+            watch_interrupts(reset_only=True)
 
 
 def entry() -> None:

@@ -97,3 +97,35 @@ def test_a_disguised_ctrl_c_is_not_swallowed(tmp_path, monkeypatch):
     with contextlib.redirect_stderr(err):
         assert cli.main([]) == 130
     assert err.getvalue() == "interrupted\n"
+
+
+def test_ctrl_c_that_casadi_turned_into_another_error_is_not_swallowed(tmp_path, monkeypatch):
+    """Ctrl-C while SWIG converts a CasADi call's arguments can surface as a plain
+    NotImplementedError ("Wrong number or type of arguments for function 'Function_call'")
+    with no KeyboardInterrupt attached. Seen as a flaky test_ctrl_c_while_the_figures_are_drawn:
+    the report hook logged "report.html ... not written" and the run exited 0. With the
+    CLI's SIGINT handler (``models.errors.watch_interrupts``) the hook re-raises it."""
+    from models import errors
+    from ocp.app import report
+
+    def casadi_call(_out):
+        try:
+            signal.raise_signal(signal.SIGINT)  # the user's Ctrl-C, inside the C call
+        except KeyboardInterrupt:
+            pass  # (SWIG drops it while trying the next overload)
+        raise NotImplementedError("Wrong number or type of arguments for function "
+                                  "'Function_call'.")
+
+    monkeypatch.setattr(report, "write_report", casadi_call)
+    previous = signal.getsignal(signal.SIGINT)
+    try:
+        errors.watch_interrupts()
+        with pytest.raises(KeyboardInterrupt):
+            report.write_job_report(tmp_path)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        errors.watch_interrupts(reset_only=True)
+    # and without a Ctrl-C, the same error is a report failure, not an interrupt
+    monkeypatch.setattr(report, "write_report", lambda _o: (_ for _ in ()).throw(
+        NotImplementedError("x")))
+    assert report.write_job_report(tmp_path) == "NotImplementedError: x"
