@@ -68,6 +68,19 @@ def watch_interrupts(reset_only: bool = False) -> None:
     signal.signal(signal.SIGINT, on_sigint)
 
 
+def raise_if_interrupted(solver=None) -> None:
+    """KeyboardInterrupt if this process had a Ctrl-C that a CasADi call swallowed: CasADi
+    catches the KeyboardInterrupt raised inside an IPOPT solve (it logs
+    "KeyboardInterruptException") and IPOPT returns ``User_Requested_Stop`` (caught at its
+    iteration check) or ``NonIpopt_Exception_Thrown`` (inside an evaluation), which a caller
+    retrying failed solves would take for one more failure and go on (issue 13: a Ctrl-C 0.8 s
+    into ``cycleopt solve`` ended in "solved", exit 0). Call after every ``nlpsol`` call."""
+    if _INTERRUPTED[0]:  # (``watch_interrupts``: the command; an interrupt caught inside a
+        raise KeyboardInterrupt  # function evaluation ends IPOPT in NonIpopt_Exception_Thrown)
+    if solver is not None and solver.stats().get("return_status") == "User_Requested_Stop":
+        raise KeyboardInterrupt  # (no iteration callback here asks IPOPT to stop)
+
+
 def is_interrupt(exc: BaseException) -> bool:
     """True if ``exc`` is a KeyboardInterrupt, or one in disguise: Ctrl-C inside a C
     extension's call (CasADi's SWIG layer) can surface as a SystemError "returned a result

@@ -13,6 +13,7 @@ import casadi as ca
 import numpy as np
 
 from .dynamics import Geometry, tool_pose
+from .errors import raise_if_interrupted
 
 
 @lru_cache(maxsize=16)
@@ -63,8 +64,10 @@ def inverse_kinematics(robot, position, seed=None, rotation=None, restarts: int 
         sol = None
         if robot.n_dof >= ng:
             sol = eq_solver(x0=s, p=par, lbx=lo, ubx=hi, lbg=np.zeros(ng), ubg=np.zeros(ng))
+            raise_if_interrupted(eq_solver)
         if sol is None or not eq_solver.stats()["success"]:
             sol = ls_solver(x0=s, p=par, lbx=lo, ubx=hi)
+            raise_if_interrupted(ls_solver)
         q = np.array(sol["x"]).ravel()
         dist = float(np.linalg.norm(robot.tool_position(q) - target))
         if rotation is not None:

@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from models.errors import raise_if_interrupted
+
 from ocp.problem.guess import initial_guess
 from ocp.problem.min_time import MinTimeProblem
 from ocp.problem.transcription import (
@@ -124,6 +126,7 @@ class CycleTranscription:
         t0 = time.perf_counter()
         sol = self.solver(x0=cat["w0"], p=cat["par"], lbx=cat["lbx"], ubx=cat["ubx"],
                           lbg=lbg, ubg=ubg)
+        raise_if_interrupted(self.solver)
         solve_time = time.perf_counter() - t0
         stats = self.solver.stats()
         wopt = np.array(sol["x"]).ravel()

@@ -39,6 +39,7 @@ import casadi as ca
 import numpy as np
 
 from models.dynamics import tool_pose
+from models.errors import raise_if_interrupted
 
 from ocp.problem.min_time import MinTimeProblem
 from ocp.problem.transcription import (
@@ -407,6 +408,7 @@ class StagewiseProblem(TranscribedProblem):
         w0 = np.clip(self._pack_guess(problem, guess, t_ref), lbx, ubx)
         t0 = time.perf_counter()
         sol = self.solver(x0=w0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        raise_if_interrupted(self.solver)
         solve_time = time.perf_counter() - t0
         stats = self.solver.stats()
         wopt = np.array(sol["x"]).ravel()

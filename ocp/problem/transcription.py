@@ -51,7 +51,7 @@ import casadi as ca
 import numpy as np
 
 from models.dynamics import tool_pose
-from models.errors import SolveError
+from models.errors import SolveError, raise_if_interrupted
 
 from ocp.problem.derivatives import PointCalls
 from ocp.problem.min_time import MinTimeProblem
@@ -768,6 +768,7 @@ class TranscribedProblem:
                 kw[k] = start[k]
         t0 = time.perf_counter()
         sol = solver(x0=start["w0"], p=start["par"], **kw)
+        raise_if_interrupted(solver)  # (a Ctrl-C inside IPOPT is no failure to retry)
         solve_time = time.perf_counter() - t0
         x = np.array(sol["x"]).ravel()
         res = self.result(problem, x, start["t_ref"], solver.stats(), solve_time)

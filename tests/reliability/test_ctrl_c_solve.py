@@ -129,3 +129,42 @@ def test_ctrl_c_that_casadi_turned_into_another_error_is_not_swallowed(tmp_path,
     monkeypatch.setattr(report, "write_report", lambda _o: (_ for _ in ()).throw(
         NotImplementedError("x")))
     assert report.write_job_report(tmp_path) == "NotImplementedError: x"
+
+
+def test_ctrl_c_inside_ipopt_is_an_interrupt_not_a_failed_solve():
+    """CasADi catches a KeyboardInterrupt raised inside an IPOPT solve and IPOPT returns
+    ``User_Requested_Stop``: that must come out as KeyboardInterrupt (the command then exits
+    130), not as a failed attempt that ``solve_problem`` retries to "solved" (it did: a Ctrl-C
+    0.8 s into ``cycleopt solve`` ended in exit 0). The Ctrl-C is raised by a CPU-time timer's
+    handler, which CasADi runs at its interrupt check in IPOPT's iteration callback."""
+    import numpy as np
+
+    from models import load_robot
+    from ocp.problem.guess import initial_guess
+    from ocp.problem.min_time import MinTimeProblem
+    from ocp.problem.transcription import Collocation, TranscribedProblem
+
+    robot = load_robot(ROOT / "configs" / "robots" / "paper_6dof.yaml")
+    problem = MinTimeProblem(robot, "free", np.array([0.0, 3.14, 4.71, 0.0, 0.0, 3.14]),
+                             np.array([0.35, -0.25, 0.75]))
+    tp = TranscribedProblem(problem, Collocation(40, "hermite_simpson"),
+                            {"codegen": "off", "expand": False})
+    start = tp.start_point(problem, initial_guess(problem, tp))
+
+    from models.errors import watch_interrupts
+
+    previous = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGPROF)
+    watch_interrupts()  # what the command installs for SIGINT; the timer's signal gets it too
+    signal.signal(signal.SIGPROF, signal.getsignal(signal.SIGINT))
+    try:
+        signal.setitimer(signal.ITIMER_PROF, 0.03)  # well inside the solve (0.3 s and more)
+        with pytest.raises(KeyboardInterrupt):
+            tp._run(tp.solver, problem, start)
+    finally:
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGINT, previous[0])
+        signal.signal(signal.SIGPROF, previous[1])
+        watch_interrupts(reset_only=True)
+    # CasADi's own path: the solve ended as IPOPT's failure, not as the interrupt
+    assert tp.solver.stats()["return_status"] in ("User_Requested_Stop",
+                                                  "NonIpopt_Exception_Thrown")
