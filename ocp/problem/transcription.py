@@ -641,6 +641,10 @@ class TranscribedProblem:
         # time); the key says so, and the lookup does not need to build them
         self.variant = codegen.BLOCK_DERIVATIVES if self._blocks else ""
         if self.codegen == "on":
+            lib = codegen.load_nlp_library(self.oracle, variant=self.variant)
+            if lib is not None:  # (compile_nlp would say so too, after the derivatives)
+                codegen.STATS["cache_hits"] += 1
+                return lib
             try:
                 return codegen.compile_nlp(self.oracle, derivatives=self.derivatives(),
                                            variant=self.variant)
@@ -1039,7 +1043,8 @@ def motion_basis(robot, samples: int = 24, tol: float = 1e-9) -> np.ndarray:
     rng = np.random.default_rng(0)
     n = robot.n_dof
     qs = rng.uniform(-np.pi, np.pi, size=(samples, n))
-    jac = np.hstack([np.reshape(robot.tool_jacobian(q), (3, n)) for q in qs])  # (3, samples n)
+    # one mapped call: (3, samples n), the Jacobians side by side (24 calls took 36 ms)
+    jac = np.array(robot.functions["tool_jacobian"].map(samples)(qs.T))
     u, s, _ = np.linalg.svd(jac)
     rank = int(np.sum(s > tol * max(s.max(), 1.0)))
     return u[:, :max(rank, 1)]
