@@ -125,8 +125,8 @@ def _cmd_solve(args) -> int:
         raise
     out = Path(args.out) if args.out else Path("results") / job.name
     # One job solves each NLP structure once or twice: if the NLP runs interpreted (first run
-    # of a structure, no C compiler, codegen: false) CasADi's MX form sets up in 0.35 s
-    # instead of expanding it to SX in 2.3 s, and solves at most a second slower
+    # of a structure, no C compiler, codegen: false) the MX form with its block derivatives
+    # (ocp.problem.derivatives) sets up in ~0.2 s instead of expanding it to SX in 2.8 s
     # (results/bench/nlp_serialize.md); a compiled NLP is unaffected, a study still expands.
     job.solver.setdefault("expand", False)
     _plot_workers_for(job, early)

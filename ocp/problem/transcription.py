@@ -27,8 +27,10 @@ polynomial's d free values per joint, so a non-redundant arm with a fully timed 
 the degrees of freedom it needs; rows the boundary bounds already give are dropped.
 
 Each constraint group is one mapped SX function (of an interval, a control point or a node), so
-the MX graph stays small and building it takes milliseconds. What costs is ``nlpsol``'s set-up
-(expansion to one SX graph and its derivatives: ~2 s at 50 intervals). ``solver["codegen"]``:
+the MX graph stays small and building it takes milliseconds; its constraint Jacobian and
+Lagrangian Hessian are assembled from those functions' own (``ocp.problem.derivatives``), for
+the MX form and the compiled library. What costs is expanding it (``expand: true``: one SX
+graph and its derivatives, ~2.5 s at 50 intervals). ``solver["codegen"]``:
 
 - ``auto`` (default; ``$CYCLEOPT_CODEGEN`` overrides the default): if the NLP of this structure
   is compiled in the disk cache (``models.codegen``, keyed by the serialized NLP, so any change
