@@ -30,6 +30,7 @@ import numpy as np
 from ocp.problem.guess import initial_guess
 from ocp.problem.min_time import MinTimeProblem
 from ocp.problem.transcription import (
+    RESTO_MAX_ITER,
     Collocation,
     OcpResult,
     TranscribedProblem,
@@ -146,6 +147,7 @@ def _ipopt_options(solver: dict) -> dict:
             "ipopt.max_iter": int(solver.get("max_iter", 3000)),
             "ipopt.max_cpu_time": float(solver.get("max_cpu_time", 300.0)),
             "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes",
+            "ipopt.max_resto_iter": RESTO_MAX_ITER,
             "ipopt.linear_solver": "mumps",
             # expanded always: the unexpanded (MX) form sets up faster but solved the paper
             # cycle in 29 s against 16 s (5 moves x 20 intervals, same optimum)

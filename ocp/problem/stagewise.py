@@ -43,6 +43,7 @@ from models.dynamics import tool_pose
 from ocp.problem.min_time import MinTimeProblem
 from ocp.problem.transcription import (
     REGULARISATION,
+    RESTO_MAX_ITER,
     Collocation,
     Layout,
     Mesh,
@@ -287,7 +288,8 @@ class StagewiseProblem(TranscribedProblem):
                          "ipopt.tol": float(solver.get("tol", 1e-8)),
                          "ipopt.max_iter": int(solver.get("max_iter", 3000)),
                          "ipopt.max_cpu_time": float(solver.get("max_cpu_time", 300.0)),
-                         "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes"})
+                         "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes",
+                         "ipopt.max_resto_iter": RESTO_MAX_ITER})
         self.solver_name = name
         self.solver = ca.nlpsol("mintime_stagewise", name, nlp, opts)
 

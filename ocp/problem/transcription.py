@@ -596,6 +596,7 @@ class TranscribedProblem:
             "ipopt.max_iter": int(solver.get("max_iter", 3000)),
             "ipopt.max_cpu_time": float(solver.get("max_cpu_time", 300.0)),
             "ipopt.mu_strategy": "adaptive",
+            "ipopt.max_resto_iter": RESTO_MAX_ITER,
             "ipopt.sb": "yes",
             "ipopt.linear_solver": "mumps",
             "expand": bool(solver.get("expand", EXPAND)),
@@ -982,6 +983,13 @@ def radau_law_nodes(mesh: Mesh, rest_end: bool, target_joints: bool):
 
 
 REGULARISATION = 1e-6
+#: IPOPT's ``max_resto_iter``: a solve that has spent this many successive iterations in the
+#: restoration phase stops (status Maximum_Iterations_Exceeded) instead of running on to
+#: ``max_iter``, so that ``solve_problem``'s next attempt starts. A solve that converges takes
+#: 13-190 iterations in all on the example jobs; the PUMA 560 path law at 12 intervals (AMD
+#: EPYC) reached T within 0.05 % of the optimum, primal infeasibility ~3e-6, and then stayed
+#: in restoration for 2860 iterations (70 s) without leaving it.
+RESTO_MAX_ITER = 200
 # the OCP keeps jerk below this x the limit (room for the sampled table's rounding, and below
 # smooth.JERK_MARGIN = 0.98 so that Ruckig's FIR reference needs no window)
 OCP_JERK_MARGIN = 0.97
