@@ -167,6 +167,9 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
     coarse-to-fine route 50-190 in total, so continuation is the fallback, not the default.
     ``iterations`` and ``solve_time`` count every attempt; ``stats["attempts"]`` lists them.
 
+    If every attempt fails, the requested mesh is solved once more from the last iterate on it
+    (``_restart``: attempt ``"restart"``).
+
     ``warm`` (studies): first solve from the nearest finished case of the same structure
     (``WarmStart``; the same NLP as the cold solve: t_ref, parameters and bounds from the IK
     guess); if that fails, everything above from the IK guess, as without ``warm``."""
@@ -213,6 +216,49 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
                              "status": res.status, "iterations": res.iterations})
         res.iterations += spent_iter
         res.solve_time += spent_time
+    if not res.success and _restartable(res):
+        res = _restart(problem, tp, res, attempts, method.intervals)
     res.stats["attempts"] = attempts
     res.stats["wall_time_s"] = time.perf_counter() - t0
     return res
+
+
+#: IPOPT statuses after which no restart is tried: the user's time budget is spent, or the
+#: last iterate holds no numbers to start from
+NO_RESTART = ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded", "Invalid_Number_Detected",
+              "User_Requested_Stop")
+
+
+def _restartable(res: OcpResult) -> bool:
+    """A failed solve whose last iterate (on the requested mesh) can start another one."""
+    if res.status in NO_RESTART or res.trajectory is None:
+        return False
+    d = np.asarray(res.durations, float)
+    return bool(np.all(np.isfinite(d)) and np.all(d > 0) and np.all(np.isfinite(res.q))
+                and np.all(np.isfinite(res.qd)))
+
+
+def _restart(problem: MinTimeProblem, tp: TranscribedProblem, failed: OcpResult,
+             attempts: list, intervals: int) -> OcpResult:
+    """The last resort: the requested mesh once more, from the last iterate of the failed
+    solve on it (``guess_from_result``: its motion resampled, the law's states recomputed from
+    it, the NLP scaled by its T instead of the slow IK guess's).
+
+    IPOPT can stall near a solution: the PUMA 560 path law at 12 intervals (on an AMD EPYC,
+    not on the Intel machines) came within 0.05 % of the optimal T with a primal infeasibility
+    of ~3e-6 it could not reduce (multipliers ~400, nearly dependent law and defect rows), and
+    stayed in the restoration phase until ``max_iter``. Restarted with the same NLP, scaling
+    and iterate it stalls again; from the resampled, re-scaled iterate it converges in 14
+    iterations. Jobs whose earlier attempts solve never get here. The restart's iterations and
+    time add to the failed attempts'; if it fails too, the failed attempt's result stands, so
+    a failed job reports what it reported before."""
+    log.info("solve failed (%s); restarting the %d-interval mesh from its last iterate "
+             "(T = %.4f s)", failed.status, intervals, failed.cycle_time)
+    again = tp.solve(problem, guess_from_result(problem, failed, tp))
+    attempts.append({"intervals": intervals, "start": "restart", "status": again.status,
+                     "iterations": again.iterations})
+    keep = again if again.success else failed
+    other = failed if again.success else again
+    keep.iterations += other.iterations
+    keep.solve_time += other.solve_time
+    return keep

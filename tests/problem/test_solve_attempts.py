@@ -1,13 +1,18 @@
 """solve_problem's bookkeeping: ``iterations`` is every attempt's iterations, each counted once
-(the direct solve, the coarse mesh, the fine solve from it), as ``stats["attempts"]`` lists
-them."""
+(the direct solve, the coarse mesh, the fine solve from it, the restart), as
+``stats["attempts"]`` lists them; and the restart of the requested mesh from the last iterate
+when every other attempt failed."""
 
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 from ocp.app.job import load_job
 from ocp.app.stages import build_problem
+from ocp.problem import solve as solve_mod
 from ocp.problem.solve import solve_problem
-from ocp.problem.transcription import Collocation
+from ocp.problem.transcription import RESTO_MAX_ITER, Collocation, TranscribedProblem
 
 JOB = Path(__file__).resolve().parents[2] / "configs" / "paper_6dof.yaml"
 
@@ -18,6 +23,53 @@ def test_failed_direct_and_coarse_solves_are_counted_once():
     solver = dict(job.solver, max_iter=3, codegen="off")  # too few: every attempt fails
     res = solve_problem(problem, Collocation(30, job.scheme, job.degree), solver, hint)
     attempts = res.stats["attempts"]
-    assert not res.success and [a["start"] for a in attempts] == ["ik", "ik"]
-    assert [a["intervals"] for a in attempts] == [30, 20]
-    assert res.iterations == sum(a["iterations"] for a in attempts) == 6
+    assert not res.success and [a["start"] for a in attempts] == ["ik", "ik", "restart"]
+    assert [a["intervals"] for a in attempts] == [30, 20, 30]
+    assert res.iterations == sum(a["iterations"] for a in attempts) == 9
+    # a failed restart leaves the failed attempt's result (and status) standing
+    assert res.status == attempts[0]["status"] == "Maximum_Iterations_Exceeded"
+
+
+def test_a_mesh_whose_attempts_all_fail_is_restarted_from_its_last_iterate(monkeypatch):
+    """The first two solves (direct IK start on 30 intervals, the coarse mesh) are forced to
+    fail (run by an NLP of the same mesh with max_iter=8); the restart of the 30-interval
+    mesh from the direct solve's last iterate then solves it, to the T of the direct solve
+    that is not forced to fail."""
+    job = load_job(JOB)
+    problem, hint = build_problem(job)
+    solver = dict(job.solver, codegen="off")
+    method = Collocation(30, job.scheme, job.degree)
+    plain = solve_problem(problem, method, solver, hint)
+    assert plain.success and [a["start"] for a in plain.stats["attempts"]] == ["ik"]
+
+    real_solve, calls = TranscribedProblem.solve, []
+
+    def failing_first_two(self, problem, guess):
+        calls.append(self.mesh.n_nodes)
+        if len(calls) <= 2:
+            capped = solve_mod.transcribe(problem, self.method, {**solver, "max_iter": 8})
+            return real_solve(capped, problem, guess)
+        return real_solve(self, problem, guess)
+
+    monkeypatch.setattr(TranscribedProblem, "solve", failing_first_two)
+    res = solve_problem(problem, method, solver, hint)
+    attempts = res.stats["attempts"]
+    assert [(a["start"], a["intervals"]) for a in attempts] == \
+        [("ik", 30), ("ik", 20), ("restart", 30)]
+    assert [a["status"] for a in attempts[:2]] == ["Maximum_Iterations_Exceeded"] * 2
+    assert res.success and attempts[-1]["status"] == res.status
+    assert res.iterations == sum(a["iterations"] for a in attempts)
+    # the same T (the joints the law leaves free are pinned by the tiny regulariser only)
+    assert res.cycle_time == pytest.approx(plain.cycle_time, rel=1e-6)
+    assert np.isclose(res.durations.sum(), res.cycle_time)
+
+
+def test_ipopt_stops_a_solve_stuck_in_restoration():
+    """A solve that stays in IPOPT's restoration phase stops after RESTO_MAX_ITER successive
+    iterations (then the next attempt starts) instead of running on to max_iter."""
+    job = load_job(JOB)
+    problem, _ = build_problem(job)
+    tp = solve_mod.transcribe(problem, Collocation(10, job.scheme, job.degree),
+                              dict(job.solver, codegen="off"))
+    opts = tp._warm_source[1]
+    assert opts["ipopt.max_resto_iter"] == RESTO_MAX_ITER < opts["ipopt.max_iter"]
