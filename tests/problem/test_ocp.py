@@ -1114,7 +1114,8 @@ def test_auto_codegen_runs_one_background_compilation_at_a_time(tmp_path, monkey
     from ocp.problem.transcription import TranscribedProblem
 
     monkeypatch.setenv("CYCLEOPT_CACHE", str(tmp_path))
-    (tmp_path / "nlp_other.lock").write_text("1\n")  # a compilation in progress
+    # a compilation in progress: a lock of a live process (this one; "1" alone is no lock)
+    (tmp_path / "nlp_other.lock").write_text(codegen.lock_text(token="other"))
     robot = one_joint_robot("prismatic_z", 2.0, 10.0)
     q0, q1 = np.array([0.0]), np.array([0.4])
     problem = MinTimeProblem(robot, "free", q0, robot.tool_position(q1), q_target=q1)
