@@ -204,6 +204,9 @@ def toppra_ruckig(ctx: TableContext) -> Candidate:
     cand.smoothed, cand.settings = prof.smoothed, dict(prof.settings)
     if prof.ok and not ctx.law_timing_kept():
         cand.smoothed = _keep_on_path(ctx, cand)
+    elif prof.ok:  # (it was called "gave no table that verifies", which it had)
+        cand.reason = ("not a candidate: the law-timed table verified, and postprocess.timing: "
+                       "law keeps the law's timing (timing: fastest would compare them)")
     else:
         cand.reason = "TOPP-RA + Ruckig gave no table that verifies"
     return cand
