@@ -588,8 +588,10 @@ def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> list[floa
                 problems.setdefault(f"{src}: a key path names nothing in this case: {exc}",
                                     []).append(index)
                 continue
-            except ConfigError as exc:
+            except ConfigError as exc:  # the value may come from the base job or an axis
                 for p in exc.problems:
+                    p = p.replace(f"{src}: ", f"{src}: the case's job (base job {study.base} "
+                                  "with the study's values): ", 1)
                     problems.setdefault(p, []).append(index)
                 continue
             cv = ({"operation": op.name} if op else {}) | values

@@ -107,6 +107,20 @@ def test_bad_study_is_one_config_error(tmp_path, over, pattern):
     assert "\n" not in str(err.value)
 
 
+def test_a_bad_value_in_the_base_job_names_the_base_job(tmp_path):
+    """A case's job is the base job with the study's values: an error in it names the base
+    job file too (it named only the study file, where the key is not)."""
+    base = tmp_path / "base.yaml"
+    base.write_text(BASE.read_text().replace("cycle: 0.004", "cycle: -0.004").replace(
+        "robots/paper_6dof.yaml", str(BASE.parent / "robots" / "paper_6dof.yaml")))
+    path = write_study(tmp_path, base="base.yaml",
+                       axes=[{"key": "limits.torque_scale", "values": [0.9, 1.0]}])
+    with pytest.raises(ConfigError, match=r"base job base\.yaml .*postprocess\.cycle = "
+                                          r"-0\.004, .*\(cases 0, 1\)") as err:
+        load_study(path)
+    assert "\n" not in str(err.value)
+
+
 WS = "target.position"
 
 
