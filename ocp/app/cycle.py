@@ -282,28 +282,61 @@ def _single_section(ctx: TableContext, k: int):
     return chosen, np.full(len(chosen.table.time), k)
 
 
+#: a via section's smoothed table that breaks a limit is made again from its OCP motion slowed
+#: by the factor the breach asks for, at most this many times in all (as ``sampled_profile``)
+VIA_ATTEMPTS = 6
+
+
 def _via_section(job: Job, ctxs: list[TableContext], first: int):
-    """Moves that fly by vias between two stops: the OCP's motion over the section."""
+    """Moves that fly by vias between two stops: the OCP's motion over the section. Ruckig's
+    smoothing can break the effort limit where the OCP rides it (2x on a URDF arm without
+    acceleration limits: Ruckig then catches up with the filtered reference unboundedly); the
+    table is then made again from the OCP motion slowed by max(r_v, sqrt(r_a), cbrt(r_j),
+    sqrt(r_tau)), each move's rows checked with its own payload."""
     from ocp.profile.smooth import sampled_profile, smooth
 
     robot = ctxs[0].problem.robot
     traj, starts = _joined(ctxs)
     all_jerk = all(c.problem.jerk_limited for c in ctxs)
-    try:
-        if all_jerk:
-            sm = sampled_profile(robot, traj, job.cycle, effort_scale=job.torque_scale)
-            name, slow = CYCLE_SAMPLED, sm.duration / traj.duration
-        else:
-            sm = smooth(robot, traj, job.cycle, effort_scale=job.torque_scale)
-            name, slow = CYCLE_SMOOTHED, 1.0
-    except (SolveError, ValueError) as exc:
-        return Candidate(CYCLE_SAMPLED if all_jerk else CYCLE_SMOOTHED,
-                         reason=f"the section's table failed: {exc}"), None
-    cand = Candidate(name, smoothed=sm, table=sm.trajectory)
-    t_ocp = np.minimum(sm.trajectory.time / slow, traj.duration)
+    scale = 1.0
+    for _ in range(VIA_ATTEMPTS):
+        try:
+            if all_jerk:  # (sampled_profile slows itself)
+                sm = sampled_profile(robot, traj, job.cycle, effort_scale=job.torque_scale)
+                name, slow = CYCLE_SAMPLED, sm.duration / traj.duration
+            else:
+                sm = smooth(robot, _slowed(traj, scale), job.cycle,
+                            effort_scale=job.torque_scale)
+                name, slow = CYCLE_SMOOTHED, scale
+        except (SolveError, ValueError) as exc:
+            return Candidate(CYCLE_SAMPLED if all_jerk else CYCLE_SMOOTHED,
+                             reason=f"the section's table failed: {exc}"), None
+        local = _rows_moves(sm.trajectory, ctxs, starts, slow, traj.duration)
+        grow = _section_excess(job, ctxs, sm, local)
+        if all_jerk or grow <= 1.0:
+            break
+        scale *= grow * (1.0 + 1e-3)
+    return Candidate(name, smoothed=sm, table=sm.trajectory), local + first
+
+
+def _slowed(traj: Trajectory, s: float) -> Trajectory:
+    """``traj`` run ``s`` times slower: q(t / s), qd(t / s) / s, qdd(t / s) / s^2."""
+    if s == 1.0:
+        return traj
+
+    def interp(t):
+        q, qd, qdd = traj.sample(np.asarray(t, float) / s)
+        return q, qd / s, qdd / s**2
+
+    return Trajectory(traj.time * s, traj.position, traj.velocity / s,
+                      traj.acceleration / s**2, None, label=traj.label, interpolant=interp)
+
+
+def _rows_moves(tab: Trajectory, ctxs, starts, slow: float, duration: float) -> np.ndarray:
+    """Per row of a section's table, the index of its move in the section; the rows' efforts
+    are made again with that move's robot (its payload: the table's are the first move's)."""
+    t_ocp = np.minimum(tab.time / slow, duration)
     local = np.clip(np.searchsorted(starts, t_ocp, side="right") - 1, 0, len(ctxs) - 1)
-    # the table's efforts are the first move's robot's: each row gets its own move's payload
-    tab = sm.trajectory
     effort = np.array(tab.effort, dtype=float)
     for i in range(1, len(ctxs)):
         sel = local == i
@@ -311,7 +344,22 @@ def _via_section(job: Job, ctxs: list[TableContext], first: int):
             effort[sel] = ctxs[i].problem.robot.inverse_dynamics(
                 tab.position[sel], tab.velocity[sel], tab.acceleration[sel])
     tab.effort = effort
-    return cand, local + first
+    return local
+
+
+def _section_excess(job: Job, ctxs, sm, local) -> float:
+    """How much slower the section must run for its table to keep every limit (1: none
+    broken): the kinematic ratios of the table's verification, the effort's from each row's
+    own move's efforts."""
+    ver = sm.verification or {}
+
+    def ratio(key):  # None when the robot has no such limit
+        return max(float(ver.get(key) or 1.0), 1.0)
+
+    lim = ctxs[0].problem.robot.limits.effort * job.torque_scale
+    r_tau = float(np.max(np.abs(sm.trajectory.effort) / lim)) if np.all(lim > 0) else 1.0
+    return max(ratio("max_velocity_ratio"), np.sqrt(ratio("max_acceleration_ratio")),
+               np.cbrt(ratio("max_jerk_ratio")), np.sqrt(max(r_tau, 1.0)))
 
 
 def _joined(ctxs: list[TableContext], dwells=None):

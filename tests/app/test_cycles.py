@@ -194,6 +194,29 @@ def test_rows_of_a_via_section_carry_each_moves_payload(tmp_path, jerk):
     assert [m["payload_kg"] for m in s["moves"]] == [1.0, 3.0, 1.0]
 
 
+def test_via_section_of_an_arm_without_acceleration_limits_keeps_its_efforts(tmp_path):
+    """No acceleration (nor jerk) limit, as in most URDFs: Ruckig's smoothing of a via
+    section overshot the effort limit the OCP rides (11.4 N against 10 N here: the job failed
+    its row check, exit 1); the section is made again from its OCP motion slowed just enough.
+    From the CSV: every effort within the limit, as m x acceleration, and the table no faster
+    than the bang-bang closed form of the two moves (1 m out through the via, 1 m back)."""
+    robot = slider(mass=2.0)
+    lim = robot["joints"][0]["limits"]
+    del lim["acceleration"], lim["jerk"]
+    lim["effort"] = 10.0
+    moves = [{"target": {"joints": [0.5]}, "via": True},
+             {"target": {"joints": [1.0]}, "dwell": 0.02}, {"target": "start"}]
+    s = solve(cycle_job(robot, [0.0], moves), tmp_path)
+    assert s["status"] == "solved", s.get("reason")
+    rows = read_table(tmp_path / "setpoints.csv")
+    acc = np.array([float(r["x_acceleration"]) for r in rows])
+    eff = np.array([float(r["x_effort"]) for r in rows])
+    assert np.max(np.abs(eff - 2.0 * acc)) <= 1e-9 * np.max(np.abs(eff))
+    assert np.max(np.abs(eff)) <= 10.0 * (1 + 1e-9)
+    exact = 2 * 2 * math.sqrt(1.0 / 5.0)  # F / m = 5 m/s^2
+    assert s["cycle_time_s"] >= exact and abs(rel(s["ocp_cycle_time_s"], exact)) <= 2e-3
+
+
 def test_cycle_reexports_at_another_cycle(tmp_path):
     """cycleopt export on a cycle's folder: the sections made again from the stored OCP
     motions at 1 ms, checked here from the CSV (rows at k x 1 ms, start and end at rest at the
