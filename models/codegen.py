@@ -191,8 +191,9 @@ def verified_path(path: Path, **identity) -> Path | None:
 
 def quarantine(path: Path, why: str) -> None:
     """Move ``path`` (file or folder) and its record aside into the cache's quarantine folder
-    with a note why, warn once per path; never raises (a file that cannot be moved stays, and
-    is doubted again next time)."""
+    with a note why, warn once per path; never raises. Where it cannot be moved (the
+    quarantine name taken by a file, say) it is deleted, so that it is built again; where it
+    cannot be deleted either (a read-only cache) it stays, and is doubted again next time."""
     path = Path(path)
     key = str(path)
     if key not in _WARNED:
@@ -209,7 +210,19 @@ def quarantine(path: Path, why: str) -> None:
         if rec.exists():
             os.replace(rec, qdir / f"{rec.name}.{stamp}")
     except OSError as err:
-        log.info("codegen: cannot quarantine %s: %s", path, err)
+        log.info("codegen: cannot quarantine %s (%s): deleting it", path, err)
+        _delete(path)
+        _delete(record_path(path))
+
+
+def _delete(path: Path) -> None:
+    try:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif os.path.lexists(path):
+            path.unlink()
+    except OSError as err:
+        log.info("codegen: cannot delete %s either: %s", path, err)
 
 
 def _same_signature(loaded: ca.Function, ref: ca.Function) -> bool:

@@ -87,6 +87,19 @@ def test_intact_library_is_used(built, tmp_path):
     _solves(_run(cache, "solve"), "compiled")
 
 
+def test_damaged_library_where_the_quarantine_name_is_a_file_is_deleted(built, tmp_path):
+    """The quarantine folder's name taken by a file: the damaged library cannot be moved
+    there; it is deleted (with its record), so that the next compilation can replace it (it
+    stayed, and every run warned and solved interpreted)."""
+    cache, _, lib = _fresh(built, tmp_path)
+    lib.write_bytes(os.urandom(lib.stat().st_size))
+    (cache / codegen.QUARANTINE_DIR).write_text("not a folder")
+    _solves(_run(cache, "solve"), "interpreted")
+    assert not os.path.lexists(lib) and not (cache / (lib.name + ".json")).exists()
+    assert _run(cache, "compile").returncode == 0
+    _solves(_run(cache, "solve"), "compiled")
+
+
 @pytest.mark.parametrize("damage", ["truncated", "random", "empty", "foreign", "directory",
                                     "no record", "flipped byte"])
 def test_damaged_library_is_quarantined_and_the_solve_interpreted(built, tmp_path, damage):
