@@ -790,6 +790,21 @@ def _release_lock(lock: Path, token: str | None) -> None:
         pass
 
 
+def _end_with_the_compiler() -> None:
+    """On SIGTERM the background compiler takes its process group along (the C compiler and
+    what it started: cc1, as, which lived on to the end of their compilation), then ends
+    through its cleanup (lock, source file)."""
+    import signal
+
+    def end(signum, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # (the group's signal reaches us too)
+        if os.getpgrp() == os.getpid():  # its own group (compile_nlp_in_background: a session)
+            os.killpg(os.getpid(), signal.SIGTERM)
+        raise SystemExit(143)
+
+    signal.signal(signal.SIGTERM, end)
+
+
 def _background_main(argv=None) -> int:
     """``python -m models.codegen nlp FILE --key K --cache DIR --lock L --flags ...``: compile a
     saved NLP oracle (``compile_nlp_in_background``). Exit 0 on success, 1 on failure (the
@@ -809,6 +824,7 @@ def _background_main(argv=None) -> int:
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     background_priority()
+    _end_with_the_compiler()
     cache, src = Path(args.cache), Path(args.source)
     try:
         packed = ca.FileDeserializer(str(src)).unpack()  # [oracle, its derivatives...]

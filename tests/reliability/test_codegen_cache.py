@@ -204,3 +204,40 @@ def test_work_folders_of_killed_compilers_are_removed(tmp_path):
         assert work.name.startswith(f".nlp{key}.{os.getpid()}.")
     finally:
         shutil.rmtree(work)
+
+
+def test_a_terminated_background_compiler_takes_the_c_compiler_along(tmp_path, monkeypatch):
+    """SIGTERM to the background compiler ends the C compiler it runs and what that started
+    (cc1 compiled on to its end), and releases the lock. The C compiler here is a script that
+    starts a long child and waits for it."""
+    import signal
+    import time
+
+    pidfile = tmp_path / "child.pid"
+    fake = tmp_path / "fakecc"
+    fake.write_text(f"#!/bin/sh\nsleep 300 &\necho $! > {pidfile}\nwait\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    monkeypatch.setenv("PYTHONPATH", str(ROOT))
+    cache = tmp_path / "cache"
+    x = ca.MX.sym("x", 2)
+    oracle = codegen.nlp_oracle({"x": x, "p": ca.MX.sym("p", 0), "f": ca.sumsqr(x),
+                                 "g": x[0] + x[1]})
+    proc = codegen.compile_nlp_in_background(oracle, cache_dir=cache)
+    assert proc is not None
+    deadline = time.monotonic() + 120
+    while not (pidfile.is_file() and pidfile.read_text().strip()):
+        assert time.monotonic() < deadline and proc.poll() is None, "the compiler never ran"
+        time.sleep(0.1)
+    child = int(pidfile.read_text())
+    assert codegen.process_start(child) is not None
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=60)
+    deadline = time.monotonic() + 10
+    while codegen.process_start(child) is not None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    alive = codegen.process_start(child) is not None
+    if alive:
+        os.kill(child, signal.SIGKILL)
+    assert not alive, "the C compiler's child outlived the terminated background compiler"
+    assert not list(cache.glob("nlp_*.lock"))
