@@ -290,9 +290,10 @@ VIA_ATTEMPTS = 6
 def _via_section(job: Job, ctxs: list[TableContext], first: int):
     """Moves that fly by vias between two stops: the OCP's motion over the section. Ruckig's
     smoothing can break the effort limit where the OCP rides it (2x on a URDF arm without
-    acceleration limits: Ruckig then catches up with the filtered reference unboundedly); the
-    table is then made again from the OCP motion slowed by max(r_v, sqrt(r_a), cbrt(r_j),
-    sqrt(r_tau)), each move's rows checked with its own payload."""
+    acceleration limits: Ruckig then catches up with the filtered reference unboundedly), and
+    the sampled OCP slows itself for the first move's payload only; the table is then made
+    again from the OCP motion slowed by max(r_v, sqrt(r_a), cbrt(r_j), sqrt(r_tau)), each
+    move's rows checked with its own payload."""
     from ocp.profile.smooth import sampled_profile, smooth
 
     robot = ctxs[0].problem.robot
@@ -301,8 +302,9 @@ def _via_section(job: Job, ctxs: list[TableContext], first: int):
     scale = 1.0
     for _ in range(VIA_ATTEMPTS):
         try:
-            if all_jerk:  # (sampled_profile slows itself)
-                sm = sampled_profile(robot, traj, job.cycle, effort_scale=job.torque_scale)
+            if all_jerk:  # (it slows itself for the first move's payload)
+                sm = sampled_profile(robot, _slowed(traj, scale), job.cycle,
+                                     effort_scale=job.torque_scale)
                 name, slow = CYCLE_SAMPLED, sm.duration / traj.duration
             else:
                 sm = smooth(robot, _slowed(traj, scale), job.cycle,
@@ -313,9 +315,9 @@ def _via_section(job: Job, ctxs: list[TableContext], first: int):
                              reason=f"the section's table failed: {exc}"), None
         local = _rows_moves(sm.trajectory, ctxs, starts, slow, traj.duration)
         grow = _section_excess(job, ctxs, sm, local)
-        if all_jerk or grow <= 1.0:
+        if grow <= 1.0:
             break
-        scale *= grow * (1.0 + 1e-3)
+        scale = slow * grow * (1.0 + 1e-3)
     return Candidate(name, smoothed=sm, table=sm.trajectory), local + first
 
 
