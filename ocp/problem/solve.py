@@ -223,10 +223,11 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
     return res
 
 
-#: IPOPT statuses after which no restart is tried: the user's time budget is spent, or the
-#: last iterate holds no numbers to start from
+#: IPOPT statuses after which no restart is tried: the user's time budget is spent, the last
+#: iterate holds no numbers to start from, or IPOPT ended at a point of local infeasibility
+#: (a restart from it would most likely end there again: an infeasible job fails without it)
 NO_RESTART = ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded", "Invalid_Number_Detected",
-              "User_Requested_Stop")
+              "User_Requested_Stop", "Infeasible_Problem_Detected")
 
 
 def _restartable(res: OcpResult) -> bool:
