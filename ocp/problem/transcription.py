@@ -577,14 +577,14 @@ class TranscribedProblem:
         self.row_scale_fn = ca.Function("row_scale", [c.p], [ca.vertcat(*self._row_scales)])
         U = c.v["U"]
         self.regulariser = REGULARISATION * ca.sumsqr(U) / U.numel()
+        self.objective = ca.sum1(c.v["T"]) + self.regulariser  # (the solver's and derivatives')
 
     @property
     def jerk_limited(self) -> bool:
         return bool(np.any(self.jerk_mask))
 
     def _make_solver(self, c, solver: dict) -> None:
-        objective = ca.sum1(c.v["T"]) + self.regulariser
-        nlp = {"x": c.w, "p": c.p, "f": objective, "g": self.g}
+        nlp = {"x": c.w, "p": c.p, "f": self.objective, "g": self.g}
         opts = {"print_time": False}
         if solver.get("name", "ipopt") != "ipopt":
             opts.update({"fatrop.print_level": int(solver.get("print_level", 0)),
@@ -625,8 +625,7 @@ class TranscribedProblem:
         lack their form (CasADi's own derivatives then)."""
         if self._blocks and self._derivatives is None:
             c = self.cols
-            objective = ca.sum1(c.v["T"]) + self.regulariser
-            self._derivatives = self.calls.derivatives(c.w, c.p, objective, self.g) or {}
+            self._derivatives = self.calls.derivatives(c.w, c.p, self.objective, self.g) or {}
         return self._derivatives or {}
 
     def _library(self, nlp):
