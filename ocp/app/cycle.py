@@ -313,7 +313,8 @@ def _via_section(job: Job, ctxs: list[TableContext], first: int):
         except (SolveError, ValueError) as exc:
             return Candidate(CYCLE_SAMPLED if all_jerk else CYCLE_SMOOTHED,
                              reason=f"the section's table failed: {exc}"), None
-        local = _rows_moves(sm.trajectory, ctxs, starts, slow, traj.duration)
+        local = _rows_moves(sm.trajectory, ctxs, starts, slow, traj.duration,
+                            by_position=not all_jerk, ocp=traj)
         grow = _section_excess(job, ctxs, sm, local)
         if grow <= 1.0:
             break
@@ -334,11 +335,27 @@ def _slowed(traj: Trajectory, s: float) -> Trajectory:
                       traj.acceleration / s**2, None, label=traj.label, interpolant=interp)
 
 
-def _rows_moves(tab: Trajectory, ctxs, starts, slow: float, duration: float) -> np.ndarray:
+def _rows_moves(tab: Trajectory, ctxs, starts, slow: float, duration: float,
+                by_position: bool = False, ocp: Trajectory | None = None) -> np.ndarray:
     """Per row of a section's table, the index of its move in the section; the rows' efforts
-    are made again with that move's robot (its payload: the table's are the first move's)."""
-    t_ocp = np.minimum(tab.time / slow, duration)
-    local = np.clip(np.searchsorted(starts, t_ocp, side="right") - 1, 0, len(ctxs) - 1)
+    are made again with that move's robot (its payload: the table's are the first move's).
+
+    A sampled table is the OCP motion run ``slow`` times slower: its rows map by time. Ruckig's
+    table (``by_position``) tracks the OCP with a lag that is not uniform (it fell 0.6 s behind
+    a 0.68 s section: the move column cut at the OCP's arrival left move 0 0.26 m short of its
+    via); there a move starts at the row nearest (joint space) to the OCP's joints at that
+    move's start, searched in order from the previous boundary."""
+    if by_position and ocp is not None and len(ctxs) > 1:
+        local = np.zeros(len(tab.time), dtype=int)
+        lo = 0
+        for i in range(1, len(ctxs)):
+            q_b, _, _ = ocp.sample(np.array([starts[i]]))
+            dist = np.linalg.norm(tab.position[lo:] - np.reshape(q_b, (1, -1)), axis=1)
+            lo += int(np.argmin(dist))
+            local[lo:] = i
+    else:
+        t_ocp = np.minimum(tab.time / slow, duration)
+        local = np.clip(np.searchsorted(starts, t_ocp, side="right") - 1, 0, len(ctxs) - 1)
     effort = np.array(tab.effort, dtype=float)
     for i in range(1, len(ctxs)):
         sel = local == i

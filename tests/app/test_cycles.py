@@ -370,3 +370,42 @@ def test_one_free_move_cycle_reexports_its_own_table(tmp_path):
     for r1, r2 in zip(solved, again):
         for key in r1:
             assert abs(float(r1[key]) - float(r2[key])) < 1e-9, key
+
+
+def test_move_column_of_a_smoothed_via_section_follows_the_table(tmp_path):
+    """A via 5 mm above a stop on the paper arm, OCP without jerk limits (the section is made
+    jerk-limited by Ruckig, whose table lags the OCP by ~0.6 s here): the rows of move 0 must
+    be the ones that reach its via. The ``move`` column was cut at the OCP's arrival time, so
+    move 0 ended 0.26 m from its via and move 1 (its own payload) got the rest of the way.
+    Checked from the CSV: the tool of move 0's rows passes the via within its tolerance +
+    path_tolerance, and the efforts are each row's move payload's inverse dynamics."""
+    from models import load_robot
+
+    via, stop = [0.35, -0.25, 0.80], [0.35, -0.25, 0.795]
+    import yaml
+
+    robot = yaml.safe_load((CONFIGS / "robots" / "paper_6dof.yaml").read_text())
+    data = {"name": "cycle", "robot": robot,
+            "start": {"joints": [0.0, 3.14, 4.71, 0.0, 0.0, 3.14]}, "payload": {"mass": 1.0},
+            "moves": [{"name": "a", "target": {"position": via}, "via": True, "tolerance": 0.01},
+                      {"name": "b", "target": {"position": stop}, "payload": {"mass": 4.0}},
+                      {"name": "home", "target": "start"}],
+            "transcription": {"intervals": 12, "jerk": False},
+            "postprocess": {"cycle": 0.004}, "plots": False}
+    s = solve(data, tmp_path)
+    assert s["status"] == "solved", s.get("reason")
+    rows = read_table(tmp_path / "setpoints.csv")
+    move = np.array([int(r["move"]) for r in rows])
+    tool = np.array([[float(r[f"tool_{c}"]) for c in "xyz"] for r in rows])
+    assert np.all(np.diff(move) >= 0)
+    last0 = np.flatnonzero(move == 0)[-1]
+    miss = np.min(np.linalg.norm(tool[:last0 + 2] - np.array(via), axis=1))
+    assert miss <= 0.01 + 0.005 + 1e-9
+    base = load_robot(CONFIGS / "robots" / "paper_6dof.yaml")
+    robots = {0: base.with_payload(1.0), 1: base.with_payload(4.0), 2: base.with_payload(1.0)}
+    names = base.joint_names
+    for i, r in enumerate(rows):
+        q, qd, qdd, tau = (np.array([float(r[f"{j}_{k}"]) for j in names])
+                           for k in ("position", "velocity", "acceleration", "effort"))
+        ref = np.asarray(robots[move[i]].inverse_dynamics(q, qd, qdd)).ravel()
+        assert np.max(np.abs(tau - ref) / base.limits.effort) <= 1e-9
