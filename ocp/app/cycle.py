@@ -316,6 +316,8 @@ def _via_section(job: Job, ctxs: list[TableContext], first: int):
         local = _rows_moves(sm.trajectory, ctxs, starts, slow, traj.duration,
                             by_position=not all_jerk, ocp=traj)
         grow = _section_excess(job, ctxs, sm, local)
+        if not all_jerk:  # Ruckig's tracking cuts the corner at a via (less when slower)
+            grow = max(grow, np.cbrt(_via_miss_ratio(job, ctxs, sm.trajectory, first)))
         if grow <= 1.0:
             break
         scale = slow * grow * (1.0 + 1e-3)
@@ -364,6 +366,21 @@ def _rows_moves(tab: Trajectory, ctxs, starts, slow: float, duration: float,
                 tab.position[sel], tab.velocity[sel], tab.acceleration[sel])
     tab.effort = effort
     return local
+
+
+def _via_miss_ratio(job: Job, ctxs, tab: Trajectory, first: int) -> float:
+    """The largest (distance of the section's table from a via) / (its tolerance +
+    path_tolerance) over the section's vias (1: none missed), as ``_via_misses`` measures it."""
+    tool = ctxs[0].problem.robot.tool_position(tab.position)
+    a, d = tool[:-1], tool[1:] - tool[:-1]
+    worst = 1.0
+    for k, ctx in enumerate(ctxs[:-1]):
+        point = ctx.problem.p_target
+        s = np.clip(np.einsum("ij,ij->i", point - a, d) / np.maximum(
+            np.einsum("ij,ij->i", d, d), 1e-300), 0.0, 1.0)
+        miss = float(np.min(np.linalg.norm(a + s[:, None] * d - point, axis=1)))
+        worst = max(worst, miss / (job.moves[first + k].tolerance + job.path_tolerance))
+    return worst
 
 
 def _section_excess(job: Job, ctxs, sm, local) -> float:
@@ -437,7 +454,7 @@ def verify_cycle(job: Job, setup: CycleSetup, ctxs, table: Trajectory, move_of_r
                       **_move_ratios(ctx.problem.robot, table, rows, job.torque_scale)})
     ver["law_residual_m"] = worst
     ver["moves"] = moves  # the figures of each move's rows (its own payload's efforts)
-    ver["vias"] = _via_misses(job, setup, table, ver)
+    ver["vias"] = _via_misses(job, setup, table, ver, move_of_row)
     return ver
 
 
@@ -459,15 +476,24 @@ def _move_ratios(robot, table: Trajectory, rows, effort_scale: float) -> dict:
             "max_acceleration_ratio": float(np.max(np.abs(qdd) / acc))}
 
 
-def _via_misses(job: Job, setup: CycleSetup, table: Trajectory, ver: dict) -> list[dict]:
-    """Per via: the distance of the table's tool path (rows joined by straight lines) from the
-    via point, against tolerance + postprocess.path_tolerance."""
-    tool = setup.problems[0].robot.tool_position(table.position)
+def _via_misses(job: Job, setup: CycleSetup, table: Trajectory, ver: dict,
+                move_of_row) -> list[dict]:
+    """Per via: the distance of the via's own move's tool path (its rows and the next move's
+    first, joined by straight lines) from the via point, against tolerance +
+    postprocess.path_tolerance. (Measured over the whole table, a via missed by 79 mm passed
+    because another move of the cycle came within 5 mm of the point.)"""
+    tool_all = setup.problems[0].robot.tool_position(table.position)
     out = []
     for k, mv in enumerate(job.moves):
         if not mv.via:
             continue
         point = setup.problems[k].p_target
+        rows = np.flatnonzero(move_of_row == k)
+        if not rows.size:
+            continue
+        tool = tool_all[rows[0]:min(rows[-1] + 2, len(tool_all))]
+        if len(tool) < 2:
+            tool = np.vstack([tool, tool])
         a, b = tool[:-1], tool[1:]
         d = b - a
         s = np.clip(np.einsum("ij,ij->i", point - a, d) / np.maximum(

@@ -409,3 +409,33 @@ def test_move_column_of_a_smoothed_via_section_follows_the_table(tmp_path):
                            for k in ("position", "velocity", "acceleration", "effort"))
         ref = np.asarray(robots[move[i]].inverse_dynamics(q, qd, qdd)).ravel()
         assert np.max(np.abs(tau - ref) / base.limits.effort) <= 1e-9
+
+
+def _polyline_miss(points, p):
+    a, d = points[:-1], points[1:] - points[:-1]
+    s = np.clip(np.einsum("ij,ij->i", p - a, d) / np.maximum(np.einsum("ij,ij->i", d, d),
+                                                              1e-300), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(a + s[:, None] * d - p, axis=1)))
+
+
+def test_smoothed_via_corner_is_checked_on_its_own_move_and_kept(tmp_path):
+    """A gantry turning 90 degrees at a via (1, 0) with a low jerk limit, OCP without jerk
+    limits: Ruckig's table cuts the corner by centimetres. The via check measured the whole
+    table, and a later stop at the same point made it pass (the job 'solved' with the via
+    missed); the check is now on the via's own move, and the section is slowed until Ruckig
+    keeps the corner. From the CSV (tool = (x, 0, z) = the joints): move 0's rows and the next
+    row pass the via within path_tolerance."""
+    robot = gantry()
+    for j in robot["joints"]:
+        j["limits"]["jerk"] = 50.0
+    moves = [{"target": {"joints": [0.0, 1.0]}, "via": True},
+             {"target": {"joints": [1.0, 1.0]}},
+             {"target": {"joints": [0.0, 1.0]}},
+             {"target": "start"}]
+    s = solve(cycle_job(robot, [0.0, 0.0], moves), tmp_path)
+    assert s["status"] == "solved", s.get("reason")
+    rows = read_table(tmp_path / "setpoints.csv")
+    move = np.array([int(r["move"]) for r in rows])
+    q = np.array([[float(r["z_position"]), float(r["x_position"])] for r in rows])
+    last0 = np.flatnonzero(move == 0)[-1]
+    assert _polyline_miss(q[:last0 + 2], np.array([0.0, 1.0])) <= 0.005 + 1e-9
