@@ -489,8 +489,9 @@ def _via_misses(job: Job, setup: CycleSetup, table: Trajectory, ver: dict,
             continue
         point = setup.problems[k].p_target
         rows = np.flatnonzero(move_of_row == k)
-        if not rows.size:
-            continue
+        if not rows.size:  # (a move without rows of its own: the rows around where it is)
+            at = int(np.searchsorted(move_of_row, k))
+            rows = np.array([max(at - 1, 0)])
         tool = tool_all[rows[0]:min(rows[-1] + 2, len(tool_all))]
         if len(tool) < 2:
             tool = np.vstack([tool, tool])
