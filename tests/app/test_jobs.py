@@ -50,7 +50,15 @@ def distance_to_segment(job, q) -> float:
     return float(np.linalg.norm(pts - (p0 + np.outer(s, p1 - p0)), axis=1).max())
 
 
-@pytest.mark.parametrize("path", JOBS, ids=[p.stem for p in JOBS])
+# at 12 intervals the PUMA 560 path law stalls within 0.05 % of its optimum on some processors
+# (AMD EPYC: rounding) and needs the restart attempt, ~45 s of the default run's ~10 minutes;
+# the restart itself is tested in tests/problem/test_solve_attempts.py, the job at its own mesh
+# below and in the golden file
+COARSE_JOBS = [pytest.param(p, marks=pytest.mark.slow) if p.stem == "puma560_compare" else p
+               for p in JOBS]
+
+
+@pytest.mark.parametrize("path", COARSE_JOBS, ids=[p.stem for p in JOBS])
 def test_example_job_solves(path, tmp_path):
     job = job_from_dict(coarse(path), str(path))
     summary = run_job(job, tmp_path, plots=False)
