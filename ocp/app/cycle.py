@@ -317,7 +317,7 @@ def _via_section(job: Job, ctxs: list[TableContext], first: int):
                             by_position=not all_jerk, ocp=traj)
         grow = _section_excess(job, ctxs, sm, local)
         if not all_jerk:  # Ruckig's tracking cuts the corner at a via (less when slower)
-            grow = max(grow, np.cbrt(_via_miss_ratio(job, ctxs, sm.trajectory, first)))
+            grow = max(grow, np.cbrt(_via_miss_ratio(job, ctxs, sm.trajectory, local, first)))
         if grow <= 1.0:
             break
         scale = slow * grow * (1.0 + 1e-3)
@@ -368,17 +368,13 @@ def _rows_moves(tab: Trajectory, ctxs, starts, slow: float, duration: float,
     return local
 
 
-def _via_miss_ratio(job: Job, ctxs, tab: Trajectory, first: int) -> float:
-    """The largest (distance of the section's table from a via) / (its tolerance +
-    path_tolerance) over the section's vias (1: none missed), as ``_via_misses`` measures it."""
+def _via_miss_ratio(job: Job, ctxs, tab: Trajectory, local, first: int) -> float:
+    """The largest (distance of a via's move from its via) / (its tolerance + path_tolerance)
+    over the section's vias (1: none missed), measured as ``_via_misses`` does."""
     tool = ctxs[0].problem.robot.tool_position(tab.position)
-    a, d = tool[:-1], tool[1:] - tool[:-1]
     worst = 1.0
     for k, ctx in enumerate(ctxs[:-1]):
-        point = ctx.problem.p_target
-        s = np.clip(np.einsum("ij,ij->i", point - a, d) / np.maximum(
-            np.einsum("ij,ij->i", d, d), 1e-300), 0.0, 1.0)
-        miss = float(np.min(np.linalg.norm(a + s[:, None] * d - point, axis=1)))
+        miss = _via_distance(tool, local, k, ctx.problem.p_target)
         worst = max(worst, miss / (job.moves[first + k].tolerance + job.path_tolerance))
     return worst
 
@@ -386,16 +382,12 @@ def _via_miss_ratio(job: Job, ctxs, tab: Trajectory, first: int) -> float:
 def _section_excess(job: Job, ctxs, sm, local) -> float:
     """How much slower the section must run for its table to keep every limit (1: none
     broken): the kinematic ratios of the table's verification, the effort's from each row's
-    own move's efforts."""
-    ver = sm.verification or {}
-
-    def ratio(key):  # None when the robot has no such limit
-        return max(float(ver.get(key) or 1.0), 1.0)
+    own move's efforts (``_rows_moves``)."""
+    from ocp.profile.smooth import slowdown_factor
 
     lim = ctxs[0].problem.robot.limits.effort * job.torque_scale
     r_tau = float(np.max(np.abs(sm.trajectory.effort) / lim)) if np.all(lim > 0) else 1.0
-    return max(ratio("max_velocity_ratio"), np.sqrt(ratio("max_acceleration_ratio")),
-               np.cbrt(ratio("max_jerk_ratio")), np.sqrt(max(r_tau, 1.0)))
+    return slowdown_factor(sm.verification or {}, r_tau)
 
 
 def _joined(ctxs: list[TableContext], dwells=None):
@@ -482,24 +474,12 @@ def _via_misses(job: Job, setup: CycleSetup, table: Trajectory, ver: dict,
     first, joined by straight lines) from the via point, against tolerance +
     postprocess.path_tolerance. (Measured over the whole table, a via missed by 79 mm passed
     because another move of the cycle came within 5 mm of the point.)"""
-    tool_all = setup.problems[0].robot.tool_position(table.position)
+    tool = setup.problems[0].robot.tool_position(table.position)
     out = []
     for k, mv in enumerate(job.moves):
         if not mv.via:
             continue
-        point = setup.problems[k].p_target
-        rows = np.flatnonzero(move_of_row == k)
-        if not rows.size:  # (a move without rows of its own: the rows around where it is)
-            at = int(np.searchsorted(move_of_row, k))
-            rows = np.array([max(at - 1, 0)])
-        tool = tool_all[rows[0]:min(rows[-1] + 2, len(tool_all))]
-        if len(tool) < 2:
-            tool = np.vstack([tool, tool])
-        a, b = tool[:-1], tool[1:]
-        d = b - a
-        s = np.clip(np.einsum("ij,ij->i", point - a, d) / np.maximum(
-            np.einsum("ij,ij->i", d, d), 1e-300), 0.0, 1.0)
-        miss = float(np.min(np.linalg.norm(a + s[:, None] * d - point, axis=1)))
+        miss = _via_distance(tool, move_of_row, k, setup.problems[k].p_target)
         allowed = mv.tolerance + job.path_tolerance
         out.append({"move": k, "name": mv.name, "distance_m": miss, "allowed_m": allowed})
         if miss > allowed:
@@ -509,6 +489,22 @@ def _via_misses(job: Job, setup: CycleSetup, table: Trajectory, ver: dict,
                 f"(tolerance {mv.tolerance * 1e3:g} mm + path_tolerance "
                 f"{job.path_tolerance * 1e3:g} mm)"))
     return out
+
+
+def _via_distance(tool, move_of_row, k: int, point) -> float:
+    """Distance of move ``k``'s tool path (its rows and the next move's first, joined by
+    straight lines; a move without rows of its own: the rows around where it is) from
+    ``point``, its via."""
+    rows = np.flatnonzero(move_of_row == k)
+    if not rows.size:
+        rows = np.array([max(int(np.searchsorted(move_of_row, k)) - 1, 0)])
+    seg = tool[rows[0]:min(rows[-1] + 2, len(tool))]
+    if len(seg) < 2:
+        seg = np.vstack([seg, seg])
+    a, d = seg[:-1], seg[1:] - seg[:-1]
+    s = np.clip(np.einsum("ij,ij->i", point - a, d) / np.maximum(
+        np.einsum("ij,ij->i", d, d), 1e-300), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(a + s[:, None] * d - point, axis=1)))
 
 
 def _cycle_figures(job: Job, table: Trajectory, move_of_row, ver: dict) -> dict:

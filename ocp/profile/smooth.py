@@ -666,6 +666,20 @@ def executable_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
 # ------------------------------------------------------------------------------------------------
 # a jerk-limited OCP solution sampled directly
 # ------------------------------------------------------------------------------------------------
+def slowdown_factor(ver: dict, torque_ratio: float | None = None) -> float:
+    """By how much a table's motion must run slower for ``verify_table``'s figures ``ver`` to
+    hold (1: they hold): max(r_v, sqrt(r_a), cbrt(r_j), sqrt(r_tau)), exact for the kinematic
+    limits and the effort's inertial part. ``torque_ratio``: r_tau from efforts made otherwise
+    (a work cycle's rows with their own move's payload) instead of ``ver``'s."""
+    def ratio(value):  # None when the robot has no such limit
+        return max(float(value or 1.0), 1.0)
+
+    r_tau = ver.get("max_torque_ratio") if torque_ratio is None else torque_ratio
+    return max(ratio(ver.get("max_velocity_ratio")),
+               np.sqrt(ratio(ver.get("max_acceleration_ratio"))),
+               np.cbrt(ratio(ver.get("max_jerk_ratio"))), np.sqrt(ratio(r_tau)))
+
+
 def sampled_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
                     effort_scale: float = 1.0, default_jerk=None,
                     max_attempts: int = 6) -> SmoothResult:
@@ -704,12 +718,7 @@ def sampled_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
                            effort_scale=effort_scale, jerk_limit=jerk)
         if ver["ok"]:
             break
-        def ratio(key):  # None when the robot has no such limit
-            return max(float(ver.get(key) or 1.0), 1.0)
-
-        grow = max(ratio("max_velocity_ratio"), np.sqrt(ratio("max_acceleration_ratio")),
-                   np.cbrt(ratio("max_jerk_ratio")), np.sqrt(ratio("max_torque_ratio")), 1.0)
-        scale = s * max(grow, 1.0 + 1e-4) * (1.0 + 1e-6)
+        scale = s * max(slowdown_factor(ver), 1.0 + 1e-4) * (1.0 + 1e-6)
     status = "ok" if ver["ok"] else "verification_failed"
     message = "" if ver["ok"] else "; ".join(ver["violations"][:3])
     joint_dev, tool_dev = path_deviation(robot, traj, table.position, cycle)
