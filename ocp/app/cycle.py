@@ -145,7 +145,7 @@ def solve_moves(job: Job, setup: CycleSetup, warm=None) -> MovesSolved:
     summary = {"ocp_cycle_time_s": res.cycle_time, "ocp_durations_s": res.durations.tolist(),
                "solve_time_s": res.solve_time, "setup_time_s": res.setup_time,
                "iterations": res.iterations, "solver_status": res.status,
-               "compiled_nlp": False}
+               "compiled_nlp": False, "solve_attempts": res.stats.get("attempts", [])}
     failure = None if res.success else (
         f"solver status {res.status}", "the cycle's OCP did not converge: raise "
         "solver.max_iter or change transcription.intervals")

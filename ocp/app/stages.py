@@ -146,7 +146,8 @@ class Solved:
         out = {"ocp_cycle_time_s": res.cycle_time, "ocp_durations_s": res.durations.tolist(),
                "solve_time_s": res.solve_time, "setup_time_s": res.setup_time,
                "compiled_nlp": bool(res.stats.get("compiled_nlp", False)),
-               "iterations": res.iterations, "solver_status": res.status}
+               "iterations": res.iterations, "solver_status": res.status,
+               "solve_attempts": list(res.stats.get("attempts", []))}
         if "ptp" in res.stats:
             out["ptp_reference"] = res.stats["ptp"]
         if res.law_acceleration is not None:

@@ -20,6 +20,7 @@ Dwells are constants, added by the caller. A cycle of one move is that move's ow
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -31,6 +32,7 @@ from models.errors import raise_if_interrupted
 
 from ocp.problem.guess import initial_guess
 from ocp.problem.min_time import MinTimeProblem
+from ocp.problem.solve import guess_from_result, solve_problem
 from ocp.problem.transcription import (
     RESTO_MAX_ITER,
     Collocation,
@@ -41,6 +43,8 @@ from ocp.problem.transcription import (
 log = logging.getLogger(__name__)
 
 _CACHE: dict = {}
+#: ``CycleTranscription.solve``'s status when its ``max_iter`` stopped IPOPT
+BUDGET_SPENT = "Iteration_Budget_Spent"
 
 
 @dataclass
@@ -95,7 +99,9 @@ class CycleTranscription:
         f = f + sum((tp.regulariser for tp in self.parts), ca.MX(0))
         nlp = {"x": ca.vertcat(*[tp.cols.w for tp in self.parts]),
                "p": ca.vertcat(*[tp.cols.p for tp in self.parts]), "f": f, "g": g}
-        self.solver = ca.nlpsol("cycle", "ipopt", nlp, _ipopt_options(solver))
+        self.budget = _IterationBudget(nlp["x"].numel(), self.ng, nlp["p"].numel())
+        self.solver = ca.nlpsol("cycle", "ipopt", nlp,
+                                {**_ipopt_options(solver), "iteration_callback": self.budget})
         self.setup_time = time.perf_counter() - t0
         log.info("built cycle NLP: %d moves, %d variables, %d constraints in %.2f s",
                  len(self.parts), nlp["x"].numel(), self.ng, self.setup_time)
@@ -114,20 +120,28 @@ class CycleTranscription:
                 rows.append((a.cols.Qdd[:, -1] - b.cols.Qdd[:, 0]) / a_ref)
         return rows
 
-    def solve(self, problems: list[MinTimeProblem], hints: list) -> CycleResult:
+    def solve(self, problems: list[MinTimeProblem], hints: list | None = None,
+              guesses: list | None = None, max_iter: int | None = None) -> CycleResult:
         """Solve from the single-move guesses (each move from the previous target's IK
-        joints to its own, rest to rest), joined into one start point."""
-        starts = [tp.start_point(p, initial_guess(p, tp, h))
-                  for tp, p, h in zip(self.parts, problems, hints)]
+        joints to its own, rest to rest; ``hints``) or from ``guesses`` (one per move, the keys
+        of ``TranscribedProblem.solve``'s), joined into one start point. ``max_iter``: stop
+        after that many iterations (``status`` "Iteration_Budget_Spent"), below the solver's
+        own ``max_iter``."""
+        if guesses is None:
+            guesses = [initial_guess(p, tp, h) for tp, p, h in zip(self.parts, problems, hints)]
+        starts = [tp.start_point(p, g) for tp, p, g in zip(self.parts, problems, guesses)]
         cat = {key: np.concatenate([s[key] for s in starts])
                for key in ("par", "lbx", "ubx", "w0")}
         links = [np.zeros(size) for _, size in self.g_kinds[self.n_part_kinds:]]  # eq rows
         lbg = np.concatenate([s["lbg"] for s in starts] + links)
         ubg = np.concatenate([s["ubg"] for s in starts] + links)
+        self.budget.arm(max_iter)
         t0 = time.perf_counter()
         sol = self.solver(x0=cat["w0"], p=cat["par"], lbx=cat["lbx"], ubx=cat["ubx"],
                           lbg=lbg, ubg=ubg)
-        raise_if_interrupted(self.solver)
+        spent = self.budget.spent
+        self.budget.arm(None)
+        raise_if_interrupted(None if spent else self.solver)
         solve_time = time.perf_counter() - t0
         stats = self.solver.stats()
         wopt = np.array(sol["x"]).ravel()
@@ -136,11 +150,48 @@ class CycleTranscription:
             size = tp.layout.size
             parts.append(tp.result(p, wopt[offset:offset + size], s["t_ref"], stats, 0.0))
             offset += size
-        status = str(stats.get("return_status", "unknown"))
-        return CycleResult(parts, bool(stats.get("success", False)), status,
+        status = BUDGET_SPENT if spent else str(stats.get("return_status", "unknown"))
+        return CycleResult(parts, bool(stats.get("success", False)) and not spent, status,
                            int(stats.get("iter_count", -1)), solve_time, self.setup_time,
                            {k: stats[k] for k in stats
                             if isinstance(stats[k], (int, float, str, bool))})
+
+
+class _IterationBudget(ca.Callback):
+    """IPOPT's iteration callback: asks it to stop after ``arm(limit)`` iterations (None: no
+    limit). IPOPT then ends in User_Requested_Stop, which ``spent`` tells apart from a Ctrl-C
+    (``models.errors.raise_if_interrupted``)."""
+
+    def __init__(self, nx: int, ng: int, npar: int):
+        ca.Callback.__init__(self)
+        self._sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "p": npar, "lam_p": npar}
+        self.limit, self.count, self.spent = None, 0, False
+        self.construct("iteration_budget", {})
+
+    def arm(self, limit: int | None) -> None:
+        self.limit, self.count, self.spent = limit, 0, False
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "stop"
+
+    def get_sparsity_in(self, i):
+        name = ca.nlpsol_out(i)
+        return ca.Sparsity.scalar() if name == "f" else ca.Sparsity.dense(self._sizes[name], 1)
+
+    def eval(self, arg):
+        self.count += 1
+        # (the callback sees iteration 0, the start, too: ``count - 1`` iterations are done)
+        self.spent = self.limit is not None and self.count - 1 >= self.limit
+        return [1 if self.spent else 0]
 
 
 def _ipopt_options(solver: dict) -> dict:
@@ -169,6 +220,92 @@ def transcribe_cycle(problems: list[MinTimeProblem], methods: list[Collocation],
     return ct
 
 
+#: The first attempt's iterations (the default ``max_iter`` is 3000): the example cycles take
+#: 90-200, and one that has not converged by then is most often stalled in a region it will not
+#: leave (a path move then home at 12 intervals: primal infeasibility ~1.3 for 3000 iterations,
+#: 53 s), where starting from the moves solved one by one converges.
+FIRST_ATTEMPT_ITER = 600
+#: Statuses after which no other start is tried (the user's time is spent, or the solve was
+#: stopped)
+NO_FALLBACK = ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded", "User_Requested_Stop")
+
+
 def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solver: dict,
                 hints: list) -> CycleResult:
-    return transcribe_cycle(problems, methods, solver).solve(problems, hints)
+    """Solve the cycle from the moves' IK guesses (at most ``FIRST_ATTEMPT_ITER``
+    iterations); if that fails, from the moves solved one by one (``_moves_alone``: a
+    feasible point of the cycle's NLP); if that cannot be made or fails too, the first attempt
+    goes on from its last iterate with the rest of ``max_iter``. ``stats["attempts"]`` lists
+    the attempts; iterations and solve time count them all."""
+    ct = transcribe_cycle(problems, methods, solver)
+    max_iter = int(solver.get("max_iter", 3000))
+    first = ct.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER))
+    attempts = [{"start": "ik", "status": first.status, "iterations": first.iterations}]
+    if first.success or first.status in NO_FALLBACK:
+        return _counted(first, attempts, [])
+    log.info("cycle solve from the IK guesses failed (%s); solving the moves one by one",
+             first.status)
+    tried = [first]
+    alone, spent, spent_time = _moves_alone(problems, methods, solver, hints)
+    res = first
+    if alone is not None:
+        res = ct.solve(problems, guesses=[guess_from_result(p, r, tp) for p, r, tp
+                                          in zip(problems, alone, ct.parts)])
+        attempts.append({"start": "moves alone", "status": res.status,
+                         "iterations": res.iterations, "moves_iterations": spent})
+        tried.append(res)
+    else:
+        attempts.append({"start": "moves alone", "status": "a move alone failed",
+                         "iterations": 0, "moves_iterations": spent})
+    left = max_iter - first.iterations
+    if not res.success and first.status == BUDGET_SPENT and left > 0 and \
+            _resumable(first):
+        res = ct.solve(problems, guesses=[guess_from_result(p, r, tp) for p, r, tp
+                                          in zip(problems, first.parts, ct.parts)],
+                       max_iter=left)
+        attempts.append({"start": "ik, continued", "status": res.status,
+                         "iterations": res.iterations})
+        tried.append(res)
+    if not res.success:
+        res = first
+    res = _counted(res, attempts, [r for r in tried if r is not res])
+    res.iterations += spent  # (every IPOPT iteration the job took)
+    res.solve_time += spent_time
+    return res
+
+
+def _counted(res: CycleResult, attempts: list, others: list) -> CycleResult:
+    for other in others:
+        res.iterations += other.iterations
+        res.solve_time += other.solve_time
+    if res.status == BUDGET_SPENT:  # (what the user's max_iter would have said)
+        res.status = "Maximum_Iterations_Exceeded"
+    res.stats["attempts"] = attempts
+    return res
+
+
+def _resumable(res: CycleResult) -> bool:
+    return all(p.trajectory is not None and np.all(np.isfinite(p.durations))
+               and np.all(np.asarray(p.durations) > 0) and np.all(np.isfinite(p.q))
+               and np.all(np.isfinite(p.qd)) for p in res.parts)
+
+
+def _moves_alone(problems: list[MinTimeProblem], methods: list[Collocation], solver: dict,
+                 hints: list) -> tuple[list[OcpResult] | None, int, float]:
+    """Every move solved on its own, in order, each a stop from where the last one ended
+    (``solve_problem``, with its own fallbacks; a via reached exactly, at rest): joined, they
+    are a feasible point of the cycle's NLP (at rest where it may move). (results or None if
+    a move fails, iterations and solve time spent)."""
+    q, out, spent, spent_time = np.asarray(problems[0].q_start, float), [], 0, 0.0
+    for k, (p, m, hint) in enumerate(zip(problems, methods, hints)):
+        alone = dataclasses.replace(p, q_start=q, start_linked=False, start_moving=False,
+                                    end_moving=False, end_tolerance=0.0)
+        res = solve_problem(alone, m, solver, q_end_hint=hint)
+        spent += res.iterations
+        spent_time += res.solve_time
+        log.info("move %d alone: %s, T = %.4f s", k, res.status, res.cycle_time)
+        if not res.success:
+            return None, spent, spent_time
+        out.append(res)
+        q = np.asarray(res.q[-1], float)
+    return out, spent, spent_time

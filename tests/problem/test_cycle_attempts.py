@@ -1,0 +1,89 @@
+"""The cycle OCP's fallbacks (``ocp.problem.cycle.solve_cycle``): a first attempt from the IK
+guesses within ``FIRST_ATTEMPT_ITER`` iterations; else the moves solved one by one, joined
+(a feasible start); else the first attempt continued. References: the same cycle solved
+directly (same NLP, so the same optimum), and the moves solved alone (a feasible point, so
+the cycle's optimum is no slower)."""
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from models.loader import read_robot_file
+from ocp.app.cycle import build_cycle
+from ocp.app.job import job_from_dict
+from ocp.app.pipeline import run_job
+from ocp.problem import cycle as cycle_mod
+
+ROBOT = read_robot_file(Path(__file__).resolve().parents[2] / "configs" / "robots" /
+                        "paper_6dof.yaml")
+START = [0.0, 3.14, 4.71, 0.0, 0.0, 3.14]
+
+
+def pick_and_home(intervals: int, **solver) -> dict:
+    """A straight-line move down to a pick, then home: on 12 intervals IPOPT stalls from the
+    IK guesses (primal infeasibility ~1.3 for 3000 iterations)."""
+    return {"name": "pick-home", "robot": copy.deepcopy(ROBOT), "start": {"joints": START},
+            "moves": [{"name": "pick", "target": {"position": [0.35, -0.25, 0.75]},
+                       "law": {"type": "path"}, "dwell": 0.3},
+                      {"name": "home", "target": "start"}],
+            "transcription": {"intervals": intervals}, "postprocess": {"cycle": 0.004},
+            "plots": False, "solver": {"codegen": "off", **solver}}
+
+
+def setup_of(data):
+    job = job_from_dict(data, "cycle.yaml")
+    return job, build_cycle(job)
+
+
+def test_a_first_attempt_cut_short_is_solved_from_the_moves_alone(monkeypatch):
+    job, setup = setup_of(pick_and_home(8))
+    direct = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    assert direct.success and [a["start"] for a in direct.stats["attempts"]] == ["ik"]
+    cycle_mod._CACHE.clear()
+    monkeypatch.setattr(cycle_mod, "FIRST_ATTEMPT_ITER", 4)  # far too few: it must fail
+    res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    attempts = res.stats["attempts"]
+    assert [a["start"] for a in attempts] == ["ik", "moves alone"]
+    assert attempts[0]["status"] == "Iteration_Budget_Spent" and attempts[0]["iterations"] == 4
+    assert res.success and res.status == attempts[1]["status"]
+    # the same NLP: the same optimum as the direct solve
+    assert res.cycle_time == pytest.approx(direct.cycle_time, rel=1e-6)
+    np.testing.assert_allclose(res.durations, direct.durations, rtol=1e-5)
+    # every IPOPT iteration is counted: the cut attempt, the moves alone, the joined start
+    assert res.iterations == 4 + attempts[1]["moves_iterations"] + attempts[1]["iterations"]
+
+
+def test_the_moves_alone_are_a_feasible_start_no_faster_than_the_cycle():
+    job, setup = setup_of(pick_and_home(8))
+    alone, spent, _ = cycle_mod._moves_alone(setup.problems, setup.methods, job.solver,
+                                             setup.hints)
+    assert alone is not None and spent > 0
+    # each starts where the last ended, the last ends home
+    np.testing.assert_allclose(alone[1].q[0], alone[0].q[-1], atol=1e-9)
+    np.testing.assert_allclose(alone[1].q[-1], START, atol=1e-6)
+    res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    assert res.success
+    assert res.cycle_time <= sum(r.cycle_time for r in alone) * (1 + 1e-6)
+
+
+def test_when_every_attempt_fails_the_user_sees_max_iterations():
+    job, setup = setup_of(pick_and_home(8, max_iter=5))
+    res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    assert not res.success and res.status == "Maximum_Iterations_Exceeded"
+    starts = [a["start"] for a in res.stats["attempts"]]
+    assert starts[0] == "ik" and "moves alone" in starts
+
+
+@pytest.mark.slow
+def test_a_stalled_cycle_solves_and_its_table_verifies(tmp_path):
+    """(20 s) The job that failed after 3000 iterations (53 s): solved, its table verified, and its
+    OCP T within 1 % of the same cycle on 20 intervals (which solves directly)."""
+    s = run_job(job_from_dict(pick_and_home(12), "cycle.yaml"), tmp_path / "12")
+    assert s["status"] == "solved", s.get("reason")
+    assert [a["start"] for a in s["solve_attempts"]][:2] == ["ik", "moves alone"]
+    fine = run_job(job_from_dict(pick_and_home(20), "cycle.yaml"), tmp_path / "20")
+    assert fine["status"] == "solved"
+    assert [a["start"] for a in fine["solve_attempts"]] == ["ik"]
+    assert s["ocp_cycle_time_s"] == pytest.approx(fine["ocp_cycle_time_s"], rel=1e-2)
