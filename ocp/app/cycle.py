@@ -107,7 +107,40 @@ def build_cycle(job: Job) -> CycleSetup:
         methods.append(Collocation(mv.intervals or job.intervals, job.scheme, job.degree))
         hints.append(q_t)
         q_prev = q_t
+    _check_corners(job, problems)
     return CycleSetup(job, problems, methods, hints, q0)
+
+
+#: Straight lines meeting at a via must be one line: sin of the angle between them at most this
+CORNER_SIN = 1e-6
+
+
+def _check_corners(job: Job, problems: list[MinTimeProblem]) -> None:
+    """ConfigError for a via between two straight-line (path) moves that turns: the gripper's
+    velocity there would lie along both lines, so it must be zero (a stop in disguise, whose
+    rows IPOPT cannot satisfy in a well-posed way: such a cycle ran into the restoration phase
+    and failed after 60 s)."""
+    from models.errors import ConfigError
+
+    for k, mv in enumerate(job.moves[:-1]):
+        after = job.moves[k + 1]
+        if not (mv.via and mv.law == "path" and after.law == "path"):
+            continue
+        d0 = problems[k].p_target - problems[k].p_start
+        d1 = problems[k + 1].p_target - problems[k + 1].p_start
+        n0, n1 = float(np.linalg.norm(d0)), float(np.linalg.norm(d1))
+        if n0 == 0.0 or n1 == 0.0:
+            continue  # (a zero-length move is reported by its own check)
+        cos = float(d0 @ d1) / (n0 * n1)
+        sin = float(np.linalg.norm(np.cross(d0, d1))) / (n0 * n1)
+        if cos > 0 and sin <= CORNER_SIN:
+            continue
+        angle = float(np.degrees(np.arctan2(sin, cos)))
+        raise ConfigError(
+            f"{job.source}: moves[{k}].via: True, expected a stop: moves[{k}] and "
+            f"moves[{k + 1}] are straight lines (law path) that meet there at {angle:.3g}°, "
+            "so the gripper's velocity at the via would lie along both and must be zero; "
+            f"make moves[{k}] a stop (via: false), or give one of them law free")
 
 
 def _robot_of(robot, payload: dict | None):
@@ -285,6 +318,11 @@ def _single_section(ctx: TableContext, k: int):
 #: a via section's smoothed table that breaks a limit is made again from its OCP motion slowed
 #: by the factor the breach asks for, at most this many times in all (as ``sampled_profile``)
 VIA_ATTEMPTS = 6
+#: the slow-down after Ruckig could not track a section at all: a bang-bang OCP (jerk off)
+#: rides the acceleration limit exactly, and Ruckig, once a round-off behind such a
+#: reference, can never catch up (two straight lines along a gantry's diagonal: "error in step
+#: 1" after 53 cycles); 2 % slower leaves it 4 % of the acceleration limit to do so
+VIA_RUCKIG_SLOWDOWN = 1.02
 
 
 def _via_section(job: Job, ctxs: list[TableContext], first: int):
@@ -299,7 +337,7 @@ def _via_section(job: Job, ctxs: list[TableContext], first: int):
     robot = ctxs[0].problem.robot
     traj, starts = _joined(ctxs)
     all_jerk = all(c.problem.jerk_limited for c in ctxs)
-    scale = 1.0
+    scale, sm, failed = 1.0, None, None
     for _ in range(VIA_ATTEMPTS):
         try:
             if all_jerk:  # (it slows itself for the first move's payload)
@@ -311,16 +349,21 @@ def _via_section(job: Job, ctxs: list[TableContext], first: int):
                             effort_scale=job.torque_scale)
                 name, slow = CYCLE_SMOOTHED, scale
         except (SolveError, ValueError) as exc:
-            return Candidate(CYCLE_SAMPLED if all_jerk else CYCLE_SMOOTHED,
-                             reason=f"the section's table failed: {exc}"), None
+            failed = Candidate(CYCLE_SAMPLED if all_jerk else CYCLE_SMOOTHED,
+                               reason=f"the section's table failed: {exc}"), None
+            scale *= VIA_RUCKIG_SLOWDOWN
+            continue
         local = _rows_moves(sm.trajectory, ctxs, starts, slow, traj.duration,
                             by_position=not all_jerk, ocp=traj)
         grow = _section_excess(job, ctxs, sm, local)
         if not all_jerk:  # Ruckig's tracking cuts the corner at a via (less when slower)
             grow = max(grow, np.cbrt(_via_miss_ratio(job, ctxs, sm.trajectory, local, first)))
+        failed = None
         if grow <= 1.0:
             break
         scale = slow * grow * (1.0 + 1e-3)
+    if failed is not None:  # (the last attempt could not be made)
+        return failed
     return Candidate(name, smoothed=sm, table=sm.trajectory), local + first
 
 

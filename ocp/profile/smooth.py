@@ -383,6 +383,22 @@ def _clip_target(v, a, vmax, amax, jmax):
     return v, np.clip(a, a_lo, a_hi)
 
 
+def _at_position_limits(q, v, a, lower, upper):
+    """A target (q, v, a) inside the joint range. Where the reference is past a limit (an OCP
+    whose position bound is active at its nodes dips past it between them: the paper arm's q5
+    35 um below 0 on 12 intervals), the target is the limit at rest: the limit reached with
+    the reference's velocity pointing back into the range can only be reached from outside it,
+    so Ruckig, made to arrive there in one cycle, went 4.5 um past the limit (and the
+    law-timed table failed verification for it). On a limit, velocity and acceleration that
+    point out of the range are set to zero."""
+    past = (q < lower) | (q > upper)
+    q = np.clip(q, lower, upper)
+    at_lo, at_hi = q <= lower, q >= upper
+    v = np.where(past | (at_lo & (v < 0)) | (at_hi & (v > 0)), 0.0, v)
+    a = np.where(past | (at_lo & (a < 0)) | (at_hi & (a > 0)), 0.0, a)
+    return q, v, a
+
+
 def smooth(robot: Robot, traj: Trajectory, cycle: float = 0.004, *, mode: str = "online",
            prefilter: str = "fir", limit_scale: float = 1.0, effort_scale: float = 1.0,
            default_jerk=None, max_duration: float | None = None,
@@ -511,7 +527,7 @@ def _track(robot: Robot, target_ref, q_start, q_target, cycle: float, vmax, amax
     rq, rv, ra = target_ref.state(np.minimum(t_cyc, t_ref_end))
     # every cycle's target at once (elementwise: the numbers of one row at a time)
     cv, ca_ = _clip_target(rv, ra, vmax, amax, jerk)
-    cp = np.clip(rq, lim.position_lower, lim.position_upper)
+    cp, cv, ca_ = _at_position_limits(rq, cv, ca_, lim.position_lower, lim.position_upper)
     cp, cv, ca_ = cp.tolist(), cv.tolist(), ca_.tolist()
     zero = [0.0] * n
     working, done = ruckig.Result.Working, ruckig.Result.Finished

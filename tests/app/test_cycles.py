@@ -101,6 +101,28 @@ def test_fly_by_beats_stopping_when_the_via_is_off_the_line(tmp_path):
     assert fly["cycle_time_s"] < stop["cycle_time_s"]
 
 
+def test_straight_lines_through_a_via_on_one_line_cost_nothing(tmp_path):
+    """Two path moves along the gantry's diagonal, flying by the via between them: both axes
+    bang-bang over 1 m, as if there were no via."""
+    moves = [{"target": {"joints": [0.25, 0.25]}, "via": True, "law": {"type": "path"}},
+             {"target": {"joints": [1.0, 1.0]}, "law": {"type": "path"}}]
+    s = solve(cycle_job(gantry(), [0.0, 0.0], moves), tmp_path)
+    assert s["status"] == "solved", s.get("reason")
+    assert abs(rel(s["ocp_cycle_time_s"], 2 * math.sqrt(1.0 / A_MAX))) <= CLOSED_FORM_REL
+
+
+@pytest.mark.parametrize("second", [[1.0, 0.0], [0.0, 0.0]])  # a corner of 45°, a reversal
+def test_a_via_where_two_straight_lines_turn_is_bad_input(tmp_path, second):
+    """The gripper's velocity at such a via would lie along both lines, so it is zero: a stop
+    that IPOPT cannot reach as a via (one line naming the via, before any solve)."""
+    moves = [{"target": {"joints": [0.5, 0.5]}, "via": True, "law": {"type": "path"}},
+             {"target": {"joints": second}, "law": {"type": "path"}}]
+    with pytest.raises(ConfigError, match=r"moves\[0\]\.via: True, expected a stop") as err:
+        solve(cycle_job(gantry(), [0.0, 0.0], moves), tmp_path)
+    assert "\n" not in str(err.value)
+    assert not (tmp_path / "summary.json").exists()
+
+
 def test_compare_stops_and_chained_ptp_on_a_cycle(tmp_path):
     moves = [{"target": {"joints": [0.25, 0.5]}, "via": True}, {"target": {"joints": [1.0, 0.0]}}]
     s = solve(cycle_job(gantry(), [0.0, 0.0], moves, transcription={"intervals": 12},
