@@ -15,6 +15,10 @@ recorded on (5 of 8 jobs; their OCP times agree to 1e-9). So each job holds a li
 one per kind of machine (``recorded_on``), and a run must equal one of them. ``python -m
 tests.golden`` adds this machine's record where it differs from every recorded one (run it on
 the code *before* a change, never to make a change pass); ``--replace`` starts the file anew.
+
+Changes of behaviour on purpose are edited into every record of the job by hand, with a
+``note`` saying what changed and why (``differences`` compares only the figures): session 9,
+the paper path job's table 0.796 -> 0.784 s (``ocp.profile.position_limits``).
 """
 
 from __future__ import annotations

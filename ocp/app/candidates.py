@@ -414,6 +414,7 @@ def table_summary(ctx: TableContext, cand: Candidate, candidates: list[Candidate
         "smoothing_overhead_s": sm.overhead_s,
         "max_joint_deviation": sm.max_joint_deviation_max,
         "max_gripper_deviation_mm": sm.max_gripper_deviation_mm,
+        "position_lift": dict(getattr(sm, "position_lift", {}) or {}),
         "torque_margin": prof.margin if prof is not None else 1.0,
         "postprocess_attempts": prof.attempts if prof is not None else [],
         "warnings": prof.warnings if prof is not None else _jerk_warnings(sm),

@@ -62,6 +62,7 @@ from models.errors import ConfigError, SolveError
 from models.robot import Robot
 
 from ocp.profile.retime import DENSE_TOL, RetimeResult, retime
+from ocp.profile.position_limits import lift_off_limits
 from ocp.profile.tables import jerk_limits, verify_table
 from ocp.profile.trajectory import Trajectory
 
@@ -109,6 +110,8 @@ class SmoothResult:
     jerk_limit: np.ndarray | None = field(default=None, repr=False)
     default_jerk_joints: list[str] = field(default_factory=list)
     solve_time_s: float = 0.0
+    #: joints lifted off a position limit they dipped past (``position_limits``): name -> lift
+    position_lift: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -125,7 +128,8 @@ class SmoothResult:
                 "max_gripper_deviation_mm": self.max_gripper_deviation_mm,
                 "tracking_error": self.tracking_error,
                 "default_jerk_joints": list(self.default_jerk_joints),
-                "solve_time_s": self.solve_time_s, "message": self.message}
+                "solve_time_s": self.solve_time_s, "message": self.message,
+                "position_lift": dict(self.position_lift)}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -451,10 +455,11 @@ def smooth(robot: Robot, traj: Trajectory, cycle: float = 0.004, *, mode: str = 
                      max_duration)
     time = np.arange(P.shape[0]) * cycle
     table = Trajectory(time, P, V, A, robot.inverse_dynamics(P, V, A), label="smoothed")
+    table, lift = lift_off_limits(robot, table, cycle)
     if diagnostics:
         tq = target_ref.state(np.minimum(time, target_ref.T))[0]
         tracking = float(np.abs(P - tq).max())
-        joint_dev, tool_dev = path_deviation(robot, traj, P, cycle)
+        joint_dev, tool_dev = path_deviation(robot, traj, table.position, cycle)
     else:
         tracking, tool_dev, joint_dev = np.nan, np.nan, np.full(robot.n_dof, np.nan)
     ver = verify_table(robot, table, cycle, start_q=ref.q_start, target_q=ref.q_end,
@@ -468,7 +473,7 @@ def smooth(robot: Robot, traj: Trajectory, cycle: float = 0.004, *, mode: str = 
     return SmoothResult(table, float(cycle), float(time[-1]), ref.T, float(time[-1] - ref.T),
                         window, joint_dev, float(joint_dev.max()), tool_dev * 1e3, tracking, ver,
                         status, message, prefilter, float(limit_scale), jerk, defaulted,
-                        _time.perf_counter() - t_start)
+                        _time.perf_counter() - t_start, position_lift=lift)
 
 
 def _ruckig_limits(robot: Robot, traj: Trajectory, cycle: float, mode: str, prefilter: str,
@@ -730,6 +735,7 @@ def sampled_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
         qdd[0] = qdd[-1] = 0.0
         table = Trajectory(time, q, qd, qdd, robot.inverse_dynamics(q, qd, qdd),
                            label="ocp sampled")
+        table, lift = lift_off_limits(robot, table, cycle)
         ver = verify_table(robot, table, cycle, start_q=q_start, target_q=q_target,
                            effort_scale=effort_scale, jerk_limit=jerk)
         if ver["ok"]:
@@ -741,4 +747,4 @@ def sampled_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
     return SmoothResult(table, float(cycle), float(table.time[-1]), T,
                         float(table.time[-1] - T), 0.0, joint_dev, float(joint_dev.max()),
                         tool_dev * 1e3, 0.0, ver, status, message, "none (OCP sampled)", 1.0,
-                        jerk, defaulted, _time.perf_counter() - t_start)
+                        jerk, defaulted, _time.perf_counter() - t_start, position_lift=lift)
