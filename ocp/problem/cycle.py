@@ -233,55 +233,103 @@ NO_FALLBACK = ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded", "User_Re
 def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solver: dict,
                 hints: list) -> CycleResult:
     """Solve the cycle from the moves' IK guesses (at most ``FIRST_ATTEMPT_ITER``
-    iterations); if that fails, from the moves solved one by one (``_moves_alone``: a
-    feasible point of the cycle's NLP); if that cannot be made or fails too, the first attempt
-    goes on from its last iterate with the rest of ``max_iter``. ``stats["attempts"]`` lists
-    the attempts; iterations and solve time count them all."""
+    iterations). If that fails, in turn until one solves: from the moves solved one by one
+    (``_moves_alone``: a feasible point of the cycle's NLP); on a coarse mesh (fewer than
+    ``FINE_INTERVALS`` per move), from the cycle solved on twice as many intervals; the first
+    attempt continued from its last iterate with the rest of ``max_iter``. If none solves,
+    the first attempt's result stands. ``stats["attempts"]`` lists the attempts; iterations
+    and solve time count them all."""
     ct = transcribe_cycle(problems, methods, solver)
     max_iter = int(solver.get("max_iter", 3000))
     first = ct.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER))
-    attempts = [{"start": "ik", "status": first.status, "iterations": first.iterations}]
+    run = _Attempts(first)
     if first.success or first.status in NO_FALLBACK:
-        return _counted(first, attempts, [])
-    log.info("cycle solve from the IK guesses failed (%s); solving the moves one by one",
-             first.status)
-    tried = [first]
+        return run.result()
+    log.info("cycle solve from the IK guesses failed (%s); trying other starts", first.status)
+    for attempt in (_from_moves_alone, _from_a_finer_mesh, _continued):
+        res = attempt(ct, problems, methods, solver, hints, run, max_iter)
+        if res is not None and res.success:
+            break
+    return run.result()
+
+
+class _Attempts:
+    """The attempts of one cycle solve: what each started from and how it ended, every result
+    (to count their iterations and time once), and the winner."""
+
+    def __init__(self, first: CycleResult):
+        self.first, self.tried = first, [first]
+        self.log = [{"start": "ik", "status": first.status, "iterations": first.iterations}]
+        self.extra_iterations, self.extra_time = 0, 0.0  # solves outside the cycle's NLP
+
+    def add(self, start: str, res: CycleResult, **more) -> CycleResult:
+        self.tried.append(res)
+        self.log.append({"start": start, "status": res.status, "iterations": res.iterations,
+                         **more})
+        return res
+
+    def result(self) -> CycleResult:
+        res = next((r for r in reversed(self.tried) if r.success), self.first)
+        for other in self.tried:
+            if other is not res:
+                res.iterations += other.iterations
+                res.solve_time += other.solve_time
+        res.iterations += self.extra_iterations  # (every IPOPT iteration the job took)
+        res.solve_time += self.extra_time
+        if res.status == BUDGET_SPENT:  # (what the user's max_iter would have said)
+            res.status = "Maximum_Iterations_Exceeded"
+        res.stats["attempts"] = self.log
+        return res
+
+
+def _from_moves_alone(ct, problems, methods, solver, hints, run, max_iter):
     alone, spent, spent_time = _moves_alone(problems, methods, solver, hints)
-    res = first
-    if alone is not None:
-        res = ct.solve(problems, guesses=[guess_from_result(p, r, tp) for p, r, tp
-                                          in zip(problems, alone, ct.parts)])
-        attempts.append({"start": "moves alone", "status": res.status,
-                         "iterations": res.iterations, "moves_iterations": spent})
-        tried.append(res)
-    else:
-        attempts.append({"start": "moves alone", "status": "a move alone failed",
-                         "iterations": 0, "moves_iterations": spent})
+    run.extra_iterations += spent
+    run.extra_time += spent_time
+    if alone is None:
+        run.log.append({"start": "moves alone", "status": "a move alone failed",
+                        "iterations": 0, "moves_iterations": spent})
+        return None
+    res = ct.solve(problems, guesses=[guess_from_result(p, r, tp)
+                                      for p, r, tp in zip(problems, alone, ct.parts)],
+                   max_iter=min(max_iter, FIRST_ATTEMPT_ITER))
+    return run.add("moves alone", res, moves_iterations=spent)
+
+
+#: a cycle on fewer intervals per move than this is tried on twice as many when it fails
+#: (a 3-move paper arm cycle on 10 intervals ran into the restoration phase from every start;
+#: on 20 it solved in 66 iterations)
+FINE_INTERVALS = 20
+
+
+def _from_a_finer_mesh(ct, problems, methods, solver, hints, run, max_iter):
+    if max(m.intervals for m in methods) >= FINE_INTERVALS:
+        return None
+    fine_methods = [Collocation(2 * m.intervals, m.scheme, m.degree) for m in methods]
+    fine = transcribe_cycle(problems, fine_methods, solver)
+    on_fine = fine.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER))
+    run.extra_iterations += on_fine.iterations
+    run.extra_time += on_fine.solve_time
+    if not on_fine.success:
+        run.log.append({"start": "finer mesh", "status": f"{2 * methods[0].intervals} "
+                        f"intervals: {on_fine.status}", "iterations": 0,
+                        "fine_iterations": on_fine.iterations})
+        return None
+    res = ct.solve(problems, guesses=[guess_from_result(p, r, tp)
+                                      for p, r, tp in zip(problems, on_fine.parts, ct.parts)],
+                   max_iter=min(max_iter, FIRST_ATTEMPT_ITER))
+    return run.add("finer mesh", res, fine_iterations=on_fine.iterations)
+
+
+def _continued(ct, problems, methods, solver, hints, run, max_iter):
+    first = run.first
     left = max_iter - first.iterations
-    if not res.success and first.status == BUDGET_SPENT and left > 0 and \
-            _resumable(first):
-        res = ct.solve(problems, guesses=[guess_from_result(p, r, tp) for p, r, tp
-                                          in zip(problems, first.parts, ct.parts)],
-                       max_iter=left)
-        attempts.append({"start": "ik, continued", "status": res.status,
-                         "iterations": res.iterations})
-        tried.append(res)
-    if not res.success:
-        res = first
-    res = _counted(res, attempts, [r for r in tried if r is not res])
-    res.iterations += spent  # (every IPOPT iteration the job took)
-    res.solve_time += spent_time
-    return res
-
-
-def _counted(res: CycleResult, attempts: list, others: list) -> CycleResult:
-    for other in others:
-        res.iterations += other.iterations
-        res.solve_time += other.solve_time
-    if res.status == BUDGET_SPENT:  # (what the user's max_iter would have said)
-        res.status = "Maximum_Iterations_Exceeded"
-    res.stats["attempts"] = attempts
-    return res
+    if first.status != BUDGET_SPENT or left <= 0 or not _resumable(first):
+        return None
+    res = ct.solve(problems, guesses=[guess_from_result(p, r, tp)
+                                      for p, r, tp in zip(problems, first.parts, ct.parts)],
+                   max_iter=left)
+    return run.add("ik, continued", res)
 
 
 def _resumable(res: CycleResult) -> bool:

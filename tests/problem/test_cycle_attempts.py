@@ -37,12 +37,24 @@ def setup_of(data):
     return job, build_cycle(job)
 
 
+def _first_attempt_cut_to(monkeypatch, setup, job, iterations: int) -> None:
+    """The cycle NLP's first solve stops after ``iterations`` (the later ones as asked)."""
+    ct = cycle_mod.transcribe_cycle(setup.problems, setup.methods, job.solver)
+    real, calls = ct.solve, []
+
+    def first_cut(problems, hints=None, guesses=None, max_iter=None):
+        calls.append(max_iter)
+        return real(problems, hints, guesses, iterations if len(calls) == 1 else max_iter)
+
+    monkeypatch.setattr(ct, "solve", first_cut)
+
+
 def test_a_first_attempt_cut_short_is_solved_from_the_moves_alone(monkeypatch):
     job, setup = setup_of(pick_and_home(8))
     direct = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
     assert direct.success and [a["start"] for a in direct.stats["attempts"]] == ["ik"]
     cycle_mod._CACHE.clear()
-    monkeypatch.setattr(cycle_mod, "FIRST_ATTEMPT_ITER", 4)  # far too few: it must fail
+    _first_attempt_cut_to(monkeypatch, setup, job, 4)  # far too few: it must fail
     res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
     attempts = res.stats["attempts"]
     assert [a["start"] for a in attempts] == ["ik", "moves alone"]
@@ -66,6 +78,24 @@ def test_the_moves_alone_are_a_feasible_start_no_faster_than_the_cycle():
     res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
     assert res.success
     assert res.cycle_time <= sum(r.cycle_time for r in alone) * (1 + 1e-6)
+
+
+def test_a_coarse_cycle_that_fails_is_started_from_a_finer_mesh(monkeypatch):
+    """The first attempt forced to fail (3 iterations), the moves alone too: the cycle on
+    twice the intervals solves, and the requested mesh from it reaches the direct solve's
+    optimum (same NLP)."""
+    job, setup = setup_of(pick_and_home(8))
+    direct = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    assert direct.success
+    _first_attempt_cut_to(monkeypatch, setup, job, 3)
+    monkeypatch.setattr(cycle_mod, "_moves_alone", lambda *a: (None, 0, 0.0))
+    res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    starts = [a["start"] for a in res.stats["attempts"]]
+    assert starts == ["ik", "moves alone", "finer mesh"] and res.success
+    assert res.stats["attempts"][2]["fine_iterations"] > 0
+    assert res.cycle_time == pytest.approx(direct.cycle_time, rel=1e-6)
+    assert [m.intervals for m in setup.methods] == [8, 8]  # (the requested mesh's result)
+    assert len(res.parts[0].q) == len(direct.parts[0].q)
 
 
 def test_when_every_attempt_fails_the_user_sees_max_iterations():
