@@ -345,6 +345,8 @@ def _moves_alone(problems: list[MinTimeProblem], methods: list[Collocation], sol
     are a feasible point of the cycle's NLP (at rest where it may move). (results or None if
     a move fails, iterations and solve time spent)."""
     q, out, spent, spent_time = np.asarray(problems[0].q_start, float), [], 0, 0.0
+    # (interpreted: a compiled library of each move alone would serve nothing afterwards)
+    solver = {**solver, "codegen": "off"}
     for k, (p, m, hint) in enumerate(zip(problems, methods, hints)):
         alone = dataclasses.replace(p, q_start=q, start_linked=False, start_moving=False,
                                     end_moving=False, end_tolerance=0.0)
