@@ -16,6 +16,10 @@ The objective is the sum of the durations, sum_k T_ref_k * sum(T_hat_k) / sum_k 
 phase's durations are scaled by its own T_ref), plus the phases' acceleration regularisers.
 Dwells are constants, added by the caller. A cycle of one move is that move's own NLP
 (``ocp.problem.build.transcribe``).
+
+``solve_cycle`` starts from the joined single-move IK guesses; where IPOPT does not converge
+from there within ``FIRST_ATTEMPT_ITER`` iterations it tries other starts (its docstring;
+results/bench/cycles.md has the measurements).
 """
 
 from __future__ import annotations
