@@ -12,7 +12,14 @@ with ``target`` or ``law``; a via last; ``dwell`` on a via; ``tolerance`` on a v
 target or on a stop; ``accel_decel`` on a via (it ends at rest) or after a via (it starts at
 rest); ``constant_acceleration`` in a cycle of more than one move; a straight-line law
 (``path``) after a via passed within a tolerance (its line would start at an unknown point);
-``orientation: keep`` in a cycle of more than one move.
+``orientation: keep`` in a cycle of more than one move; two moves with the same name.
+
+Names identify the moves in ``summary.json`` -> ``moves``, the report and what limits the cycle,
+so they are unique: a move without ``name`` is called ``move{i}`` (its 0-based index), and a
+given name that is an earlier move's name, given or default, is an error at ``moves[i].name``
+naming that move; so is a given name that is a later unnamed move's default (``name: move2``
+on ``moves[0]`` while ``moves[2]`` has no name). Defaults are never renamed to avoid a
+collision: a move's name stays its index or what the file says.
 """
 
 from __future__ import annotations
@@ -57,9 +64,32 @@ def parse_moves(chk: Checker, value, endpoint, payload_of, n: int | None, robot)
         if chk.mapping(md, p, MOVE_KEYS, required=("target",)) is None:
             continue
         moves.append(_move(chk, md, p, i, endpoint, payload_of, n, robot))
+    _check_names(chk, value)
     if len(moves) == len(value):
         _check_sequence(chk, moves)
     return moves
+
+
+def _check_names(chk: Checker, value: list) -> None:
+    """Each move's name once (module docstring): a given name that an earlier move has, or
+    that is the default ``move{j}`` of another move without a name, fails at ``moves[i].name``."""
+    given = {i: md["name"] for i, md in enumerate(value)
+             if isinstance(md, dict) and isinstance(md.get("name"), str)
+             and md["name"].strip()}
+    defaults = {f"move{j}": j for j, md in enumerate(value)
+                if isinstance(md, dict) and md.get("name") is None}
+    first: dict[str, int] = {}
+    for i, name in given.items():
+        if name in first:
+            chk.fail(f"moves[{i}].name", name, f"moves[{first[name]}] has this name too "
+                     "(move names identify the moves in summary.json and the report: make "
+                     "them unique)")
+            continue
+        first[name] = i
+        j = defaults.get(name)
+        if j is not None:
+            chk.fail(f"moves[{i}].name", name, f"is the default name of moves[{j}], which has "
+                     f"no name (give moves[{j}] a name or rename this one)")
 
 
 def _move(chk, md: dict, p: str, i: int, endpoint, payload_of, n, robot) -> Move:

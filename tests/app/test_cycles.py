@@ -287,10 +287,35 @@ def test_study_sweeps_a_moves_payload_and_sizes_a_line_by_the_cycle(tmp_path):
     ([{"target": {"joints": [1.0]}, "pause": 1}], {}, r"moves\[0\]\.pause.*unknown key"),
     ([{"target": {"joints": [1.0]}}], {"solver": {"name": "fatrop"}},
      r"solver\.name = 'fatrop'.*solved by ipopt"),
+    # move names identify the moves (summary.json moves, report, limiting): unique
+    ([{"name": "pick", "target": {"joints": [1.0]}}, {"name": "pick", "target": "start"}], {},
+     r"cycle\.yaml: moves\[1\]\.name = 'pick', moves\[0\] has this name too"),
+    ([{"target": {"joints": [1.0]}}, {"name": "move0", "target": "start"}], {},
+     r"moves\[1\]\.name = 'move0', is the default name of moves\[0\]"),
+    ([{"name": "move1", "target": {"joints": [1.0]}}, {"target": "start"}], {},
+     r"moves\[0\]\.name = 'move1', is the default name of moves\[1\]"),
 ])
 def test_bad_cycles_are_one_line_config_errors(moves, extra, key):
     with pytest.raises(ConfigError, match=key):
         job_from_dict(cycle_job(slider(), [0.0], moves, **extra), "cycle.yaml")
+
+
+def test_duplicate_move_names_name_each_duplicate_once():
+    """Three moves called pick: two problems, each naming the first; a move named as its own
+    default (``move1`` at index 1) and distinct names are fine."""
+    moves = [{"name": "pick", "target": {"joints": [1.0]}},
+             {"name": "pick", "target": {"joints": [0.5]}},
+             {"name": "pick", "target": "start"}]
+    with pytest.raises(ConfigError) as err:
+        job_from_dict(cycle_job(slider(), [0.0], moves), "cycle.yaml")
+    lines = err.value.problems
+    assert len(lines) == 2, lines
+    assert all("moves[0] has this name too" in line for line in lines)
+    assert "moves[1].name" in lines[0] and "moves[2].name" in lines[1]
+    ok = [{"target": {"joints": [1.0]}}, {"name": "move1", "target": {"joints": [0.5]}},
+          {"name": "home", "target": "start"}]
+    job = job_from_dict(cycle_job(slider(), [0.0], ok), "cycle.yaml")
+    assert [m.name for m in job.moves] == ["move0", "move1", "home"]
 
 
 def test_cycle_job_file_through_the_cli(tmp_path, root):
