@@ -504,11 +504,21 @@ def urdf_robot(data: dict, src: str, base_dir=None) -> tuple[dict, list[str], Ch
     chk.raise_if()
     chain = build_chain(urdf, base, tip or default_tip(urdf, base), mount)
     extra = {}
-    if data.get("joint_limits") is not None:
-        jl = Path(base_dir or ".") / str(data["joint_limits"])
+    jl_name = data.get("joint_limits")
+    if jl_name is not None:  # (named in the robot file: its problems name that file and key)
+        if not isinstance(jl_name, str) or not jl_name.strip():
+            chk.fail("joint_limits", jl_name, "expected the path of MoveIt's joint_limits.yaml")
+            chk.raise_if()
+        jl = Path(base_dir or ".") / jl_name
+        if not jl.is_file():
+            what = "is a directory" if jl.is_dir() else "not found"
+            chk.fail("joint_limits", jl_name, f"MoveIt joint_limits file {jl} {what} (a "
+                     "relative path is relative to the folder of the file that names it)")
+            chk.raise_if()
         extra = moveit_limits(jl, src, urdf)
     overrides = _overrides(chk, data.get("joints"), chain)
-    tool = data.get("tool") or {}
+    tool = data.get("tool")
+    tool = {} if tool is None else tool  # (not a mapping: the paper-form loader names it)
     joints, notes = [], []
     for cj in chain.joints:
         joints.append(_joint_dict(chk, cj, extra.get(cj.name, {}), overrides.get(cj.name, {}),
@@ -549,7 +559,8 @@ def _overrides(chk: Checker, value, chain: Chain) -> dict:
             continue
         if chk.mapping(entry, f"joints.{jname}", OVERRIDE_KEYS) is None:
             continue
-        lim = entry.get("limits") or {}
+        lim = entry.get("limits")
+        lim = {} if lim is None else lim  # (false, 0, [] are no mapping: reported)
         if chk.mapping(lim, f"joints.{jname}.limits", OVERRIDE_LIMIT_KEYS) is None:
             entry = {k: v for k, v in entry.items() if k != "limits"}  # (reported)
         else:

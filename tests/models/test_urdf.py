@@ -547,6 +547,17 @@ def _robot_file(tmp_path, **keys) -> Path:
     ({"urdf": None}, r"two\.yaml: urdf is missing, expected a string"),
     ({"urdf": 5}, r"two\.yaml: urdf = 5, expected a non-empty string"),
     ({"urdf": "nowhere.urdf"}, r"two\.yaml: urdf = '.*nowhere\.urdf', URDF file .*nowhere\.urdf not found"),
+    # (fuzzing) a joint_limits that is no path, or no file, is the robot file's key; falsy
+    # values where a mapping belongs were taken as "none"
+    ({"joint_limits": 1.5}, r"two\.yaml: joint_limits = 1\.5, expected the path of MoveIt's"),
+    ({"joint_limits": ["a.yaml"]}, r"two\.yaml: joint_limits = \['a\.yaml'\], expected the path"),
+    ({"joint_limits": "nope.yaml"},
+     r"two\.yaml: joint_limits = '.*nope\.yaml', MoveIt joint_limits file .*nope\.yaml not found"),
+    ({"joint_limits": "."}, r"two\.yaml: joint_limits = .*, MoveIt joint_limits file .* is a directory"),
+    ({"joints": {"j1": {"limits": []}}}, r"two\.yaml: joints\.j1\.limits = \[\], expected a mapping"),
+    ({"joints": {"j1": {"limits": False}}}, r"two\.yaml: joints\.j1\.limits = False, expected a mapping"),
+    ({"tool": []}, r"two\.yaml: tool = \[\], expected a mapping"),
+    ({"tool": False}, r"two\.yaml: tool = False, expected a mapping"),
 ])
 def test_bad_urdf_robot_file(tmp_path, keys, pattern):
     path = _robot_file(tmp_path, **keys)
