@@ -365,7 +365,9 @@ def _postprocess_section(chk: Checker, raw: dict, robot, scales: dict) -> dict:
 
 
 def _compare_section(chk: Checker, raw: dict, is_cycle: bool) -> list:
-    compare = raw.get("compare", []) or []
+    compare = raw.get("compare")
+    if compare is None or compare is False:  # absent, null or false: no comparison (0, '',
+        compare = []                          # {} are no list: reported below)
     if not isinstance(compare, list):
         chk.fail("compare", compare, f"expected a list of strategies ({', '.join(COMPARE)})")
         return []

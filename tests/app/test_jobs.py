@@ -154,6 +154,10 @@ def test_solver_failure_exits_1_without_table(tmp_path):
     ({"postprocess": {"cycle": 1e-9}}, r"postprocess\.cycle = 1e-09, expected at least"),
     ({"postprocess": {"path_tolerance": 0}}, r"postprocess\.path_tolerance"),
     ({"limits": {"torque_scale": 10**400}}, r"limits\.torque_scale = 1000.*finite number"),
+    # (fuzzing) falsy values of the wrong type were taken as "no comparison"
+    ({"compare": 0}, r"job\.yaml: compare = 0, expected a list of strategies"),
+    ({"compare": ""}, r"job\.yaml: compare = '', expected a list of strategies"),
+    ({"compare": {}}, r"job\.yaml: compare = \{\}, expected a list of strategies"),
 ])
 def test_job_validation(tmp_path, over, key):
     data = coarse(ROOT / "configs/paper_6dof.yaml", **over)
