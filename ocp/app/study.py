@@ -178,7 +178,9 @@ def assign(doc: dict, tokens: tuple, value, base_dir: Path | None = None) -> Non
                 if i == 0 and tok in JOB_SECTIONS:
                     node[tok] = {}
                 else:
-                    keys = short(", ".join(map(str, list(node)[:20])) or "none", 200)
+                    # the mapping's own keys (not the loader's _robot_source), whole names
+                    keys = ", ".join(str(k) for k in node if not str(k).startswith("_"))
+                    keys = (keys if len(keys) <= 200 else keys[:197] + "...") or "none"
                     raise _PathError(f"{where} has no key {short(tok)} (its keys: {keys})")
             if i == 0 and tok in JOB_SECTIONS and node.get(tok) is None:
                 node[tok] = {}

@@ -98,6 +98,10 @@ def six(tmp_path_factory):
      r"mapping"),
     ({"base": "missing.yaml"}, r"base = 'missing\.yaml', cannot be read: .*not found"),
     ({"colour": "red"}, r"colour = 'red', unknown key"),
+    # (fuzzing) the job's keys in full, without the loader's own _robot_source
+    ({"set": {"nope.x": 1}}, r"set\.nope\.x = 1, names nothing .*the job has no key 'nope' "
+                             r"\(its keys: name, robot, start, target, law, limits, "
+                             r"transcription, postprocess\)$"),
 ])
 def test_bad_study_is_one_config_error(tmp_path, over, pattern):
     path = write_study(tmp_path, **over)
