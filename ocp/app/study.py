@@ -131,6 +131,10 @@ class _PathError(Exception):
     pass
 
 
+class _ValueError(Exception):
+    """A study value that cannot be used (a robot file that cannot be read): one line."""
+
+
 def parse_key(key) -> tuple:
     """``'robot.joints[5].link.mass'`` -> ``('robot', 'joints', 5, 'link', 'mass')``."""
     if not isinstance(key, str) or not key:
@@ -535,24 +539,31 @@ def _study_axes(chk: Checker, data: dict, mode) -> list:
 def _based(chk: Checker, base_doc: dict, sets, axes, line, folder: Path, base_rel) -> dict:
     """The base job with the study's overrides; every key path must name something in it."""
     base = copy.deepcopy(base_doc)
+    # (a ConfigError of assign is a robot file value that cannot be read: the value's problem)
     for key, tokens, value in sets:
         try:
             assign(base, tokens, value, folder)
-        except (_PathError, ConfigError) as exc:
+        except _PathError as exc:
             chk.fail(f"set.{key}", value, f"names nothing in the base job {base_rel}: {exc}")
+        except ConfigError as exc:
+            chk.fail(f"set.{key}", value, f"cannot be read: {exc}")
     probe = copy.deepcopy(base)
     for i, ax in enumerate(axes):
         try:
             assign(copy.deepcopy(probe), ax.tokens, ax.values[0], folder)
-        except (_PathError, ConfigError) as exc:
+        except _PathError as exc:
             chk.fail(f"axes[{i}].key", ax.key, f"names nothing in the base job {base_rel}: {exc}")
+        except ConfigError:
+            pass  # a robot file value: _expand_cases names each one that cannot be read
     for op in line.operations if line else []:
         for key, tokens, value in op.overrides:
+            where = f"line.operations[{op.name}].set.{key}"
             try:
                 assign(copy.deepcopy(probe), tokens, value, folder)
-            except (_PathError, ConfigError) as exc:
-                chk.fail(f"line.operations[{op.name}].set.{key}", value,
-                         f"names nothing in the base job {base_rel}: {exc}")
+            except _PathError as exc:
+                chk.fail(where, value, f"names nothing in the base job {base_rel}: {exc}")
+            except ConfigError as exc:
+                chk.fail(where, value, f"cannot be read: {exc}")
     return base
 
 
@@ -586,6 +597,9 @@ def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> list[floa
             try:
                 doc = _case_doc(base, axes, combo, op, folder, robot_files)
                 job = job_from_dict(doc, src)
+            except _ValueError as exc:  # an axis value that is a robot file it cannot read
+                problems.setdefault(f"{src}: {exc}", []).append(index)
+                continue
             except _PathError as exc:  # an earlier value changed the shape (e.g. a robot file)
                 problems.setdefault(f"{src}: a key path names nothing in this case: {exc}",
                                     []).append(index)
@@ -659,10 +673,14 @@ def _case_doc(base: dict, axes, combo, op, folder: Path, robot_files: dict) -> d
     """One case's job mapping: the base with the axes' values and the operation's overrides
     (a robot axis value is a robot file, read once)."""
     doc = copy.deepcopy(base)
-    for a, k in zip(axes, combo):
+    for i, (a, k) in enumerate(zip(axes, combo)):
         if a.tokens == ("robot",) and isinstance(a.values[k], str):
             if a.values[k] not in robot_files:
-                robot_files[a.values[k]] = read_robot_file(folder / a.values[k])
+                try:
+                    robot_files[a.values[k]] = read_robot_file(folder / a.values[k])
+                except ConfigError as exc:  # named as the study's value (it named only the path)
+                    raise _ValueError(f"axes[{i}].values[{k}] = {short(a.values[k])}, expected "
+                                      f"a robot file (relative to the study file): {exc}") from exc
             doc["robot"] = copy.deepcopy(robot_files[a.values[k]])
         else:
             assign(doc, a.tokens, a.values[k], folder)

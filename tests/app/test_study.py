@@ -102,6 +102,16 @@ def six(tmp_path_factory):
     ({"set": {"nope.x": 1}}, r"set\.nope\.x = 1, names nothing .*the job has no key 'nope' "
                              r"\(its keys: name, robot, start, target, law, limits, "
                              r"transcription, postprocess\)$"),
+    # (fuzzing) a robot file value that cannot be read is that value's problem (it was
+    # "names nothing in the base job", or only the robot path without the study file)
+    ({"set": {"robot": "nope.yaml"}}, r"study\.yaml: set\.robot = 'nope\.yaml', cannot be read: "
+                                      r".*nope\.yaml: robot file not found$"),
+    ({"axes": [{"key": "robot", "values": [str(BASE.parent / "robots" / "paper_6dof.yaml"),
+                                           "nope.yaml"]}]},
+     r"study\.yaml: axes\[0\]\.values\[1\] = 'nope\.yaml', expected a robot file \(relative "
+     r"to the study file\): .*nope\.yaml: robot file not found \(case 1\)"),
+    ({"axes": [{"key": "robot", "values": ["."]}]},
+     r"study\.yaml: axes\[0\]\.values\[0\] = '\.', expected a robot file .*is a directory"),
 ])
 def test_bad_study_is_one_config_error(tmp_path, over, pattern):
     path = write_study(tmp_path, **over)
