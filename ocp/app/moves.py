@@ -112,8 +112,11 @@ def _move(chk, md: dict, p: str, i: int, endpoint, payload_of, n, robot) -> Move
             law = chk.string(law_d.get("type"), f"{p}.law.type", MOVE_LAWS) or "free"
     tol = chk.number(md.get("tolerance"), f"{p}.tolerance", nonneg=True, default=0.0) or 0.0
     dwell = chk.number(md.get("dwell"), f"{p}.dwell", nonneg=True, default=0.0) or 0.0
+    from ocp.app.job import MAX_INTERVALS  # (job imports this module when it reads moves)
+
     intervals = chk.number(md.get("intervals"), f"{p}.intervals", positive=True, integer=True,
-                           default=None)
+                           default=None, maximum=MAX_INTERVALS,
+                           why_max=" (the NLP grows with the mesh; README: Input limits)")
     payload = payload_of(chk, md["payload"], f"{p}.payload") if "payload" in md else None
     move = Move(name, target, law, via, float(tol), float(dwell), payload, intervals, md)
     _check_move(chk, move, p)

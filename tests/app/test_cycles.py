@@ -287,6 +287,10 @@ def test_study_sweeps_a_moves_payload_and_sizes_a_line_by_the_cycle(tmp_path):
     ([{"target": {"joints": [1.0]}, "pause": 1}], {}, r"moves\[0\]\.pause.*unknown key"),
     ([{"target": {"joints": [1.0]}}], {"solver": {"name": "fatrop"}},
      r"solver\.name = 'fatrop'.*solved by ipopt"),
+    # (fuzzing) a move's mesh has the cap of transcription.intervals (a million intervals
+    # were accepted: the job was still setting up when the fuzzer's 60 s timeout killed it)
+    ([{"target": {"joints": [1.0]}, "intervals": 10**6}, {"target": "start"}], {},
+     r"moves\[0\]\.intervals = 1000000, must be at most 5000"),
     # move names identify the moves (summary.json moves, report, limiting): unique
     ([{"name": "pick", "target": {"joints": [1.0]}}, {"name": "pick", "target": "start"}], {},
      r"cycle\.yaml: moves\[1\]\.name = 'pick', moves\[0\] has this name too"),
