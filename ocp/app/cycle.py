@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -610,9 +611,20 @@ def reexport_cycle(directory: Path, cycle: float | None, fmt: str, summary: dict
         raise ConfigError(f"{path}: its job ({stored}) is not the one summary.json describes "
                           f"({(summary.get('files') or {}).get('job_digest')}): the folder mixes "
                           "two runs; solve the job again")
-    if cycle is not None:
+    source = str(summary.get("source", path))
+    if cycle is not None:  # --cycle is checked as such (as a single move's export does), not
+        # as the stored job's postprocess.cycle: that key and file are not where the value is
+        from ocp.app.job import cycle_problem
+
+        if not (math.isfinite(cycle) and cycle > 0):
+            raise ConfigError(f"export: cycle = {cycle}, must be a positive number of seconds")
+        solved = job_from_dict(raw, source)
+        why = cycle_problem(solved.robot, float(cycle), solved.acceleration_scale,
+                            solved.jerk_scale)
+        if why:
+            raise ConfigError(f"export: --cycle = {cycle}, {why}")
         raw.setdefault("postprocess", {})["cycle"] = float(cycle)
-    job = job_from_dict(raw, str(summary.get("source", path)))
+    job = job_from_dict(raw, source)
     setup = build_cycle(job)
     ctxs = []
     for k, prob in enumerate(setup.problems):

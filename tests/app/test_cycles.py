@@ -217,16 +217,24 @@ def test_via_section_of_an_arm_without_acceleration_limits_keeps_its_efforts(tmp
     assert s["cycle_time_s"] >= exact and abs(rel(s["ocp_cycle_time_s"], exact)) <= 2e-3
 
 
-def test_cycle_reexports_at_another_cycle(tmp_path):
+def test_cycle_reexports_at_another_cycle(tmp_path, capsys):
     """cycleopt export on a cycle's folder: the sections made again from the stored OCP
     motions at 1 ms, checked here from the CSV (rows at k x 1 ms, start and end at rest at the
-    cycle's joints, the via still passed, moves in order)."""
+    cycle's joints, the via still passed, moves in order). A bad --cycle is named as --cycle
+    (it was the stored job's postprocess.cycle, in a file the user did not give)."""
     from ocp.app import cli
 
     moves = [{"target": {"joints": [1.0]}, "via": True}, {"target": {"joints": [0.5]}}]
     jerk = {"transcription": {"intervals": 12}}
     s = solve(cycle_job(slider(), [0.0], moves, **jerk), tmp_path)
     assert s["status"] == "solved", s.get("reason")
+    for bad, why in (("nan", "must be a positive number"), ("-0.001", "must be a positive"),
+                     ("1", "expected at most")):
+        capsys.readouterr()
+        assert cli.main(["export", str(tmp_path), "--cycle", bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: export: ") and why in err[0], err
+        assert "postprocess.cycle" not in err[0], err
     assert cli.main(["export", str(tmp_path), "--cycle", "0.001"]) == 0
     rows = read_table(tmp_path / "setpoints_0.001.csv")
     t = np.array([float(r["time"]) for r in rows])
