@@ -131,7 +131,7 @@ def _check_move(chk: Checker, m: Move, p: str) -> None:
         if not m.via:
             chk.fail(f"{p}.tolerance", m.tolerance, "only a via move passes within a "
                      "tolerance (a stop arrives at its target)")
-        elif m.to_start or m.target is None or m.target.position is None:
+        elif not _position_target(m):
             chk.fail(f"{p}.tolerance", m.tolerance, "a tolerance needs a position target "
                      "({position: [x, y, z]}); a joint target is passed exactly")
         elif m.law != "free":
@@ -140,6 +140,14 @@ def _check_move(chk: Checker, m: Move, p: str) -> None:
     if m.via and m.law == "accel_decel":
         chk.fail(f"{p}.law.type", m.law, "accel_decel ends at rest: not on a via move "
                  "(use free or path, or make the move a stop)")
+
+
+def _position_target(m: Move) -> bool:
+    """Whether the file gives the move a ``{position: ...}`` target (read from the file: the
+    parsed target is None for the word start, and also when the robot or the target itself is
+    bad, reported on its own)."""
+    tv = m.raw.get("target")
+    return isinstance(tv, dict) and "position" in tv
 
 
 def _check_sequence(chk: Checker, moves: list[Move]) -> None:

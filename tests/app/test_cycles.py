@@ -312,6 +312,17 @@ def test_bad_cycles_are_one_line_config_errors(moves, extra, key):
         job_from_dict(cycle_job(slider(), [0.0], moves, **extra), "cycle.yaml")
 
 
+def test_bad_robot_gives_no_follow_on_tolerance_error():
+    """(fuzzing) With a bad robot the targets are not read; a via passed within a tolerance of
+    its position target was then also reported as "a tolerance needs a position target"."""
+    moves = [{"target": {"position": [1.0, 0.0, 0.0]}, "via": True, "tolerance": 0.01},
+             {"target": "start"}]
+    with pytest.raises(ConfigError) as err:
+        job_from_dict(cycle_job(5, [0.0], moves), "cycle.yaml")
+    assert err.value.problems == ["cycle.yaml: robot = 5, expected a robot file path or a "
+                                  "robot mapping"]
+
+
 def test_duplicate_move_names_name_each_duplicate_once():
     """Three moves called pick: two problems, each naming the first; a move named as its own
     default (``move1`` at index 1) and distinct names are fine."""
