@@ -501,6 +501,10 @@ def urdf_robot(data: dict, src: str, base_dir=None) -> tuple[dict, list[str], Ch
     base = chk.string(data.get("base_link"), "base_link", default=None) or root_link(urdf)
     tip = chk.string(data.get("tip_link"), "tip_link", default=None)
     mount = _mount(chk, data.get("mount"))
+    for key, link in (("base_link", data.get("base_link")), ("tip_link", tip)):
+        if isinstance(link, str) and link.strip() and link not in urdf.links:
+            # the robot file's key (the URDF's own message named only the URDF)
+            chk.fail(key, link, f"names no <link> of {upath}")
     chk.raise_if()
     chain = build_chain(urdf, base, tip or default_tip(urdf, base), mount)
     extra = {}

@@ -536,14 +536,15 @@ def _robot_file(tmp_path, **keys) -> Path:
 @pytest.mark.parametrize("keys, pattern", [
     ({"base_link": "l2", "tip_link": "l1"}, r"no path from base_link 'l2' to tip_link 'l1'"),
     ({"tip_link": "other"}, r"no movable joint between base_link 'base' and tip_link 'other'"),
-    ({"tip_link": "nowhere"}, r"tip_link 'nowhere' names no <link>"),
+    # the robot file's key, named with that file (it named only the URDF)
+    ({"tip_link": "nowhere"}, r"two\.yaml: tip_link = 'nowhere', names no <link> of .*two\.urdf"),
     ({"joints": {"j9": {"limits": {"acceleration": 3}}}},
      r"two\.yaml: joints\.j9 = .*unknown joint: expected a movable joint of the chain \(j1, j2\)"),
     ({"joints": {"j1": {"limits": {"accel": 3}}}}, r"joints\.j1\.limits\.accel = 3, unknown key"),
     ({"joints": {"j2": {"limits": {"jerk": -3}}}}, r"joints\.j2\.limits\.jerk = -3, must be > 0"),
     ({"colour": "red"}, r"two\.yaml: colour = 'red', unknown key"),
     ({"joints": {"j1": {"limits": [3]}}}, r"two\.yaml: joints\.j1\.limits = \[3\], expected a mapping"),
-    ({"base_link": "bsae"}, r"base_link 'bsae' names no <link>"),
+    ({"base_link": "bsae"}, r"two\.yaml: base_link = 'bsae', names no <link> of .*two\.urdf"),
     ({"urdf": None}, r"two\.yaml: urdf is missing, expected a string"),
     ({"urdf": 5}, r"two\.yaml: urdf = 5, expected a non-empty string"),
     ({"urdf": "nowhere.urdf"}, r"two\.yaml: urdf = '.*nowhere\.urdf', URDF file .*nowhere\.urdf not found"),
