@@ -230,7 +230,8 @@ def job_from_dict(data: dict, source: str) -> Job:
     if is_cycle:
         from ocp.app.moves import parse_moves
 
-        moves = parse_moves(chk, raw.get("moves"), _endpoint, _payload, n, robot)
+        moves = parse_moves(chk, raw.get("moves"), _endpoint, _payload, n, robot,
+                            MAX_INTERVALS)
     law, v0, keep = _law_section(chk, raw)
     lim = _section(chk, raw, "limits", LIMIT_KEYS)
     scales = {k: chk.number(lim.get(k), f"limits.{k}", positive=True, default=1.0)

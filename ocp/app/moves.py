@@ -52,9 +52,11 @@ class Move:
         return self.target is None
 
 
-def parse_moves(chk: Checker, value, endpoint, payload_of, n: int | None, robot) -> list[Move]:
+def parse_moves(chk: Checker, value, endpoint, payload_of, n: int | None, robot,
+                max_intervals: int | None = None) -> list[Move]:
     """The validated ``moves`` list (problems collected in ``chk``). ``endpoint(chk, value,
-    path, n, robot)`` validates a target, ``payload_of(chk, value, path)`` a payload."""
+    path, n, robot)`` validates a target, ``payload_of(chk, value, path)`` a payload;
+    ``max_intervals`` caps a move's ``intervals`` (``job.MAX_INTERVALS``)."""
     if not isinstance(value, list) or not value:
         chk.fail("moves", value, "expected a non-empty list of moves")
         return []
@@ -63,7 +65,7 @@ def parse_moves(chk: Checker, value, endpoint, payload_of, n: int | None, robot)
         p = f"moves[{i}]"
         if chk.mapping(md, p, MOVE_KEYS, required=("target",)) is None:
             continue
-        moves.append(_move(chk, md, p, i, endpoint, payload_of, n, robot))
+        moves.append(_move(chk, md, p, i, endpoint, payload_of, n, robot, max_intervals))
     _check_names(chk, value)
     if len(moves) == len(value):
         _check_sequence(chk, moves)
@@ -92,7 +94,8 @@ def _check_names(chk: Checker, value: list) -> None:
                      f"no name (give moves[{j}] a name or rename this one)")
 
 
-def _move(chk, md: dict, p: str, i: int, endpoint, payload_of, n, robot) -> Move:
+def _move(chk, md: dict, p: str, i: int, endpoint, payload_of, n, robot,
+          max_intervals: int | None) -> Move:
     name = chk.string(md.get("name"), f"{p}.name", default=f"move{i}") or f"move{i}"
     tv = md.get("target")
     target = None
@@ -112,10 +115,8 @@ def _move(chk, md: dict, p: str, i: int, endpoint, payload_of, n, robot) -> Move
             law = chk.string(law_d.get("type"), f"{p}.law.type", MOVE_LAWS) or "free"
     tol = chk.number(md.get("tolerance"), f"{p}.tolerance", nonneg=True, default=0.0) or 0.0
     dwell = chk.number(md.get("dwell"), f"{p}.dwell", nonneg=True, default=0.0) or 0.0
-    from ocp.app.job import MAX_INTERVALS  # (job imports this module when it reads moves)
-
     intervals = chk.number(md.get("intervals"), f"{p}.intervals", positive=True, integer=True,
-                           default=None, maximum=MAX_INTERVALS,
+                           default=None, maximum=max_intervals,
                            why_max=" (the NLP grows with the mesh; README: Input limits)")
     payload = payload_of(chk, md["payload"], f"{p}.payload") if "payload" in md else None
     move = Move(name, target, law, via, float(tol), float(dwell), payload, intervals, md)
