@@ -501,14 +501,28 @@ def urdf_robot(data: dict, src: str, base_dir=None) -> tuple[dict, list[str], Ch
     base = chk.string(data.get("base_link"), "base_link", default=None) or root_link(urdf)
     tip = chk.string(data.get("tip_link"), "tip_link", default=None)
     mount = _mount(chk, data.get("mount"))
+    for key, link in (("base_link", data.get("base_link")), ("tip_link", tip)):
+        if isinstance(link, str) and link.strip() and link not in urdf.links:
+            # the robot file's key (the URDF's own message named only the URDF)
+            chk.fail(key, link, f"names no <link> of {upath}")
     chk.raise_if()
     chain = build_chain(urdf, base, tip or default_tip(urdf, base), mount)
     extra = {}
-    if data.get("joint_limits") is not None:
-        jl = Path(base_dir or ".") / str(data["joint_limits"])
+    jl_name = data.get("joint_limits")
+    if jl_name is not None:  # (named in the robot file: its problems name that file and key)
+        if not isinstance(jl_name, str) or not jl_name.strip():
+            chk.fail("joint_limits", jl_name, "expected the path of MoveIt's joint_limits.yaml")
+            chk.raise_if()
+        jl = Path(base_dir or ".") / jl_name
+        if not jl.is_file():
+            what = "is a directory" if jl.is_dir() else "not found"
+            chk.fail("joint_limits", jl_name, f"MoveIt joint_limits file {jl} {what} (a "
+                     "relative path is relative to the folder of the file that names it)")
+            chk.raise_if()
         extra = moveit_limits(jl, src, urdf)
     overrides = _overrides(chk, data.get("joints"), chain)
-    tool = data.get("tool") or {}
+    tool = data.get("tool")
+    tool = {} if tool is None else tool  # (not a mapping: the paper-form loader names it)
     joints, notes = [], []
     for cj in chain.joints:
         joints.append(_joint_dict(chk, cj, extra.get(cj.name, {}), overrides.get(cj.name, {}),
@@ -549,7 +563,8 @@ def _overrides(chk: Checker, value, chain: Chain) -> dict:
             continue
         if chk.mapping(entry, f"joints.{jname}", OVERRIDE_KEYS) is None:
             continue
-        lim = entry.get("limits") or {}
+        lim = entry.get("limits")
+        lim = {} if lim is None else lim  # (false, 0, [] are no mapping: reported)
         if chk.mapping(lim, f"joints.{jname}.limits", OVERRIDE_LIMIT_KEYS) is None:
             entry = {k: v for k, v in entry.items() if k != "limits"}  # (reported)
         else:

@@ -230,7 +230,8 @@ def job_from_dict(data: dict, source: str) -> Job:
     if is_cycle:
         from ocp.app.moves import parse_moves
 
-        moves = parse_moves(chk, raw.get("moves"), _endpoint, _payload, n, robot)
+        moves = parse_moves(chk, raw.get("moves"), _endpoint, _payload, n, robot,
+                            MAX_INTERVALS)
     law, v0, keep = _law_section(chk, raw)
     lim = _section(chk, raw, "limits", LIMIT_KEYS)
     scales = {k: chk.number(lim.get(k), f"limits.{k}", positive=True, default=1.0)
@@ -365,7 +366,9 @@ def _postprocess_section(chk: Checker, raw: dict, robot, scales: dict) -> dict:
 
 
 def _compare_section(chk: Checker, raw: dict, is_cycle: bool) -> list:
-    compare = raw.get("compare", []) or []
+    compare = raw.get("compare")
+    if compare is None or compare is False:  # absent, null or false: no comparison (0, '',
+        compare = []                          # {} are no list: reported below)
     if not isinstance(compare, list):
         chk.fail("compare", compare, f"expected a list of strategies ({', '.join(COMPARE)})")
         return []

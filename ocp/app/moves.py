@@ -12,7 +12,14 @@ with ``target`` or ``law``; a via last; ``dwell`` on a via; ``tolerance`` on a v
 target or on a stop; ``accel_decel`` on a via (it ends at rest) or after a via (it starts at
 rest); ``constant_acceleration`` in a cycle of more than one move; a straight-line law
 (``path``) after a via passed within a tolerance (its line would start at an unknown point);
-``orientation: keep`` in a cycle of more than one move.
+``orientation: keep`` in a cycle of more than one move; two moves with the same name.
+
+Names identify the moves in ``summary.json`` -> ``moves``, the report and what limits the cycle,
+so they are unique: a move without ``name`` is called ``move{i}`` (its 0-based index), and a
+given name that is an earlier move's name, given or default, is an error at ``moves[i].name``
+naming that move; so is a given name that is a later unnamed move's default (``name: move2``
+on ``moves[0]`` while ``moves[2]`` has no name). Defaults are never renamed to avoid a
+collision: a move's name stays its index or what the file says.
 """
 
 from __future__ import annotations
@@ -45,9 +52,11 @@ class Move:
         return self.target is None
 
 
-def parse_moves(chk: Checker, value, endpoint, payload_of, n: int | None, robot) -> list[Move]:
+def parse_moves(chk: Checker, value, endpoint, payload_of, n: int | None, robot,
+                max_intervals: int | None = None) -> list[Move]:
     """The validated ``moves`` list (problems collected in ``chk``). ``endpoint(chk, value,
-    path, n, robot)`` validates a target, ``payload_of(chk, value, path)`` a payload."""
+    path, n, robot)`` validates a target, ``payload_of(chk, value, path)`` a payload;
+    ``max_intervals`` caps a move's ``intervals`` (``job.MAX_INTERVALS``)."""
     if not isinstance(value, list) or not value:
         chk.fail("moves", value, "expected a non-empty list of moves")
         return []
@@ -56,13 +65,37 @@ def parse_moves(chk: Checker, value, endpoint, payload_of, n: int | None, robot)
         p = f"moves[{i}]"
         if chk.mapping(md, p, MOVE_KEYS, required=("target",)) is None:
             continue
-        moves.append(_move(chk, md, p, i, endpoint, payload_of, n, robot))
+        moves.append(_move(chk, md, p, i, endpoint, payload_of, n, robot, max_intervals))
+    _check_names(chk, value)
     if len(moves) == len(value):
         _check_sequence(chk, moves)
     return moves
 
 
-def _move(chk, md: dict, p: str, i: int, endpoint, payload_of, n, robot) -> Move:
+def _check_names(chk: Checker, value: list) -> None:
+    """Each move's name once (module docstring): a given name that an earlier move has, or
+    that is the default ``move{j}`` of another move without a name, fails at ``moves[i].name``."""
+    given = {i: md["name"] for i, md in enumerate(value)
+             if isinstance(md, dict) and isinstance(md.get("name"), str)
+             and md["name"].strip()}
+    defaults = {f"move{j}": j for j, md in enumerate(value)
+                if isinstance(md, dict) and md.get("name") is None}
+    first: dict[str, int] = {}
+    for i, name in given.items():
+        if name in first:
+            chk.fail(f"moves[{i}].name", name, f"moves[{first[name]}] has this name too "
+                     "(move names identify the moves in summary.json and the report: make "
+                     "them unique)")
+            continue
+        first[name] = i
+        j = defaults.get(name)
+        if j is not None:
+            chk.fail(f"moves[{i}].name", name, f"is the default name of moves[{j}], which has "
+                     f"no name (give moves[{j}] a name or rename this one)")
+
+
+def _move(chk, md: dict, p: str, i: int, endpoint, payload_of, n, robot,
+          max_intervals: int | None) -> Move:
     name = chk.string(md.get("name"), f"{p}.name", default=f"move{i}") or f"move{i}"
     tv = md.get("target")
     target = None
@@ -83,7 +116,8 @@ def _move(chk, md: dict, p: str, i: int, endpoint, payload_of, n, robot) -> Move
     tol = chk.number(md.get("tolerance"), f"{p}.tolerance", nonneg=True, default=0.0) or 0.0
     dwell = chk.number(md.get("dwell"), f"{p}.dwell", nonneg=True, default=0.0) or 0.0
     intervals = chk.number(md.get("intervals"), f"{p}.intervals", positive=True, integer=True,
-                           default=None)
+                           default=None, maximum=max_intervals,
+                           why_max=" (the NLP grows with the mesh; README: Input limits)")
     payload = payload_of(chk, md["payload"], f"{p}.payload") if "payload" in md else None
     move = Move(name, target, law, via, float(tol), float(dwell), payload, intervals, md)
     _check_move(chk, move, p)
@@ -98,7 +132,7 @@ def _check_move(chk: Checker, m: Move, p: str) -> None:
         if not m.via:
             chk.fail(f"{p}.tolerance", m.tolerance, "only a via move passes within a "
                      "tolerance (a stop arrives at its target)")
-        elif m.to_start or m.target is None or m.target.position is None:
+        elif not _position_target(m):
             chk.fail(f"{p}.tolerance", m.tolerance, "a tolerance needs a position target "
                      "({position: [x, y, z]}); a joint target is passed exactly")
         elif m.law != "free":
@@ -107,6 +141,14 @@ def _check_move(chk: Checker, m: Move, p: str) -> None:
     if m.via and m.law == "accel_decel":
         chk.fail(f"{p}.law.type", m.law, "accel_decel ends at rest: not on a via move "
                  "(use free or path, or make the move a stop)")
+
+
+def _position_target(m: Move) -> bool:
+    """Whether the file gives the move a ``{position: ...}`` target (read from the file: the
+    parsed target is None for the word start, and also when the robot or the target itself is
+    bad, reported on its own)."""
+    tv = m.raw.get("target")
+    return isinstance(tv, dict) and "position" in tv
 
 
 def _check_sequence(chk: Checker, moves: list[Move]) -> None:

@@ -239,16 +239,24 @@ def test_via_section_of_an_arm_without_acceleration_limits_keeps_its_efforts(tmp
     assert s["cycle_time_s"] >= exact and abs(rel(s["ocp_cycle_time_s"], exact)) <= 2e-3
 
 
-def test_cycle_reexports_at_another_cycle(tmp_path):
+def test_cycle_reexports_at_another_cycle(tmp_path, capsys):
     """cycleopt export on a cycle's folder: the sections made again from the stored OCP
     motions at 1 ms, checked here from the CSV (rows at k x 1 ms, start and end at rest at the
-    cycle's joints, the via still passed, moves in order)."""
+    cycle's joints, the via still passed, moves in order). A bad --cycle is named as --cycle
+    (it was the stored job's postprocess.cycle, in a file the user did not give)."""
     from ocp.app import cli
 
     moves = [{"target": {"joints": [1.0]}, "via": True}, {"target": {"joints": [0.5]}}]
     jerk = {"transcription": {"intervals": 12}}
     s = solve(cycle_job(slider(), [0.0], moves, **jerk), tmp_path)
     assert s["status"] == "solved", s.get("reason")
+    for bad, why in (("nan", "must be a positive number"), ("-0.001", "must be a positive"),
+                     ("1", "expected at most")):
+        capsys.readouterr()
+        assert cli.main(["export", str(tmp_path), "--cycle", bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: export: ") and why in err[0], err
+        assert "postprocess.cycle" not in err[0], err
     assert cli.main(["export", str(tmp_path), "--cycle", "0.001"]) == 0
     rows = read_table(tmp_path / "setpoints_0.001.csv")
     t = np.array([float(r["time"]) for r in rows])
@@ -309,10 +317,50 @@ def test_study_sweeps_a_moves_payload_and_sizes_a_line_by_the_cycle(tmp_path):
     ([{"target": {"joints": [1.0]}, "pause": 1}], {}, r"moves\[0\]\.pause.*unknown key"),
     ([{"target": {"joints": [1.0]}}], {"solver": {"name": "fatrop"}},
      r"solver\.name = 'fatrop'.*solved by ipopt"),
+    # (fuzzing) a move's mesh has the cap of transcription.intervals (a million intervals
+    # were accepted: the job was still setting up when the fuzzer's 60 s timeout killed it)
+    ([{"target": {"joints": [1.0]}, "intervals": 10**6}, {"target": "start"}], {},
+     r"moves\[0\]\.intervals = 1000000, must be at most 5000"),
+    # move names identify the moves (summary.json moves, report, limiting): unique
+    ([{"name": "pick", "target": {"joints": [1.0]}}, {"name": "pick", "target": "start"}], {},
+     r"cycle\.yaml: moves\[1\]\.name = 'pick', moves\[0\] has this name too"),
+    ([{"target": {"joints": [1.0]}}, {"name": "move0", "target": "start"}], {},
+     r"moves\[1\]\.name = 'move0', is the default name of moves\[0\]"),
+    ([{"name": "move1", "target": {"joints": [1.0]}}, {"target": "start"}], {},
+     r"moves\[0\]\.name = 'move1', is the default name of moves\[1\]"),
 ])
 def test_bad_cycles_are_one_line_config_errors(moves, extra, key):
     with pytest.raises(ConfigError, match=key):
         job_from_dict(cycle_job(slider(), [0.0], moves, **extra), "cycle.yaml")
+
+
+def test_bad_robot_gives_no_follow_on_tolerance_error():
+    """(fuzzing) With a bad robot the targets are not read; a via passed within a tolerance of
+    its position target was then also reported as "a tolerance needs a position target"."""
+    moves = [{"target": {"position": [1.0, 0.0, 0.0]}, "via": True, "tolerance": 0.01},
+             {"target": "start"}]
+    with pytest.raises(ConfigError) as err:
+        job_from_dict(cycle_job(5, [0.0], moves), "cycle.yaml")
+    assert err.value.problems == ["cycle.yaml: robot = 5, expected a robot file path or a "
+                                  "robot mapping"]
+
+
+def test_duplicate_move_names_name_each_duplicate_once():
+    """Three moves called pick: two problems, each naming the first; a move named as its own
+    default (``move1`` at index 1) and distinct names are fine."""
+    moves = [{"name": "pick", "target": {"joints": [1.0]}},
+             {"name": "pick", "target": {"joints": [0.5]}},
+             {"name": "pick", "target": "start"}]
+    with pytest.raises(ConfigError) as err:
+        job_from_dict(cycle_job(slider(), [0.0], moves), "cycle.yaml")
+    lines = err.value.problems
+    assert len(lines) == 2, lines
+    assert all("moves[0] has this name too" in line for line in lines)
+    assert "moves[1].name" in lines[0] and "moves[2].name" in lines[1]
+    ok = [{"target": {"joints": [1.0]}}, {"name": "move1", "target": {"joints": [0.5]}},
+          {"name": "home", "target": "start"}]
+    job = job_from_dict(cycle_job(slider(), [0.0], ok), "cycle.yaml")
+    assert [m.name for m in job.moves] == ["move0", "move1", "home"]
 
 
 def test_cycle_job_file_through_the_cli(tmp_path, root):
