@@ -298,8 +298,10 @@ def _nearest_on_polyline(X: np.ndarray, Y: np.ndarray, chunk: int = 4096,
         return _nearest_every_segment(X, a, ab, ab2)
     from scipy.spatial import cKDTree
 
+    a, ab, ab2 = _split_long_segments(*_merge_close_vertices(Y))
+    b = a + ab
     reach = 0.5 * np.sqrt(ab2).max() * (1 + 1e-9) + 1e-12
-    upper, _ = cKDTree(Y).query(X)
+    upper, _ = cKDTree(np.vstack([a, b[-1:]])).query(X)
     mids = cKDTree(0.5 * (a + b))
     out = np.empty_like(X)
     for i in range(0, X.shape[0], chunk):
@@ -317,6 +319,43 @@ def _nearest_on_polyline(X: np.ndarray, Y: np.ndarray, chunk: int = 4096,
         first = np.searchsorted(row[order], np.arange(x.shape[0]))
         out[i:i + chunk] = p[order[first]]
     return out
+
+
+def _merge_close_vertices(Y, rel: float = 1e-10):
+    """(a, ab, |ab|^2) of the polyline Y without the vertices that lie within ``rel`` x its
+    extent (along the polyline) of the vertex kept before them: a robot at rest for most of a
+    table is thousands of coincident points, each one a candidate for every row near it. The
+    polyline moves by at most that distance, both ways."""
+    step = np.linalg.norm(np.diff(Y, axis=0), axis=1)
+    tol = rel * float(np.ptp(Y, axis=0).max()) + 1e-300
+    arc = np.concatenate([[0.0], np.cumsum(step)])
+    keep = np.ones(Y.shape[0], bool)
+    keep[1:] = np.floor(arc[1:] / tol) != np.floor(arc[:-1] / tol)
+    keep[-1] = True
+    P = Y[keep]
+    if P.shape[0] == 1:
+        P = Y[[0, -1]]
+    ab = np.diff(P, axis=0)
+    return P[:-1], ab, np.maximum(np.einsum("ld,ld->l", ab, ab), 1e-300)
+
+
+def _split_long_segments(a, ab, ab2, factor: float = 4.0):
+    """The segments (a, a + ab) with each one longer than ``factor`` x the median (or than
+    twice the mean, if more) cut into equal pieces: the same polyline, so the same nearest
+    points, but the ball query's reach (the longest half-segment) is no longer set by a few
+    long segments among many short ones. A slow 600 s cycle table with one fast stretch
+    searched ~2000 segments per row (minutes); split, about 10. At most ~2 x as many
+    segments."""
+    length = np.sqrt(ab2)
+    cap = max(factor * float(np.median(length)), 0.5 * float(length.sum()) / length.size)
+    pieces = np.ceil(length / cap).astype(int) if cap > 0 else np.ones(length.size, int)
+    if pieces.max() <= 1:
+        return a, ab, ab2
+    seg = np.repeat(np.arange(length.size), pieces)
+    start = np.repeat(np.cumsum(pieces) - pieces, pieces)
+    k = (np.arange(seg.size) - start)[:, None]
+    step = ab[seg] / pieces[seg][:, None]
+    return a[seg] + k * step, step, ab2[seg] / pieces[seg] ** 2
 
 
 def _nearest_every_segment(X, a, ab, ab2, block_pairs: int = 1_000_000):

@@ -61,6 +61,42 @@ def test_nearest_on_polyline_equals_brute_force(seed, way):
     assert np.max(np.abs(dist_got - dist_ref)) < 1e-9, f"seed {seed}"
 
 
+def test_nearest_on_polyline_a_few_long_segments_among_short_ones():
+    """A slow motion with one fast stretch (a 600 s cycle table): the long segments are cut
+    for the search (its reach is the longest half-segment); the pieces must be the same
+    polyline, and the nearest points the same as projecting onto every original segment."""
+    from ocp.profile.smooth import _split_long_segments
+
+    rng = np.random.default_rng(3)
+    steps = rng.normal(size=(3000, 3)) * 1e-4
+    steps[[500, 1700, 2900]] = rng.normal(size=(3, 3)) * 0.3
+    Y = np.cumsum(steps, axis=0)
+    a, ab = Y[:-1], np.diff(Y, axis=0)
+    pa, pab, pab2 = _split_long_segments(a, ab, (ab * ab).sum(1))
+    assert np.allclose(pa[1:], (pa + pab)[:-1], atol=1e-15)  # the pieces chain
+    assert np.allclose(pa[0], Y[0]) and np.allclose(pa[-1] + pab[-1], Y[-1])
+    assert np.sqrt(pab2).max() < 0.05 and pa.shape[0] < 2 * a.shape[0]
+    X = np.vstack([Y[rng.integers(0, 3000, 400)] + rng.normal(size=(400, 3)) * 1e-4,
+                   Y[[500, 1700, 2900]] + 0.5 * steps[[500, 1700, 2900]]])
+    got, ref = _nearest_on_polyline(X, Y, brute_pairs=0), _brute(X, Y)
+    assert np.abs(np.linalg.norm(X - got, axis=1) - np.linalg.norm(X - ref, axis=1)).max() < 1e-12
+
+
+def test_nearest_on_polyline_at_rest_then_one_jump():
+    """A table where the robot is at rest for most of its samples (thousands of coincident
+    path points, ~1e-14 apart) and then moves in one step: the search merges the coincident
+    points (moving the polyline by at most 1e-10 of its extent) and must still agree with
+    projecting onto every segment."""
+    rng = np.random.default_rng(5)
+    rest = rng.normal(size=(6000, 6)) * 1e-14 + 0.7
+    Y = np.vstack([rest, rest[-1] + [0.3, -0.1, 0, 0, 0.2, 0], rest[-1] + [0.31, 0, 0, 0, 0, 0]])
+    X = np.vstack([rest[rng.integers(0, 6000, 3000)] + rng.normal(size=(3000, 6)) * 1e-13,
+                   Y[-3] + rng.uniform(0, 1, (200, 1)) * (Y[-2] - Y[-3])])
+    got, ref = _nearest_on_polyline(X, Y, brute_pairs=0), _brute(X, Y)
+    err = np.abs(np.linalg.norm(X - got, axis=1) - np.linalg.norm(X - ref, axis=1)).max()
+    assert err <= 1e-10 * 0.31
+
+
 @pytest.mark.parametrize("offset", [1e3, 1e5])
 def test_nearest_every_segment_far_from_the_origin(offset):
     """The numpy branch screens with |x|^2 - 2 x.a + |a|^2 (rounding grows with |x|^2): far
