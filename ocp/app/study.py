@@ -84,6 +84,7 @@ PLANE_KEYS = ("origin", "u", "v")
 LINE_KEYS = ("takt_time", "operations")
 OPERATION_KEYS = ("name", "set", "target", "count")
 JOB_SECTIONS = ("law", "limits", "transcription", "solver", "postprocess", "payload")
+MOVE_SECTIONS = ("payload", "law")  # a move may leave these out too
 ENDPOINTS = ("start", "target")
 MAX_CASES = 100_000
 ROUND = 9  # workspace points are rounded to 1e-9 m, so their labels and digests are stable
@@ -157,6 +158,15 @@ def format_key(tokens) -> str:
     return out
 
 
+def _optional_section(tokens: tuple, i: int) -> bool:
+    """Whether tokens[i] is a section a job (or one of its moves) may leave out, so that a key
+    path may go through it (``payload.mass``, ``moves[2].payload.mass``, ``moves[1].law.type``)."""
+    if i == 0:
+        return tokens[0] in JOB_SECTIONS
+    return i == 2 and tokens[0] == "moves" and isinstance(tokens[1], int) \
+        and tokens[2] in MOVE_SECTIONS
+
+
 def assign(doc: dict, tokens: tuple, value, base_dir: Path | None = None) -> None:
     """Set ``doc[tokens] = value`` in a resolved job dict; _PathError if the path names nothing."""
     if tokens[0] in ENDPOINTS and len(tokens) == 2 and tokens[1] in ("position", "joints"):
@@ -179,14 +189,14 @@ def assign(doc: dict, tokens: tuple, value, base_dir: Path | None = None) -> Non
             if not isinstance(node, dict):
                 raise _PathError(f"{where} = {short(node)} is not a mapping")
             if tok not in node and not last:
-                if i == 0 and tok in JOB_SECTIONS:
+                if _optional_section(tokens, i):
                     node[tok] = {}
                 else:
                     # the mapping's own keys (not the loader's _robot_source), whole names
                     keys = ", ".join(str(k) for k in node if not str(k).startswith("_"))
                     keys = (keys if len(keys) <= 200 else keys[:197] + "...") or "none"
                     raise _PathError(f"{where} has no key {short(tok)} (its keys: {keys})")
-            if i == 0 and tok in JOB_SECTIONS and node.get(tok) is None:
+            if _optional_section(tokens, i) and node.get(tok) is None:
                 node[tok] = {}
         if last:
             node[tok] = copy.deepcopy(value)

@@ -537,3 +537,19 @@ def test_case_digest_changes_with_the_code_version(monkeypatch):
     assert load_job(ROOT / "configs" / "paper_6dof.yaml").digest == before  # stable
     monkeypatch.setattr(job_mod, "_CODE_VERSION", ["another-version"])
     assert job.digest != before
+
+
+def test_key_path_through_a_move_section_the_base_leaves_out():
+    """A move's `payload` and `law` are optional, like the job's sections: a key path may go
+    through them (the section is made); any other missing segment names nothing."""
+    from ocp.app.study import _PathError, assign
+
+    doc = {"moves": [{"name": "a", "target": "start"}, {"name": "b", "target": "start"}]}
+    assign(doc, ("moves", 1, "payload", "mass"), 2.0)
+    assign(doc, ("moves", 0, "law", "type"), "path")
+    assert doc["moves"] == [{"name": "a", "target": "start", "law": {"type": "path"}},
+                            {"name": "b", "target": "start", "payload": {"mass": 2.0}}]
+    with pytest.raises(_PathError, match="has no key 'tool'"):
+        assign(doc, ("moves", 1, "tool", "mass"), 2.0)
+    with pytest.raises(_PathError, match="index 0..1"):
+        assign(doc, ("moves", 2, "payload", "mass"), 2.0)
