@@ -164,9 +164,9 @@ class MovesSolved:
 
 
 def solve_moves(job: Job, setup: CycleSetup, warm=None) -> MovesSolved:
-    """One move: its own OCP (``stages.solve_ocp``, warm-started from ``warm`` in a study);
-    several: one OCP of all (``ocp.problem.cycle.solve_cycle``), split into the moves'
-    parts."""
+    """One move: its own OCP (``stages.solve_ocp``); several: one OCP of all
+    (``ocp.problem.cycle.solve_cycle``), split into the moves' parts. Either is warm-started
+    from ``warm`` in a study."""
     if len(setup.problems) == 1:
         mjob = move_job(job, 0)
         solved = solve_ocp(mjob, setup.problems[0], setup.hints[0], method=setup.methods[0],
@@ -175,7 +175,7 @@ def solve_moves(job: Job, setup: CycleSetup, warm=None) -> MovesSolved:
                            None if solved.ok else solved.failure(mjob))
     from ocp.problem.cycle import solve_cycle
 
-    res = solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    res = solve_cycle(setup.problems, setup.methods, job.solver, setup.hints, warm=warm)
     summary = {"ocp_cycle_time_s": res.cycle_time, "ocp_durations_s": res.durations.tolist(),
                "solve_time_s": res.solve_time, "setup_time_s": res.setup_time,
                "iterations": res.iterations, "solver_status": res.status,

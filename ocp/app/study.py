@@ -594,7 +594,7 @@ def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> list[floa
         raise ConfigError(f"{src}: axes = {n_cases} cases, more than {MAX_CASES}", src)
     problems: dict[str, list[int]] = {}
     robot_files: dict = {}
-    tols: list[float] = []  # every case's solver.tol (``warm_start: auto``)
+    tols: list[float] = []  # every case's solver.tol, inf for a cycle (``warm_start: auto``)
     for v, combo in enumerate(combos):
         values = {a.name: a.values[k] for a, k in zip(axes, combo)}
         extra = {}
@@ -621,7 +621,9 @@ def _expand_cases(study: Study, base: dict, folder: Path, src: str) -> list[floa
                     problems.setdefault(p, []).append(index)
                 continue
             cv = ({"operation": op.name} if op else {}) | values
-            tols.append(float(job.solver.get("tol") or 1e-8))
+            # a cycle of several moves warm-starts with `true` only (a primal start: fewer
+            # iterations along a payload axis, more along a target axis; README)
+            tols.append(math.inf if len(job.moves) > 1 else float(job.solver.get("tol") or 1e-8))
             study.cases.append(Case(index=index, variant=v, operation=op.name if op else None,
                                     values=cv, extra=extra, job=job.raw, digest=job.digest,
                                     group=_group(job)))
@@ -747,9 +749,10 @@ def _run_case(job_dict: dict, source: str, warm: dict | None = None) -> dict:
     from ocp.app.export import _jsonable
     from ocp.app.pipeline import run_job
     from ocp.problem.build import _CACHE
+    from ocp.problem.cycle import _CACHE as _CYCLE_CACHE
 
     t0 = time.perf_counter()
-    before = set(_CACHE)
+    before, cycles_before = set(_CACHE), set(_CYCLE_CACHE)
     rec: dict = {"status": "error", "reason": "", "summary": None}
     ws = None
     if warm is not None:
@@ -770,7 +773,8 @@ def _run_case(job_dict: dict, source: str, warm: dict | None = None) -> dict:
         reraise_interrupt(exc)  # (but the user's Ctrl-C does)
         log.debug("case raised", exc_info=True)
         rec["status"], rec["reason"] = "error", f"{type(exc).__name__}: {exc}"
-    built = [tp for key, tp in _CACHE.items() if key not in before]
+    built = [tp for key, tp in _CACHE.items() if key not in before] + \
+        [ct for key, ct in _CYCLE_CACHE.items() if key not in cycles_before]
     s = rec["summary"] or {}
     ver = s.get("verification") or {}
     rec.update({

@@ -36,7 +36,7 @@ from models.errors import raise_if_interrupted
 
 from ocp.problem.guess import initial_guess
 from ocp.problem.min_time import MinTimeProblem
-from ocp.problem.solve import guess_from_result, solve_problem
+from ocp.problem.solve import WarmStart, guess_from_result, solve_problem
 from ocp.problem.transcription import (
     RESTO_MAX_ITER,
     Collocation,
@@ -221,6 +221,7 @@ def transcribe_cycle(problems: list[MinTimeProblem], methods: list[Collocation],
     ct = _CACHE.get(key)
     if ct is None:
         ct = _CACHE[key] = CycleTranscription(problems, methods, solver)
+        ct.cache_key = ("cycle", key)  # (a study's warm-start store files solutions by it)
     return ct
 
 
@@ -234,36 +235,83 @@ FIRST_ATTEMPT_ITER = 600
 NO_FALLBACK = ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded", "User_Requested_Stop")
 
 
+#: A warm start's iterations (studies): from a finished neighbour the example cycles took
+#: 18-26 (cold 43-120); one that has not converged by then is solved cold
+WARM_ITER = 200
+
+
 def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solver: dict,
-                hints: list) -> CycleResult:
+                hints: list, warm: WarmStart | None = None) -> CycleResult:
     """Solve the cycle from the moves' IK guesses (at most ``FIRST_ATTEMPT_ITER``
     iterations). If that fails, in turn until one solves: from the moves solved one by one
     (``_moves_alone``: a feasible point of the cycle's NLP); on a coarse mesh (fewer than
     ``FINE_INTERVALS`` per move), from the cycle solved on twice as many intervals; the first
     attempt continued from its last iterate with the rest of ``max_iter``. If none solves,
     the first attempt's result stands. ``stats["attempts"]`` lists the attempts; iterations
-    and solve time count them all."""
+    and solve time count them all.
+
+    ``warm`` (studies, ``ocp.problem.solve.WarmStart``): first from the nearest finished case
+    of the same structure (its moves' motions as the start: primal only, at most
+    ``WARM_ITER`` iterations), then as above; a solved cycle is kept for the next cases."""
     ct = transcribe_cycle(problems, methods, solver)
     max_iter = int(solver.get("max_iter", 3000))
+    near = None if warm is None else _from_a_neighbour(ct, problems, warm,
+                                                       min(max_iter, WARM_ITER))
+    if near is not None and near.success:
+        near.stats["attempts"] = [{"start": "warm", "from": warm.source,
+                                   "status": near.status, "iterations": near.iterations}]
+        return _kept(warm, near)
     first = ct.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER))
-    run = _Attempts(first)
+    run = _Attempts(first, near, warm.source if near is not None else None)
     if first.success or first.status in NO_FALLBACK:
-        return run.result()
+        return _kept(warm, run.result())
     log.info("cycle solve from the IK guesses failed (%s); trying other starts", first.status)
     for attempt in (_from_moves_alone, _from_a_finer_mesh, _continued):
         res = attempt(ct, problems, methods, solver, hints, run, max_iter)
         if res is not None and res.success:
             break
-    return run.result()
+    return _kept(warm, run.result())
+
+
+def _from_a_neighbour(ct, problems, warm: WarmStart, budget: int) -> CycleResult | None:
+    """The cycle solved from the nearest stored case's moves (None: no neighbour stored);
+    fills in ``warm``'s source and status as ``ocp.problem.solve`` does for one move."""
+    warm.store_key = warm.key(ct)
+    stored = warm.store.nearest(warm.store_key, warm.features)
+    if stored is None or not _resumable(stored.point):
+        return None
+    warm.source = stored.label
+    guesses = [guess_from_result(p, r, tp)
+               for p, r, tp in zip(problems, stored.point.parts, ct.parts)]
+    res = ct.solve(problems, guesses=guesses, max_iter=budget)
+    warm.iterations = res.iterations
+    if res.success:
+        warm.status = "warm"
+    else:
+        warm.status, warm.reason = "fallback", f"solver status {res.status}"
+        log.info("cycle warm start from %s: %s; cold start", stored.label, res.status)
+    return res
+
+
+def _kept(warm: WarmStart | None, res: CycleResult) -> CycleResult:
+    """``res``, stored for the next cases of a study if it solved."""
+    if warm is not None and warm.store_key is not None and res.success:
+        warm.store.add(warm.store_key, warm.features, warm.label, res)
+    return res
 
 
 class _Attempts:
     """The attempts of one cycle solve: what each started from and how it ended, every result
-    (to count their iterations and time once), and the winner."""
+    (to count their iterations and time once), and the winner. ``near``: a failed warm start
+    before the first (cold) attempt, from the stored case ``source``."""
 
-    def __init__(self, first: CycleResult):
+    def __init__(self, first: CycleResult, near: CycleResult | None = None, source=None):
         self.first, self.tried = first, [first]
         self.log = [{"start": "ik", "status": first.status, "iterations": first.iterations}]
+        if near is not None:
+            self.tried.insert(0, near)
+            self.log.insert(0, {"start": "warm", "from": source, "status": near.status,
+                                "iterations": near.iterations})
         self.extra_iterations, self.extra_time = 0, 0.0  # solves outside the cycle's NLP
 
     def add(self, start: str, res: CycleResult, **more) -> CycleResult:

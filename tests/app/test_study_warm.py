@@ -197,6 +197,14 @@ def test_warm_start_key(tmp_path):
         load_study(write_study(tmp_path / "e", warm_start="yes"))
     with pytest.raises(ConfigError, match="warm_start"):
         load_study(write_study(tmp_path / "f", warm_start=1))
+    # a cycle of several moves: auto leaves it cold at any tol (README), true warm-starts it
+    cycle = {"name": "warm-cycle", "base": str(ROOT / "configs" / "paper_6dof_cycle.yaml"),
+             "plots": False, "set": dict(SET),
+             "axes": [{"key": "moves[2].payload.mass", "values": [0.0, 2.0]}]}
+    for name, over, on in (("g", {}, False), ("h", {"warm_start": True}, True)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "study.yaml").write_text(yaml.safe_dump(cycle | over))
+        assert load_study(tmp_path / name / "study.yaml").warm_start is on
 
 
 def test_case_features_normalise_numbers_and_one_hot_the_rest(tmp_path):

@@ -117,3 +117,29 @@ def test_a_stalled_cycle_solves_and_its_table_verifies(tmp_path):
     assert fine["status"] == "solved"
     assert [a["start"] for a in fine["solve_attempts"]] == ["ik"]
     assert s["ocp_cycle_time_s"] == pytest.approx(fine["ocp_cycle_time_s"], rel=1e-2)
+
+
+def test_a_study_case_warm_started_from_its_neighbour_reaches_the_cold_optimum():
+    """Studies: a cycle case starts from the nearest finished case of the same structure (its
+    moves' motions). Reference: the same case solved cold (same NLP, so the same optimum); the
+    warm start must also take fewer iterations, and a case with no stored neighbour is cold."""
+    from ocp.problem.solve import WarmStart, WarmStore
+
+    store = WarmStore()
+    base = pick_and_home(8)
+    job, setup = setup_of(base)
+    first = WarmStart(features=[0.0], label=0, scope="t", store=store)
+    res0 = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints, first)
+    assert res0.success and first.status == "cold" and len(store) == 1
+    other = copy.deepcopy(base)
+    other["moves"][0]["target"]["position"] = [0.33, -0.27, 0.76]
+    other["moves"][0]["payload"] = {"mass": 3.0}
+    job, setup = setup_of(other)
+    cold = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    ws = WarmStart(features=[1.0], label=1, scope="t", store=store)
+    warm = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints, ws)
+    assert ws.status == "warm" and ws.source == 0 and warm.success
+    assert [a["start"] for a in warm.stats["attempts"]] == ["warm"]
+    assert warm.cycle_time == pytest.approx(cold.cycle_time, rel=1e-6)
+    assert warm.iterations < cold.iterations, (warm.iterations, cold.iterations)
+    assert len(store) == 2
