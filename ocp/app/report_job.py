@@ -446,7 +446,8 @@ def _summary_section(f: JobFolder, share: dict, where: str) -> str:
         parts.append("<h3>what limits each segment</h3>" + grid_table(
             ["move", "from [s]", "to [s]", "limited by"],
             [[n if n is not None else i, fmt(seg["start_s"], 4), fmt(seg["end_s"], 4),
-              describe(seg.get("share") or {})] for i, (n, seg) in enumerate(zip(names, segs))]))
+              describe(seg.get("share") or {}, closest=seg.get("closest"))]
+             for i, (n, seg) in enumerate(zip(names, segs))]))
     for w in s.get("warnings") or []:
         parts.append(f'<p class="note">warning: {esc(w)}</p>')
     return "".join(parts)

@@ -123,7 +123,10 @@ def binding_limits(series: list[RatioSeries], *, within: float = WITHIN,
     {joint: {quantity: share}}}`` (only limits that bind somewhere; share of the whole table,
     0..1; ``ratio`` is the largest in the interval), and with ``segments`` (a list of
     (start_s, end_s)) also ``"segment_share"``: per segment ``{"start_s", "end_s", "share":
-    {joint: {quantity: share of that segment}}}``. Intervals are sorted by start time.
+    {joint: {quantity: share of that segment}}, "closest": [{joint, quantity, ratio}]}``, the
+    ``CLOSEST`` largest ratios reached in the segment (what comes nearest to binding where
+    nothing binds within ``within``: a jerk-limited OCP keeps 3 % from the jerk limit).
+    Intervals are sorted by start time.
     """
     if not series:
         return {"limiting": [], "limiting_share": {}}
@@ -133,7 +136,12 @@ def binding_limits(series: list[RatioSeries], *, within: float = WITHIN,
     intervals, share = [], {}
     segs = [(float(a), float(b)) for a, b in segments] if segments is not None else None
     seg_share = [{} for _ in segs] if segs is not None else None
+    seg_peaks = [[] for _ in segs] if segs is not None else None
     for s in series:
+        for i, (a, b) in enumerate(segs or []):
+            inside = (s.end > a) & (s.start < b)
+            if inside.any():
+                seg_peaks[i].append((float(s.ratio[inside].max()), s.joint, s.quantity))
         mask = s.ratio >= 1.0 - within
         if not mask.any():
             continue
@@ -151,9 +159,18 @@ def binding_limits(series: list[RatioSeries], *, within: float = WITHIN,
     intervals.sort(key=lambda r: (r["from_s"], r["joint"], r["quantity"]))
     out = {"limiting": intervals, "limiting_share": share}
     if segs is not None:
-        out["segment_share"] = [{"start_s": a, "end_s": b, "share": sh}
-                                for (a, b), sh in zip(segs, seg_share)]
+        out["segment_share"] = [{"start_s": a, "end_s": b, "share": sh,
+                                 "closest": _closest(peaks)}
+                                for (a, b), sh, peaks in zip(segs, seg_share, seg_peaks)]
     return out
+
+
+CLOSEST = 3  # the largest ratios a segment lists ("closest")
+
+
+def _closest(peaks: list) -> list[dict]:
+    peaks = sorted((p for p in peaks if p[0] > 0), key=lambda p: (-p[0], p[1], p[2]))
+    return [{"joint": j, "quantity": q, "ratio": r} for r, j, q in peaks[:CLOSEST]]
 
 
 def limiting(robot, traj, *, effort_scale: float = 1.0, jerk_limit=None, path_residual=None,
@@ -174,11 +191,15 @@ def top_limits(share: dict, count: int = 3) -> list[tuple[str, str, float]]:
     return flat[:count]
 
 
-def describe(share: dict, count: int = 3) -> str:
-    """'limited by q1 velocity 61 %, q3 effort 22 %' (or 'no limit binds within 1 %')."""
+def describe(share: dict, count: int = 3, closest=None) -> str:
+    """'limited by q1 velocity 61 %, q3 effort 22 %' (or 'no limit binds within 1 %', with
+    ``closest`` (``binding_limits``' list): '...; closest: q1 acceleration at 98.9 %')."""
     top = top_limits(share, count)
     if not top:
-        return f"no limit binds within {100 * WITHIN:g} %"
+        near = "; closest: " + ", ".join(
+            f"{c['joint']} {c['quantity']} at {100 * c['ratio']:.1f} %" for c in closest) \
+            if closest else ""
+        return f"no limit binds within {100 * WITHIN:g} %{near}"
     return "limited by " + ", ".join(f"{j} {q} {100 * v:.0f} %" for j, q, v in top)
 
 

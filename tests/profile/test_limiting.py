@@ -145,3 +145,25 @@ def test_unbounded_joint_has_no_position_ratio_and_no_warning():
     pos = {s.joint: s.ratio for s in series if s.quantity == "position"}
     np.testing.assert_allclose(pos["x"], np.abs(q[:, 0] - 0.4) / 0.6)
     np.testing.assert_array_equal(pos["r"], 0.0)
+
+
+def test_a_segment_where_nothing_binds_lists_what_comes_closest():
+    """The trapezoid on a slide with 5 % more speed, twice the effort and acceleration and a
+    wide range: nothing binds within 1 %; the segment's closest limits are the cruise at
+    V / (V / 0.95) = 95 %, then the ramps at F / 2F = A / 2A = 50 % (closed form)."""
+    joint = {"name": "x", "type": "prismatic_x",
+             "limits": {"position": [-10.0, 10.0], "velocity": V / 0.95, "acceleration": 2 * A,
+                        "jerk": 1e9, "effort": 2 * F},
+             "link": {"mass": M}}
+    robot = robot_from_dict({"name": "slide", "gravity": [0.0, 0.0, 0.0], "joints": [joint]},
+                            "<slide>")
+    res = limiting(robot, trapezoid_table(), segments=[(0.0, T)])
+    (seg,) = res["segment_share"]
+    assert seg["share"] == {} and res["limiting_share"] == {}
+    got = [(c["quantity"], c["ratio"]) for c in seg["closest"]]
+    assert got[0][0] == "velocity" and got[0][1] == pytest.approx(0.95, rel=1e-12)
+    assert {q for q, _ in got[1:]} == {"acceleration", "effort"}
+    assert all(r == pytest.approx(0.5, rel=1e-12) for _, r in got[1:])
+    assert describe(seg["share"], closest=seg["closest"]) == (
+        "no limit binds within 1 %; closest: x velocity at 95.0 %, x acceleration at 50.0 %, "
+        "x effort at 50.0 %")
