@@ -73,15 +73,35 @@ def _bump(t: np.ndarray, runs: list[tuple[int, int]], height: float, cycle: floa
     return b, db, ddb
 
 
+#: rows past a limit by at most this fraction of the range are set onto it: round-off (a row
+#: at rest on a limit at 0 came out as -5e-20), which a strict check q >= lower would refuse
+ROUND_OFF = 1e-12
+
+
+def _onto_limits(q: np.ndarray, lim) -> bool:
+    """Set the positions past a limit by round-off (ROUND_OFF x the range) onto it, in place;
+    whether any was."""
+    lo = np.asarray(lim.position_lower, float)
+    hi = np.asarray(lim.position_upper, float)
+    span = np.where(np.isfinite(hi - lo), hi - lo, 0.0)
+    low = (q < lo) & (q >= lo - ROUND_OFF * span)
+    high = (q > hi) & (q <= hi + ROUND_OFF * span)
+    q[low] = np.broadcast_to(lo, q.shape)[low]
+    q[high] = np.broadcast_to(hi, q.shape)[high]
+    return bool(low.any() or high.any())
+
+
 def lift_off_limits(robot, table: Trajectory, cycle: float) -> tuple[Trajectory, dict]:
     """The table with every joint that dips past a position limit by at most MAX_LIFT x its
     range lifted back inside (module docstring), and what was done: ``{joint name: lift}``
-    ([rad] or [m]; empty if nothing was). The table itself if nothing was."""
+    ([rad] or [m]; empty if nothing was); rows past a limit by round-off are set onto it. The
+    table itself if nothing was changed."""
     lim = robot.limits
     t = np.asarray(table.time, float)
     q = np.array(table.position, float)
     qd = np.array(table.velocity, float)
     qdd = np.array(table.acceleration, float)
+    snapped = _onto_limits(q, lim)
     lifted = {}
     for j in range(q.shape[1]):
         lo, hi = float(lim.position_lower[j]), float(lim.position_upper[j])
@@ -105,6 +125,8 @@ def lift_off_limits(robot, table: Trajectory, cycle: float) -> tuple[Trajectory,
             qdd[:, j] += sign * bump[2]
             lifted[robot.joint_names[j]] = sign * height
     if not lifted:
+        if snapped:  # (moved by at most 1e-12 of a range: the efforts stand)
+            return Trajectory(t, q, qd, qdd, table.effort, label=table.label), {}
         return table, {}
     out = Trajectory(t, q, qd, qdd, robot.inverse_dynamics(q, qd, qdd), label=table.label)
     return out, lifted

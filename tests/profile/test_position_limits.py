@@ -54,7 +54,8 @@ def test_a_dip_of_micrometres_is_lifted_inside_and_the_columns_stay_consistent()
     for col in (out.position, out.velocity, out.acceleration):
         ref = {id(out.position): table.position, id(out.velocity): table.velocity,
                id(out.acceleration): table.acceleration}[id(col)]
-        np.testing.assert_array_equal(col[[0, -1]], ref[[0, -1]])
+        # (the ends: at most round-off past the limit, set onto it)
+        np.testing.assert_allclose(col[[0, -1]], ref[[0, -1]], rtol=0, atol=pl.ROUND_OFF * 0.3)
     # the velocity column is the derivative of the positions: trapezoid rule over each cycle
     # (the Gaussian's own rule error is the same before and after)
     def residual(tr):
@@ -79,7 +80,22 @@ def test_what_is_not_lifted(case):
              "at the end": lambda: dipping_table(robot, 33e-6, centre=0.5, width=0.1),
              "within the check": lambda: dipping_table(robot, 0.5e-7 * 0.3)}[case]()
     out, lifted = pl.lift_off_limits(robot, table, CYCLE)
-    assert lifted == {} and out is table
+    assert lifted == {}
+    _only_round_off_moved(robot, table, out)
+
+
+def _only_round_off_moved(robot, table, out):
+    """``out`` is ``table`` but for the positions past a limit by round-off (<= ROUND_OFF x
+    the range), which are on the limit."""
+    lo, hi = robot.limits.position_lower, robot.limits.position_upper
+    span = np.where(np.isfinite(hi - lo), hi - lo, 0.0)
+    q = table.position
+    snap = ((q < lo) & (q >= lo - pl.ROUND_OFF * span)) | ((q > hi) & (q <= hi + pl.ROUND_OFF * span))
+    np.testing.assert_array_equal(out.position[~snap], q[~snap])
+    assert np.all((out.position[snap] == np.broadcast_to(lo, q.shape)[snap])
+                  | (out.position[snap] == np.broadcast_to(hi, q.shape)[snap]))
+    np.testing.assert_array_equal(out.velocity, table.velocity)
+    np.testing.assert_array_equal(out.acceleration, table.acceleration)
 
 
 def test_the_upper_limit_is_lifted_downward():
@@ -132,3 +148,26 @@ def test_a_via_section_riding_q5s_limit_verifies(tmp_path):
     with open(tmp_path / "setpoints.csv") as fh:
         q5 = np.array([float(r["q5_position"]) for r in csv.DictReader(fh)])
     assert q5.min() >= -1e-6 * 0.3
+
+
+def test_round_off_past_a_limit_is_set_onto_it_and_nothing_else_moves():
+    """A re-exported cycle ended at rest with q5 = -5.4e-20 against its lower limit 0 (a
+    strict check q >= lower refuses it): rows past a limit by round-off (<= 1e-12 of the range)
+    are set onto the limit; a row past it by more (a dip the row check allows, below
+    IGNORED) is left as it is, and so is every other value."""
+    robot = paper()
+    table = dipping_table(robot, 0.0)
+    q = table.position.copy()
+    q[-1, Q5] = -5.421010862427522e-20
+    q[-2, Q5] = -0.3 * 1e-12 * 0.5
+    q[60, Q5] = -0.3 * 1e-9  # past by more than round-off, less than IGNORED: left
+    q[10, 0] = 0.0  # q1 inside: untouched
+    tab = Trajectory(table.time, q, table.velocity, table.acceleration, table.effort)
+    out, lifted = pl.lift_off_limits(robot, tab, CYCLE)
+    assert lifted == {}
+    assert out.position[-1, Q5] == 0.0 and out.position[-2, Q5] == 0.0
+    assert out.position[60, Q5] == q[60, Q5]
+    changed = out.position != q
+    assert changed.sum() == 2 and changed[-1, Q5] and changed[-2, Q5]
+    lo, hi = robot.limits.position_lower, robot.limits.position_upper
+    assert np.all((out.position >= lo) | (out.position == q))
