@@ -200,7 +200,12 @@ def describe(share: dict, count: int = 3, closest=None) -> str:
             f"{c['joint']} {c['quantity']} at {100 * c['ratio']:.1f} %" for c in closest) \
             if closest else ""
         return f"no limit binds within {100 * WITHIN:g} %{near}"
-    return "limited by " + ", ".join(f"{j} {q} {100 * v:.0f} %" for j, q, v in top)
+    return "limited by " + ", ".join(f"{j} {q} {_percent(v)}" for j, q, v in top)
+
+
+def _percent(share: float) -> str:
+    """'61 %'; a share that rounds to 0 is '<1 %' (it binds, briefly)."""
+    return f"{100 * share:.0f} %" if 100 * share >= 0.5 else "<1 %"
 
 
 def distance_to_polyline(points, curve) -> np.ndarray:

@@ -167,3 +167,8 @@ def test_a_segment_where_nothing_binds_lists_what_comes_closest():
     assert describe(seg["share"], closest=seg["closest"]) == (
         "no limit binds within 1 %; closest: x velocity at 95.0 %, x acceleration at 50.0 %, "
         "x effort at 50.0 %")
+
+
+def test_a_brief_binding_is_less_than_one_percent_not_zero():
+    share = {"q1": {"acceleration": 0.004}, "q2": {"velocity": 0.61}}
+    assert describe(share) == "limited by q2 velocity 61 %, q1 acceleration <1 %"
