@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from models.kinematics import follow_path, follow_pose_path
-from ocp.problem.min_time import MinTimeProblem
+from ocp.problem.min_time import MinTimeProblem, length_scale
 from ocp.problem.transcription import TranscribedProblem
 
 
@@ -26,6 +26,21 @@ def joint_time_estimate(problem: MinTimeProblem, q_end: np.ndarray) -> float:
         t = t + np.where(problem.jerk_mask & (dq > 0), amax / np.where(np.isfinite(jerk), jerk,
                                                                          np.inf), 0.0)
     return float(max(np.max(t), 0.05))
+
+
+#: the free law's straight-line guess "missed" its target when its last point is farther from
+#: it than this, per metre of the robot's reach (the line's IK converges to ~1e-10 m)
+GUESS_MISS = 1e-4
+
+
+def _line_missed(problem: MinTimeProblem, q_end: np.ndarray) -> bool:
+    """Whether the free law's straight-line guess ended away from the target (a joint limit
+    stopped its IK): ``problem.law == "free"``, gripper at ``q_end`` farther than GUESS_MISS
+    per metre of reach from ``p_target``."""
+    if problem.law != "free":
+        return False
+    miss = float(np.linalg.norm(np.ravel(problem.robot.tool_position(q_end)) - problem.p_target))
+    return miss > GUESS_MISS * length_scale(problem.robot)
 
 
 def sigma_min_jerk(s):
@@ -75,9 +90,14 @@ def initial_guess(problem: MinTimeProblem, tp: TranscribedProblem, q_end_hint=No
         q = (follow_pose_path(robot, problem.q_start, pts) if problem.keep_orientation
              else follow_path(robot, problem.q_start, pts))
         q[0] = problem.q_start
+        blend = sigma_min_jerk(s)[0] if problem.jerk_limited else sigma_rest_to_rest(s)
         if problem.q_target is not None:  # blend the IK path into the requested final joints
-            blend = sigma_min_jerk(s)[0] if problem.jerk_limited else sigma_rest_to_rest(s)
             q = q + np.outer(blend, problem.q_target - q[-1])
+        elif _line_missed(problem, q[-1]) and q_end_hint is not None:
+            # the free law only fixes the end point: where the straight line's IK ran into a
+            # joint limit and stopped short of the target, go in joint space to the target's
+            # IK solution instead (inside the limits, since both ends are)
+            q = problem.q_start + np.outer(blend, np.asarray(q_end_hint, float) - problem.q_start)
         qd = np.gradient(q, times, axis=0)
         qd[0] = 0.0
         if problem.law != "constant_acceleration":
