@@ -250,8 +250,12 @@ def resolve_endpoint(robot: Robot, endpoint, label: str, source: str, seed=None,
     p = np.asarray(endpoint.position, dtype=float)
     q, dist = inverse_kinematics(robot, p, seed=seed)
     if dist > tol * length_scale(robot):
+        # digits enough to show the gap (a point 29 um outside read "0.0000 m outside" and
+        # named itself as the nearest reachable point)
+        digits = max(4, int(np.ceil(-np.log10(dist))) + 2)
+        gap = f"{dist:.4f} m" if dist >= 1e-3 else f"{dist * 1e3:.4f} mm"
         raise ConfigError(
-            f"{source}: {label}.position = {p.tolist()} is unreachable: it lies {dist:.4f} m "
+            f"{source}: {label}.position = {p.tolist()} is unreachable: it lies {gap} "
             f"outside the workspace of {robot.name} (within the joint limits); the nearest "
-            f"reachable point is {np.round(robot.tool_position(q), 4).tolist()}", source)
+            f"reachable point is {np.round(robot.tool_position(q), digits).tolist()}", source)
     return q, p

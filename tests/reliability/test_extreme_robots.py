@@ -134,3 +134,21 @@ def test_slow_limits_finish(tmp_path, cli):
     rc, lines, seconds = cli("solve", job, "--out", tmp_path / "out")
     assert rc == 0, lines
     print(f"slow-limits job: {seconds:.1f} s")
+
+
+def test_a_target_just_outside_the_workspace_says_how_far():
+    """A point 30 um beyond a 1 m one-joint arm's circle: the message read "0.0000 m outside"
+    and named the target itself as the nearest reachable point (found fuzzing work cycles:
+    a PUMA point at 29 um inside its shoulder-offset cylinder). Reference: the circle."""
+    d = {"name": "arm-1m", "gravity": [0.0, 0.0, 0.0],
+         "joints": [{"name": "j1", "type": "revolute_z", "b": 1.0,
+                     "limits": {"position": [-3.0, 3.0], "velocity": 1.0, "effort": 10.0},
+                     "link": {"mass": 1.0}}]}
+    robot = robot_from_dict(d, "arm-1m")
+    p = np.array([1.0 + 3e-5, 0.0, 0.0])
+    with pytest.raises(ConfigError) as err:
+        resolve_endpoint(robot, Endpoint(position=p), "target", "one", seed=np.array([0.1]))
+    msg = str(err.value)
+    assert "lies 0.0300 mm outside" in msg, msg
+    nearest = np.array(eval(msg.split("nearest reachable point is ")[1]))
+    assert np.linalg.norm(nearest - [1.0, 0.0, 0.0]) < 1e-6, msg
