@@ -238,6 +238,25 @@ def length_scale(robot: Robot) -> float:
     return max(1.0, float(robot.reach()))
 
 
+def nearest_turns(robot: Robot, q: np.ndarray, seed) -> np.ndarray:
+    """``q`` with each revolute joint turned by the whole turns (2 pi k) that bring it nearest
+    to ``seed`` inside its limits: the same pose (the transforms are 2 pi periodic), the
+    shortest way there. IK minimises |q - seed| only locally: on a UR5 (joints +-2 pi) it
+    returned a shoulder pan 7.17 rad from the seed where the same pose was 0.89 rad away."""
+    q = np.asarray(q, float).copy()
+    seed = np.asarray(seed, float)
+    lo, hi = robot.limits.position_lower, robot.limits.position_upper
+    two_pi = 2.0 * np.pi
+    for j in np.flatnonzero(robot.is_revolute):
+        k = np.round((seed[j] - q[j]) / two_pi)
+        turned = [c for c in q[j] + two_pi * np.array([k - 1, k, k + 1])
+                  if lo[j] <= c <= hi[j]]
+        best = min(turned, key=lambda c: abs(c - seed[j]), default=q[j])
+        if abs(best - seed[j]) < abs(q[j] - seed[j]):
+            q[j] = best
+    return q
+
+
 def resolve_endpoint(robot: Robot, endpoint, label: str, source: str, seed=None,
                      tol: float = 1e-6):
     """(q, p) of a job endpoint; IK for a position. Unreachable -> ConfigError with the gap.
@@ -249,6 +268,8 @@ def resolve_endpoint(robot: Robot, endpoint, label: str, source: str, seed=None,
         return q, robot.tool_position(q)
     p = np.asarray(endpoint.position, dtype=float)
     q, dist = inverse_kinematics(robot, p, seed=seed)
+    if seed is not None:
+        q = nearest_turns(robot, q, seed)
     if dist > tol * length_scale(robot):
         # digits enough to show the gap (a point 29 um outside read "0.0000 m outside" and
         # named itself as the nearest reachable point)

@@ -64,3 +64,22 @@ def test_free_move_whose_line_leaves_the_joint_range_solves(tmp_path):
     assert np.max(np.abs(first - Q_START)) < 1e-9
     assert np.linalg.norm(np.ravel(robot.tool_position(last)) - TARGET) < 1e-4
     assert np.all(last >= robot.limits.position_lower) and np.all(last <= robot.limits.position_upper)
+
+
+def test_position_target_takes_the_nearest_turn_of_each_revolute_joint():
+    """The same UR5 target: IK returned the shoulder pan at -2.27 rad, 7.17 rad from the start's
+    4.90, where -2.27 + 2 pi = 4.01 (0.89 rad away, inside +-2 pi) is the same pose. Reference:
+    the forward kinematics and a brute-force search over whole turns of every joint."""
+    from ocp.app.job import Endpoint
+    from ocp.problem.min_time import resolve_endpoint
+
+    robot = load_robot(UR5)
+    q0 = np.array(Q_START)
+    q, _ = resolve_endpoint(robot, Endpoint(position=np.array(TARGET)), "target", "t", seed=q0)
+    assert np.linalg.norm(np.ravel(robot.tool_position(q)) - TARGET) < 1e-6
+    lo, hi = robot.limits.position_lower, robot.limits.position_upper
+    for j in range(robot.n_dof):
+        turns = [q[j] + 2 * np.pi * k for k in range(-3, 4)]
+        inside = [c for c in turns if lo[j] <= c <= hi[j]]
+        assert abs(q[j] - q0[j]) <= min(abs(c - q0[j]) for c in inside) + 1e-12, j
+    assert abs(q[0] - q0[0]) < 1.0
