@@ -217,6 +217,9 @@ def cycle_outputs(job: Job, setup: CycleSetup, ctxs, summary: dict):
     ver = verify_cycle(job, setup, ctxs, table, move_of_row)
     summary.update(_cycle_figures(job, table, move_of_row, ver))
     if not ver["ok"]:
+        hint = _position_dip_hint(job, ctxs, ver.get("violations", []))
+        if hint:
+            summary["hint"] = hint
         return table, move_of_row, ("the setpoint table failed row-by-row verification: "
                                     + "; ".join(ver.get("violations", [])[:3]))
     from ocp.app.report import cycle_limiting  # issue 14: what limits the cycle, each move
@@ -224,6 +227,29 @@ def cycle_outputs(job: Job, setup: CycleSetup, ctxs, summary: dict):
     summary.update(cycle_limiting(job, [c.problem for c in ctxs], [c.res for c in ctxs], table,
                                   move_of_row, summary["moves"]))
     return table, move_of_row, None
+
+
+#: an OCP motion past a position limit by more than this (rad or m) between its nodes is
+#: named in the hint of a table that fails on a position limit
+DIP_HINT = 1e-6
+
+
+def _position_dip_hint(job: Job, ctxs, violations: list) -> str | None:
+    """The hint of a cycle table that failed on a position limit where a move's OCP motion
+    itself passes a limit between its nodes (its dense check): only the nodes are bounded, so
+    a finer mesh is the remedy (a via section is the OCP sampled; a paper-arm cycle on 13
+    intervals dipped 1.1 mm past q5's limit, and solved on 26). None otherwise."""
+    if not any(v.startswith("position of joint") for v in violations):
+        return None
+    dips = [(k, float(c.check.figures.get("max_position_violation") or 0.0))
+            for k, c in enumerate(ctxs)]
+    dips = [(k, d) for k, d in dips if d > DIP_HINT]
+    if not dips:
+        return None
+    k, d = max(dips, key=lambda kd: kd[1])
+    return (f"moves[{k}] ({job.moves[k].name}): its OCP motion passes a position limit by "
+            f"{d:.3g} between its nodes (only the nodes are bounded): raise "
+            f"transcription.intervals or moves[{k}].intervals")
 
 
 def write_cycle(out: Path, job: Job, setup: CycleSetup, ctxs, table, move_of_row,

@@ -509,3 +509,46 @@ def test_smoothed_via_corner_is_checked_on_its_own_move_and_kept(tmp_path):
     q = np.array([[float(r["z_position"]), float(r["x_position"])] for r in rows])
     last0 = np.flatnonzero(move == 0)[-1]
     assert _polyline_miss(q[:last0 + 2], np.array([0.0, 1.0])) <= 0.005 + 1e-9
+
+
+def _dipping_cycle(intervals: int) -> dict:
+    """Found fuzzing: a paper-arm cycle whose via section's OCP motion (13 intervals) dips
+    1.1 mm below q5's lower limit 0 between its nodes, 4x what the table's lift may take."""
+    import yaml
+
+    robot = yaml.safe_load((CONFIGS / "robots" / "paper_6dof.yaml").read_text())
+    pay = lambda m, com=None: {"mass": m, **({"com": com} if com else {})}  # noqa: E731
+    return {"name": "dip", "robot": robot,
+            "start": {"joints": [-2.3768, 1.262, 5.6942, 1.8261, 0.1621, 5.495]},
+            "moves": [{"name": "m0", "target": {"position": [-0.4261, 0.3451, 1.5181]},
+                       "law": {"type": "accel_decel"}, "dwell": 0.227,
+                       "payload": {"mass": 1.087, "inertia": [0.00168, 0.00168, 0.00084, 0, 0, 0]}},
+                      {"name": "m1", "target": {"position": [-0.0209, -0.0242, 0.5381]},
+                       "via": True, "payload": pay(1.502, [-0.0004, 0.0291, 0.0297])},
+                      {"name": "m2", "target": {"joints": [2.513, 3.6279, 3.9488, -1.9141,
+                                                           0.0545, 3.3715]},
+                       "via": True, "payload": {"mass": 0.667, "com": [-0.0129, -0.0192, 0.0349],
+                                                "inertia": [0.00135, 0.00135, 0.00067, 0, 0, 0]}},
+                      {"name": "m3", "target": {"joints": [0.6653, 2.8055, 4.7998, 2.2344,
+                                                           0.0777, 4.0921]},
+                       "via": True, "intervals": 30},
+                      {"name": "m4", "target": "start", "law": {"type": "free"},
+                       "payload": pay(1.966, [-0.0081, 0.0231, 0.0454])}],
+            "transcription": {"intervals": intervals}, "solver": {"codegen": False},
+            "postprocess": {"cycle": 0.004}, "plots": False}
+
+
+@pytest.mark.slow
+def test_a_table_past_a_position_limit_between_the_ocp_nodes_hints_at_the_mesh(tmp_path):
+    """The table (the via section is the OCP sampled) fails row by row on q5's position limit:
+    the failure had no hint. It now names the move whose OCP passes the limit between its nodes
+    and the remedy, which works: on 26 intervals the same cycle solves, and every row of its
+    table is inside q5's range [0, 0.3] m (read from the CSV)."""
+    s = solve(_dipping_cycle(13), tmp_path / "coarse")
+    assert s["status"] == "failed"
+    assert "position of joint q5" in s["reason"], s["reason"]
+    assert "intervals" in (s.get("hint") or "") and "moves[1]" in s["hint"], s.get("hint")
+    s = solve(_dipping_cycle(26), tmp_path / "fine")
+    assert s["status"] == "solved", s.get("reason")
+    q5 = np.array([float(r["q5_position"]) for r in read_table(tmp_path / "fine" / "setpoints.csv")])
+    assert q5.min() >= -0.3e-6 and q5.max() <= 0.3 + 0.3e-6
