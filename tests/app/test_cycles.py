@@ -552,3 +552,17 @@ def test_a_table_past_a_position_limit_between_the_ocp_nodes_hints_at_the_mesh(t
     assert s["status"] == "solved", s.get("reason")
     q5 = np.array([float(r["q5_position"]) for r in read_table(tmp_path / "fine" / "setpoints.csv")])
     assert q5.min() >= -0.3e-6 and q5.max() <= 0.3 + 0.3e-6
+
+
+def test_a_cycle_that_did_not_converge_says_whether_its_moves_solved_alone():
+    from ocp.app.cycle import _cycle_failure_hint
+
+    first = {"start": "ik", "status": "Iteration_Budget_Spent", "iterations": 600}
+    solved_alone = _cycle_failure_hint(
+        [first, {"start": "moves alone", "status": "Maximum_Iterations_Exceeded",
+                 "iterations": 600, "moves_iterations": 90}])
+    failed_alone = _cycle_failure_hint(
+        [first, {"start": "moves alone", "status": "a move alone failed", "iterations": 0}])
+    assert "every move solved on its own" in solved_alone and "intervals" in solved_alone
+    assert "every move solved" not in failed_alone and "max_iter" in failed_alone
+    assert "every move solved" not in _cycle_failure_hint([first])
