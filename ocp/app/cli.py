@@ -150,7 +150,8 @@ def _cmd_solve(args) -> int:
     if summary["status"] == "solved" and "limiting_share" in summary:
         from ocp.profile.limiting import describe
 
-        limited = f"  {describe(summary['limiting_share'])}"
+        text = describe(summary["limiting_share"], closest=summary.get("limiting_closest"))
+        limited = f"  {text}"
     print(f"{job.name}: {summary['status']}  cycle {fmt(summary.get('cycle_time_s'))} s "
           f"(OCP {fmt(summary.get('ocp_cycle_time_s'))} s){limited}  -> {out}")
     if summary["status"] != "solved":

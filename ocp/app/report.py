@@ -71,7 +71,7 @@ def job_limiting(job, problem, res, table, jerk_limit=None, segments=None) -> di
         log.warning("limiting figures skipped: %s", exc)
         return {"limiting_error": f"{type(exc).__name__}: {exc}"}
     return {k: v for k, v in out.items() if k in ("limiting", "limiting_share",
-                                                  "segment_share")}
+                                                  "limiting_closest", "segment_share")}
 
 
 def cycle_limiting(job, problems, results, table, move_of_row, moves: list[dict]) -> dict:

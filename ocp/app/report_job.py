@@ -436,7 +436,8 @@ def _summary_section(f: JobFolder, share: dict, where: str) -> str:
                      + grid_table(["joint", "quantity", "share of the cycle"],
                                   [[j, q, f"{100 * v:.1f} %"] for j, q, v in rows]))
     elif s.get("status") == "solved":
-        parts.append(f"<h3>what limits the cycle</h3><p>no limit binds within 1 % "
+        text = describe({}, closest=s.get("limiting_closest"))
+        parts.append(f"<h3>what limits the cycle</h3><p>{esc(text)} "
                      f'<span class="note">({esc(where)})</span></p>')
     segs = s.get("segment_share") or []
     moves = s.get("moves") or []

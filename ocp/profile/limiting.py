@@ -120,16 +120,17 @@ def binding_limits(series: list[RatioSeries], *, within: float = WITHIN,
     """The binding intervals and shares of ``ratio_series``.
 
     Returns ``{"limiting": [{from_s, to_s, joint, quantity, ratio}], "limiting_share":
-    {joint: {quantity: share}}}`` (only limits that bind somewhere; share of the whole table,
-    0..1; ``ratio`` is the largest in the interval), and with ``segments`` (a list of
-    (start_s, end_s)) also ``"segment_share"``: per segment ``{"start_s", "end_s", "share":
+    {joint: {quantity: share}}, "limiting_closest": [{joint, quantity, ratio}]}`` (only limits
+    that bind somewhere; share of the whole table, 0..1; ``ratio`` is the largest in the
+    interval; ``limiting_closest`` the ``CLOSEST`` largest ratios of the table), and with
+    ``segments`` (a list of (start_s, end_s)) also ``"segment_share"``: per segment ``{"start_s", "end_s", "share":
     {joint: {quantity: share of that segment}}, "closest": [{joint, quantity, ratio}]}``, the
     ``CLOSEST`` largest ratios reached in the segment (what comes nearest to binding where
     nothing binds within ``within``: a jerk-limited OCP keeps 3 % from the jerk limit).
     Intervals are sorted by start time.
     """
     if not series:
-        return {"limiting": [], "limiting_share": {}}
+        return {"limiting": [], "limiting_share": {}, "limiting_closest": []}
     t0 = min(float(s.start[0]) for s in series if s.start.size)
     t1 = max(float(s.end[-1]) for s in series if s.end.size)
     total = t1 - t0
@@ -137,7 +138,10 @@ def binding_limits(series: list[RatioSeries], *, within: float = WITHIN,
     segs = [(float(a), float(b)) for a, b in segments] if segments is not None else None
     seg_share = [{} for _ in segs] if segs is not None else None
     seg_peaks = [[] for _ in segs] if segs is not None else None
+    table_peaks = []
     for s in series:
+        if s.ratio.size:
+            table_peaks.append((float(s.ratio.max()), s.joint, s.quantity))
         for i, (a, b) in enumerate(segs or []):
             inside = (s.end > a) & (s.start < b)
             if inside.any():
@@ -157,7 +161,8 @@ def binding_limits(series: list[RatioSeries], *, within: float = WITHIN,
                 if v > 0:
                     seg_share[i].setdefault(s.joint, {})[s.quantity] = v
     intervals.sort(key=lambda r: (r["from_s"], r["joint"], r["quantity"]))
-    out = {"limiting": intervals, "limiting_share": share}
+    out = {"limiting": intervals, "limiting_share": share,
+           "limiting_closest": _closest(table_peaks)}
     if segs is not None:
         out["segment_share"] = [{"start_s": a, "end_s": b, "share": sh,
                                  "closest": _closest(peaks)}

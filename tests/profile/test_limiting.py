@@ -121,7 +121,11 @@ def test_path_tolerance_and_no_limit():
     calm = Trajectory(tab.time, 0.3 * np.ones_like(tab.position), 0 * tab.velocity,
                       0 * tab.acceleration, 0 * tab.effort)
     res = limiting(robot, calm)
-    assert res == {"limiting": [], "limiting_share": {}}
+    assert res["limiting"] == [] and res["limiting_share"] == {}
+    # at rest at 0.3 in [-0.2, 1.0]: only the position ratio is not 0, |0.3 - 0.4| / 0.6
+    (closest,) = res["limiting_closest"]
+    assert (closest["joint"], closest["quantity"]) == ("x", "position")
+    assert closest["ratio"] == pytest.approx(1 / 6, rel=1e-12)
     assert describe(res["limiting_share"]) == "no limit binds within 1 %"
 
 
@@ -172,3 +176,20 @@ def test_a_segment_where_nothing_binds_lists_what_comes_closest():
 def test_a_brief_binding_is_less_than_one_percent_not_zero():
     share = {"q1": {"acceleration": 0.004}, "q2": {"velocity": 0.61}}
     assert describe(share) == "limited by q2 velocity 61 %, q1 acceleration <1 %"
+
+
+def test_the_whole_table_lists_its_closest_limits_too():
+    """The same relaxed slide: the table's ``limiting_closest`` is the cruise at 95 % first,
+    and the CLI/report sentence says so where nothing binds."""
+    joint = {"name": "x", "type": "prismatic_x",
+             "limits": {"position": [-10.0, 10.0], "velocity": V / 0.95, "acceleration": 2 * A,
+                        "jerk": 1e9, "effort": 2 * F},
+             "link": {"mass": M}}
+    robot = robot_from_dict({"name": "slide", "gravity": [0.0, 0.0, 0.0], "joints": [joint]},
+                            "<slide>")
+    res = limiting(robot, trapezoid_table())
+    first = res["limiting_closest"][0]
+    assert (first["joint"], first["quantity"]) == ("x", "velocity")
+    assert first["ratio"] == pytest.approx(0.95, rel=1e-12)
+    assert describe(res["limiting_share"], closest=res["limiting_closest"]).startswith(
+        "no limit binds within 1 %; closest: x velocity at 95.0 %")
