@@ -281,9 +281,14 @@ def _from_a_neighbour(ct, problems, warm: WarmStart, budget: int) -> CycleResult
     if stored is None or not _resumable(stored.point):
         return None
     warm.source = stored.label
-    guesses = [guess_from_result(p, r, tp)
-               for p, r, tp in zip(problems, stored.point.parts, ct.parts)]
-    res = ct.solve(problems, guesses=guesses, max_iter=budget)
+    try:
+        guesses = [guess_from_result(p, r, tp)
+                   for p, r, tp in zip(problems, stored.point.parts, ct.parts)]
+        res = ct.solve(problems, guesses=guesses, max_iter=budget)
+    except (ValueError, RuntimeError) as exc:  # (as for one move: a bad point, an IPOPT error)
+        warm.status, warm.reason = "fallback", f"{type(exc).__name__}: {exc}"
+        log.info("cycle warm start from %s failed (%s); cold start", stored.label, warm.reason)
+        return None
     warm.iterations = res.iterations
     if res.success:
         warm.status = "warm"
