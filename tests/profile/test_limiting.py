@@ -151,16 +151,22 @@ def test_unbounded_joint_has_no_position_ratio_and_no_warning():
     np.testing.assert_array_equal(pos["r"], 0.0)
 
 
-def test_a_segment_where_nothing_binds_lists_what_comes_closest():
-    """The trapezoid on a slide with 5 % more speed, twice the effort and acceleration and a
-    wide range: nothing binds within 1 %; the segment's closest limits are the cruise at
-    V / (V / 0.95) = 95 %, then the ramps at F / 2F = A / 2A = 50 % (closed form)."""
+def relaxed_slide():
+    """The slide with 5 % more speed, twice the effort and acceleration and a wide range: the
+    trapezoid binds nothing within 1 %."""
     joint = {"name": "x", "type": "prismatic_x",
              "limits": {"position": [-10.0, 10.0], "velocity": V / 0.95, "acceleration": 2 * A,
                         "jerk": 1e9, "effort": 2 * F},
              "link": {"mass": M}}
-    robot = robot_from_dict({"name": "slide", "gravity": [0.0, 0.0, 0.0], "joints": [joint]},
-                            "<slide>")
+    return robot_from_dict({"name": "slide", "gravity": [0.0, 0.0, 0.0], "joints": [joint]},
+                           "<slide>")
+
+
+def test_a_segment_where_nothing_binds_lists_what_comes_closest():
+    """The trapezoid on a slide with 5 % more speed, twice the effort and acceleration and a
+    wide range: nothing binds within 1 %; the segment's closest limits are the cruise at
+    V / (V / 0.95) = 95 %, then the ramps at F / 2F = A / 2A = 50 % (closed form)."""
+    robot = relaxed_slide()
     res = limiting(robot, trapezoid_table(), segments=[(0.0, T)])
     (seg,) = res["segment_share"]
     assert seg["share"] == {} and res["limiting_share"] == {}
@@ -181,12 +187,7 @@ def test_a_brief_binding_is_less_than_one_percent_not_zero():
 def test_the_whole_table_lists_its_closest_limits_too():
     """The same relaxed slide: the table's ``limiting_closest`` is the cruise at 95 % first,
     and the CLI/report sentence says so where nothing binds."""
-    joint = {"name": "x", "type": "prismatic_x",
-             "limits": {"position": [-10.0, 10.0], "velocity": V / 0.95, "acceleration": 2 * A,
-                        "jerk": 1e9, "effort": 2 * F},
-             "link": {"mass": M}}
-    robot = robot_from_dict({"name": "slide", "gravity": [0.0, 0.0, 0.0], "joints": [joint]},
-                            "<slide>")
+    robot = relaxed_slide()
     res = limiting(robot, trapezoid_table())
     first = res["limiting_closest"][0]
     assert (first["joint"], first["quantity"]) == ("x", "velocity")
