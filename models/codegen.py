@@ -22,6 +22,7 @@ The compiler is ``$CC`` if set, else the first of ``cc``, ``gcc``, ``clang`` on 
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import json
@@ -761,11 +762,50 @@ def _take_lock(lock: Path, pid: int | None = None) -> str | None:
 def _remove_stale(lock: Path) -> None:
     """Remove a stale lock unless it changed meanwhile (another process took it over)."""
     try:
-        text = lock.read_text()
-        if lock_holder(lock) is None and lock.read_text() == text:
-            lock.unlink(missing_ok=True)
+        remove_stale_lock(lock)
     except OSError:
         pass
+
+
+@contextlib.contextmanager
+def _folder_mutex(folder: Path):
+    """An exclusive ``flock`` on ``folder`` itself, held for the block: processes that break
+    stale locks in one folder take turns. The kernel drops it when its process dies, so it
+    is never stale itself and leaves no file behind. Where ``flock`` is not available (not
+    POSIX, a file system without it) the block runs unguarded."""
+    try:
+        import fcntl
+        fd = os.open(folder, os.O_RDONLY)
+    except (ImportError, OSError):
+        yield
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError:
+            pass
+        yield
+    finally:
+        os.close(fd)  # (releases the flock)
+
+
+def remove_stale_lock(lock: Path) -> bool:
+    """Remove ``lock`` if it is stale (``lock_holder`` None); True if it was removed or is
+    gone. The check and the removal happen under the folder's mutex: without it two
+    processes finding the same stale lock could both pass the check, one remove it and
+    create its own, and the other then remove that live lock (both would go on). A lock
+    cannot be replaced in between by anyone else: ``create_lock`` fails while it exists and
+    only a live holder rewrites its own. OSError if ``lock`` is not a file (a folder)."""
+    lock = Path(lock)
+    with _folder_mutex(lock.parent):
+        try:
+            lock.read_text()
+        except FileNotFoundError:
+            return True
+        if lock_holder(lock) is not None:
+            return False
+        lock.unlink(missing_ok=True)
+        return True
 
 
 def _hand_over(lock: Path, token: str, pid: int) -> None:

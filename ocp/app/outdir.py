@@ -29,7 +29,7 @@ import secrets
 import shutil
 from pathlib import Path
 
-from models.codegen import create_lock, lock_holder, lock_text
+from models.codegen import create_lock, lock_holder, lock_text, remove_stale_lock
 from models.errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -143,12 +143,8 @@ def _take(lock: Path) -> None:
             raise OutputFolderBusy(
                 f"{lock.parent / lock.name[1:-5]}: another run (pid {pid}) is writing this "
                 f"output folder; wait for it or choose another --out (lock {lock})")
-        try:  # stale: its process is dead
-            text = lock.read_text()
-            if lock_holder(lock) is None and lock.read_text() == text:
-                lock.unlink()
-        except FileNotFoundError:
-            pass
+        try:  # stale: its process is dead (removed unless another run took it meanwhile)
+            remove_stale_lock(lock)
         except OSError:  # not a file (a folder): cannot be a lock, nor be removed
             break
     raise ConfigError(f"{lock}: cannot take the output folder's lock")

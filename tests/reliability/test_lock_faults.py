@@ -161,3 +161,48 @@ def test_an_output_folder_that_cannot_be_written_is_one_line(tmp_path, cli, read
     read_only(ro)
     rc, lines, _ = cli("solve", _job(tmp_path, "r"), "--out", ro / "out")
     assert rc == 2 and len(lines) == 1 and "read-only" in lines[0].lower(), lines
+
+
+def test_two_runs_breaking_the_same_stale_lock_do_not_both_take_it(tmp_path, monkeypatch):
+    """Two runs find the same stale output lock at once. Before the fix each checked it was
+    stale and removed it; with the removal of one landing after the other had created its own
+    lock, both went on writing the same folder. Here the removal is slowed (0.2 s) to open
+    that window wide (the second removal after the first run's new lock): exactly one run may take the lock, the other is refused as busy."""
+    import threading
+    from pathlib import Path
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()  # its pid names no live process: its lock is stale
+    out = tmp_path / "out"
+    lock = lock_path(out)
+    lock.write_text(codegen.lock_text(dead.pid))
+    assert codegen.lock_holder(lock) is None
+
+    real_unlink = Path.unlink
+    calls = []
+
+    def slow_unlink(self, *a, **k):
+        if self == lock:  # the first removal lands at 0.2 s, a second one later, at 0.5 s
+            calls.append(self)
+            time.sleep(0.2 if len(calls) == 1 else 0.5)
+        return real_unlink(self, *a, **k)
+
+    monkeypatch.setattr(Path, "unlink", slow_unlink)
+    outcome = []
+    start = threading.Barrier(2)
+
+    def run():
+        start.wait()
+        try:
+            outdir._take(lock)
+            outcome.append("took")
+        except outdir.OutputFolderBusy:
+            outcome.append("busy")
+
+    threads = [threading.Thread(target=run) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(outcome) == ["busy", "took"]
+    assert codegen.lock_holder(lock) == os.getpid()
