@@ -104,8 +104,9 @@ class CycleTranscription:
         nlp = {"x": ca.vertcat(*[tp.cols.w for tp in self.parts]),
                "p": ca.vertcat(*[tp.cols.p for tp in self.parts]), "f": f, "g": g}
         self.budget = _IterationBudget(nlp["x"].numel(), self.ng, nlp["p"].numel())
-        self.solver = ca.nlpsol("cycle", "ipopt", nlp,
-                                {**_ipopt_options(solver), "iteration_callback": self.budget})
+        self._nlp, self._options = nlp, {**_ipopt_options(solver),
+                                         "iteration_callback": self.budget}
+        self.solver = ca.nlpsol("cycle", "ipopt", nlp, self._options)
         self.setup_time = time.perf_counter() - t0
         log.info("built cycle NLP: %d moves, %d variables, %d constraints in %.2f s",
                  len(self.parts), nlp["x"].numel(), self.ng, self.setup_time)
@@ -124,13 +125,25 @@ class CycleTranscription:
                 rows.append((a.cols.Qdd[:, -1] - b.cols.Qdd[:, 0]) / a_ref)
         return rows
 
+    def feasible_solver(self):
+        """IPOPT with ``FEASIBLE_START_OPTIONS`` on the same NLP, built at its first use (a
+        fallback or a study's warm start): CasADi fixes nlpsol options at creation."""
+        if getattr(self, "_feasible", None) is None:
+            t0 = time.perf_counter()
+            self._feasible = ca.nlpsol("cycle_feasible", "ipopt", self._nlp,
+                                       {**self._options, **FEASIBLE_START_OPTIONS})
+            self.setup_time += time.perf_counter() - t0
+        return self._feasible
+
     def solve(self, problems: list[MinTimeProblem], hints: list | None = None,
-              guesses: list | None = None, max_iter: int | None = None) -> CycleResult:
+              guesses: list | None = None, max_iter: int | None = None,
+              feasible: bool = False) -> CycleResult:
         """Solve from the single-move guesses (each move from the previous target's IK
         joints to its own, rest to rest; ``hints``) or from ``guesses`` (one per move, the keys
         of ``TranscribedProblem.solve``'s), joined into one start point. ``max_iter``: stop
         after that many iterations (``status`` "Iteration_Budget_Spent"), below the solver's
-        own ``max_iter``."""
+        own ``max_iter``. ``feasible``: the guesses are a (nearly) feasible point, kept as it
+        is (``feasible_solver``)."""
         if guesses is None:
             guesses = [initial_guess(p, tp, h) for tp, p, h in zip(self.parts, problems, hints)]
         starts = [tp.start_point(p, g) for tp, p, g in zip(self.parts, problems, guesses)]
@@ -139,15 +152,16 @@ class CycleTranscription:
         links = [np.zeros(size) for _, size in self.g_kinds[self.n_part_kinds:]]  # eq rows
         lbg = np.concatenate([s["lbg"] for s in starts] + links)
         ubg = np.concatenate([s["ubg"] for s in starts] + links)
+        solver = self.feasible_solver() if feasible else self.solver
         self.budget.arm(max_iter)
         t0 = time.perf_counter()
-        sol = self.solver(x0=cat["w0"], p=cat["par"], lbx=cat["lbx"], ubx=cat["ubx"],
-                          lbg=lbg, ubg=ubg)
+        sol = solver(x0=cat["w0"], p=cat["par"], lbx=cat["lbx"], ubx=cat["ubx"],
+                     lbg=lbg, ubg=ubg)
         spent = self.budget.spent
         self.budget.arm(None)
-        raise_if_interrupted(None if spent else self.solver)
+        raise_if_interrupted(None if spent else solver)
         solve_time = time.perf_counter() - t0
-        stats = self.solver.stats()
+        stats = solver.stats()
         wopt = np.array(sol["x"]).ravel()
         parts, offset = [], 0
         for tp, p, s in zip(self.parts, problems, starts):
@@ -196,6 +210,23 @@ class _IterationBudget(ca.Callback):
         # (the callback sees iteration 0, the start, too: ``count - 1`` iterations are done)
         self.spent = self.limit is not None and self.count - 1 >= self.limit
         return [1 if self.spent else 0]
+
+
+#: IPOPT options of a cycle solve from a feasible point (the moves solved one by one and
+#: joined, the cycle on a finer mesh), a fallback after the first attempt failed: IPOPT's
+#: default start moves every variable 1e-2 off its bounds and opens the barrier at mu = 0.1,
+#: which undoes the point's feasibility (a time-optimal motion sits on its bounds); kept
+#: within 1e-6 of it, with a small barrier. Such a cycle can then stall at its optimum with a
+#: scaled primal infeasibility of ~1e-4 it cannot reduce (nearly dependent law and defect
+#: rows, as ``ocp.problem.solve._restart`` describes for one move) and wander in the
+#: restoration phase: 10 iterations in a row within 1e-4 are accepted (its T is then the
+#: tightly converged one to 1e-6; the OCP check and the table's verification still apply).
+#: A fuzzed PUMA cycle (30/8/8 intervals) that failed from every start in 1618 iterations
+#: solves in 36-55 iterations (results/bench/cycles.md).
+FEASIBLE_START_OPTIONS = {"ipopt.warm_start_init_point": "yes",
+                          "ipopt.warm_start_bound_push": 1e-6,
+                          "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-4,
+                          "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 10}
 
 
 def _ipopt_options(solver: dict) -> dict:
@@ -347,9 +378,9 @@ def _from_moves_alone(ct, problems, methods, solver, hints, run, max_iter):
         run.log.append({"start": "moves alone", "status": "a move alone failed",
                         "iterations": 0, "moves_iterations": spent})
         return None
-    res = ct.solve(problems, guesses=[guess_from_result(p, r, tp)
+    res = ct.solve(problems, guesses=[guess_from_result(p, r, tp, exact=True)
                                       for p, r, tp in zip(problems, alone, ct.parts)],
-                   max_iter=min(max_iter, FIRST_ATTEMPT_ITER))
+                   max_iter=min(max_iter, FIRST_ATTEMPT_ITER), feasible=True)
     return run.add("moves alone", res, moves_iterations=spent)
 
 
@@ -374,7 +405,7 @@ def _from_a_finer_mesh(ct, problems, methods, solver, hints, run, max_iter):
         return None
     res = ct.solve(problems, guesses=[guess_from_result(p, r, tp)
                                       for p, r, tp in zip(problems, on_fine.parts, ct.parts)],
-                   max_iter=min(max_iter, FIRST_ATTEMPT_ITER))
+                   max_iter=min(max_iter, FIRST_ATTEMPT_ITER), feasible=True)
     return run.add("finer mesh", res, fine_iterations=on_fine.iterations)
 
 

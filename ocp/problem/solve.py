@@ -19,8 +19,19 @@ log = logging.getLogger(__name__)
 COARSE_INTERVALS = 20
 
 
-def guess_from_result(problem: MinTimeProblem, res: OcpResult, tp: TranscribedProblem) -> dict:
-    """Resample a solution onto ``tp``'s mesh (law states recomputed from the gripper path)."""
+def guess_from_result(problem: MinTimeProblem, res: OcpResult, tp: TranscribedProblem,
+                      exact: bool = False) -> dict:
+    """A solution as a start on ``tp``'s mesh: resampled (law states recomputed from the
+    gripper path); ``exact``: its own node values where the meshes are the same
+    (``_same_mesh``: a solution stays a solution). A failed solve is restarted from the
+    resampled iterate on purpose (``_restart``)."""
+    if exact and _same_mesh(res, tp):
+        return _node_guess(problem, res, tp)
+    return _resampled(problem, res, tp)
+
+
+def _resampled(problem: MinTimeProblem, res: OcpResult, tp: TranscribedProblem) -> dict:
+    """A solution resampled onto ``tp``'s mesh (law states recomputed from the gripper path)."""
     times = tp.mesh.node_times(res.durations)
     q, qd, qdd = res.trajectory.sample(times)
     ctrl = tp.mesh.control_nodes
@@ -44,6 +55,36 @@ def guess_from_result(problem: MinTimeProblem, res: OcpResult, tp: TranscribedPr
         guess["z"] = p0 + np.outer(times, problem.v0) + 0.5 * np.outer(times**2, w)
         guess["zd"] = problem.v0 + np.outer(times, w)
     return guess
+
+
+def _same_mesh(res: OcpResult, tp: TranscribedProblem) -> bool:
+    """Whether ``res`` was solved on ``tp``'s mesh: the same node and control times."""
+    times = np.asarray(res.node_times, float)
+    return (len(res.durations) == tp.mesh.n_phases and times.shape[0] == tp.mesh.n_nodes
+            and np.shape(res.qdd_controls)[0] == tp.mesh.n_controls
+            and np.allclose(tp.mesh.node_times(res.durations), times, rtol=0, atol=1e-12)
+            and np.allclose(times[tp.mesh.control_nodes], res.control_times, rtol=0,
+                            atol=1e-12))
+
+
+def _node_guess(problem: MinTimeProblem, res: OcpResult, tp: TranscribedProblem) -> dict:
+    """The solution's own node values: a solution of one move is then a point that satisfies
+    this mesh's collocation equations (resampling through the interpolant broke them by up
+    to 0.09 in scaled rows, which sent a cycle started from its moves solved alone into
+    IPOPT's restoration phase). The law's states are the solved ones when the law is the
+    same, else recomputed from the gripper path."""
+    guess = {"T": np.asarray(res.durations, float), "q": np.asarray(res.q, float),
+             "qd": np.asarray(res.qd, float), "qdd": np.asarray(res.qdd_controls, float)}
+    law = res.law_nodes or {}
+    wanted = {"path": ("z", "zd", "zdd"), "accel_decel": ("z", "zd", "A")}.get(problem.law)
+    if wanted is not None and all(k in law for k in wanted) \
+            and np.shape(law["z"]) == (tp.mesh.n_nodes, tp.m - tp.n):
+        guess.update({k: np.asarray(law[k], float) for k in wanted})
+        return guess
+    if wanted is None and problem.law != "constant_acceleration":
+        return guess
+    full = _resampled(problem, res, tp)
+    return {**full, **{k: guess[k] for k in ("T", "q", "qd", "qdd")}}
 
 
 # ------------------------------------------------------------------------------------------------

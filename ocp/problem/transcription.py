@@ -199,6 +199,9 @@ class OcpResult:
     stats: dict = field(default_factory=dict, repr=False)
     #: the NLP point IPOPT returned (primal and dual), for a warm start of a neighbour
     point: SolutionPoint | None = field(default=None, repr=False)
+    #: the gripper law's states as solved (physical): "z", "zd" at the nodes, "zdd" at the
+    #: controls (path law), "A" (accel_decel); None where the law has none or not known
+    law_nodes: dict | None = field(default=None, repr=False)
 
 
 @dataclass
@@ -921,7 +924,20 @@ class TranscribedProblem:
             stats={**{k: stats[k] for k in stats
                       if isinstance(stats[k], (int, float, str, bool))},
                    "compiled_nlp": self.compiled},
+            law_nodes=self._law_nodes(v, vref, aref),
         )
+
+    def _law_nodes(self, v: dict, vref, aref) -> dict | None:
+        """The law's states of an unpacked solution ``v``, physical (``OcpResult.law_nodes``)."""
+        n, m = self.n, self.m
+        if m == n:
+            return None
+        out = {"z": v["X"][:, n:m].copy(), "zd": v["X"][:, m + n:] * vref[n:]}
+        if "UZ" in v:
+            out["zdd"] = v["UZ"] * aref[n:]
+        if "A" in v:
+            out["A"] = np.asarray(v["A"], float).ravel() * aref[n]
+        return out
 
     # ----- dense reconstruction ----------------------------------------------------------
     def _trajectory(self, problem, durations, q, qd, qdd, times) -> Trajectory:

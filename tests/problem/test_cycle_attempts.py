@@ -42,9 +42,10 @@ def _first_attempt_cut_to(monkeypatch, setup, job, iterations: int) -> None:
     ct = cycle_mod.transcribe_cycle(setup.problems, setup.methods, job.solver)
     real, calls = ct.solve, []
 
-    def first_cut(problems, hints=None, guesses=None, max_iter=None):
+    def first_cut(problems, hints=None, guesses=None, max_iter=None, feasible=False):
         calls.append(max_iter)
-        return real(problems, hints, guesses, iterations if len(calls) == 1 else max_iter)
+        return real(problems, hints, guesses, iterations if len(calls) == 1 else max_iter,
+                    feasible=feasible)
 
     monkeypatch.setattr(ct, "solve", first_cut)
 
@@ -77,6 +78,54 @@ def test_the_moves_alone_are_a_feasible_start_no_faster_than_the_cycle():
     np.testing.assert_allclose(alone[1].q[-1], START, atol=1e-6)
     res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
     assert res.success
+    assert res.cycle_time <= sum(r.cycle_time for r in alone) * (1 + 1e-6)
+
+
+PUMA = read_robot_file(Path(__file__).resolve().parents[2] / "configs" / "robots" /
+                       "puma560.yaml")
+
+
+def puma_via_then_coarse() -> dict:
+    """A fuzzed PUMA 560 cycle (a path via on 30 intervals, then two moves on 8) that failed
+    from every start (1618 iterations, 73 s): the moves alone were joined by resampling them
+    through their interpolants (collocation rows off by up to 0.09) and solved with IPOPT's
+    cold options (every variable pushed 1e-2 off its bounds): both undo the feasibility."""
+    return {"name": "puma-via", "robot": copy.deepcopy(PUMA),
+            "start": {"joints": [0.4165, -1.9781, 2.0371, 1.1328, -1.3583, 2.0527]},
+            "moves": [{"name": "m0", "target": {"position": [-0.0123, -0.2049, 0.0222]},
+                       "law": {"type": "path"}, "via": True, "intervals": 30},
+                      {"name": "m1", "target": {"joints": [-0.4762, -3.3325, 0.0662, 1.8508,
+                                                           0.2213, 2.7518]},
+                       "dwell": 0.293, "payload": {"mass": 0.213}},
+                      {"name": "m2", "target": {"position": [-0.1592, -0.269, -0.01]}}],
+            "transcription": {"intervals": 8}, "postprocess": {"cycle": 0.004},
+            "plots": False, "solver": {"codegen": "off"}}
+
+
+def test_the_moves_alone_joined_are_feasible_and_the_cycle_solves_from_them():
+    job, setup = setup_of(puma_via_then_coarse())
+    ct = cycle_mod.transcribe_cycle(setup.problems, setup.methods, job.solver)
+    alone, _, _ = cycle_mod._moves_alone(setup.problems, setup.methods, job.solver,
+                                         setup.hints)
+    assert alone is not None
+    guesses = [cycle_mod.guess_from_result(p, r, tp, exact=True)
+               for p, r, tp in zip(setup.problems, alone, ct.parts)]
+    # reference: the cycle NLP's own rows at the joined point, against their bounds
+    import casadi as ca
+
+    starts = [tp.start_point(p, g) for tp, p, g in zip(ct.parts, setup.problems, guesses)]
+    w0 = np.concatenate([s["w0"] for s in starts])
+    par = np.concatenate([s["par"] for s in starts])
+    links = [np.zeros(size) for _, size in ct.g_kinds[ct.n_part_kinds:]]
+    lbg = np.concatenate([s["lbg"] for s in starts] + links)
+    ubg = np.concatenate([s["ubg"] for s in starts] + links)
+    g = np.array(ca.Function("g", [ct._nlp["x"], ct._nlp["p"]], [ct._nlp["g"]])(w0, par))
+    g = g.ravel()
+    assert np.max(np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0)) < 1e-6
+    res = ct.solve(setup.problems, guesses=guesses, max_iter=200, feasible=True)
+    assert res.success, res.status
+    # a feasible point of the same NLP: the cycle is no slower than the moves alone (dwells
+    # excluded from both)
     assert res.cycle_time <= sum(r.cycle_time for r in alone) * (1 + 1e-6)
 
 
