@@ -60,6 +60,13 @@ MAX_NODE_MARKERS = 400  # above this many OCP nodes, draw the dashed line only
 #: The plot workers' niceness: they import matplotlib while the job solves and draw while it
 #: writes report.html; the job itself gets the processor first (on 2 cores, three processes).
 WORKER_NICE = 10
+#: matplotlib settings every figure is drawn with (``_write_png``): glyphs unhinted, 13 % of
+#: a job figure's drawing time (FreeType's autohinter on every text, every draw) for text
+#: that looks the same at 110 dpi (results/bench/process.md, session 11)
+DRAW_RC = {"text.hinting": "none"}
+#: rc_context changes matplotlib's global settings: one draw at a time in this process, so
+#: that two threads' contexts never interleave (and leave the settings changed)
+_DRAW_LOCK = threading.Lock()
 
 
 # ------------------------------------------------------------------------------------------------
@@ -146,8 +153,7 @@ def _save(fig, path: Path) -> Path:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     marks = _apply_marks(fig)
     try:
-        # zlib level 1: a third of the encoding time of the default 6, files ~20 % larger
-        fig.savefig(tmp, dpi=DPI, format="png", pil_kwargs={"compress_level": 1})
+        _write_png(fig, tmp)
         os.replace(tmp, path)
     finally:
         for artist in marks:
@@ -157,6 +163,21 @@ def _save(fig, path: Path) -> Path:
         except FileNotFoundError:
             pass
     return path
+
+
+def _write_png(fig, path: Path) -> None:
+    """Draw ``fig`` at ``DPI`` and write it as an RGB PNG: what ``savefig(dpi=DPI)`` writes
+    (the same draw, no tight bounding box), without the alpha channel it would encode (a
+    quarter of the bytes to compress, ~10 ms a job figure). zlib level 1: a third of the
+    encoding time of the default 6, files ~20 % larger."""
+    import matplotlib
+    from PIL import Image
+
+    with _DRAW_LOCK, matplotlib.rc_context(DRAW_RC):
+        fig.set_dpi(DPI)
+        fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
+    Image.fromarray(rgba).convert("RGB").save(path, format="png", compress_level=1)
 
 
 def _panel_title(ax, text: str) -> None:
@@ -676,16 +697,12 @@ def _serve(conn, group, n_dof) -> None:
 
 
 def _prepare_joint_grid(n: int) -> None:
-    """The per-joint Figure of ``n`` joints, drawn once with stand-in lines and labels: its
-    axes and their tick artists exist before the job's data arrives (creating them is about
-    a third of the first per-joint figure's drawing time). ``_joint_figure`` empties it."""
-    fig, axs = _joint_figure(n, _GRIDS)
-    for ax in axs:
-        ax.plot([0.0, 1.0], [-1.0, 1.0])
-        ax.set_ylabel("[rad/s]")
-        _panel_title(ax, "joint (revolute)")
-        ax.locator_params(axis="y", nbins=4)
-    fig.canvas.draw()
+    """The per-joint Figure of ``n`` joints, made before the job's data arrives (its axes,
+    0.04 s). Not drawn: a throw-away draw that made its tick artists in advance took 0.19 s
+    of CPU to save 0.05 s of the first figure's drawing; on two cores, with the job solving
+    on one, no processor is idle to pay it off the critical path (results/bench/process.md,
+    session 11)."""
+    _joint_figure(n, _GRIDS)
 
 
 def _warm_up() -> None:
@@ -703,10 +720,10 @@ def _warm_up() -> None:
     ax.set_xlabel("t [s]")
     fig.legend(fontsize=7)
     fig.suptitle("warm-up", fontsize=9)
-    fig.savefig(io.BytesIO(), dpi=DPI, format="png")
+    _write_png(fig, io.BytesIO())
     fig = _new_figure((3, 2), layout=None)
     fig.add_subplot(1, 1, 1, projection="3d").plot([0.0, 1.0], [0.0, 1.0], [0.0, 1.0])
-    fig.savefig(io.BytesIO(), dpi=DPI, format="png")
+    _write_png(fig, io.BytesIO())
 
 
 class _Process:
