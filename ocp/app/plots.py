@@ -209,9 +209,20 @@ def _joint_grid(fig, n: int):
     for c in range(ncols):
         col = [axs[r * ncols + c] for r in range(nrows) if r * ncols + c < n]
         if col:
-            col[-1].set_xlabel("t [s]")
+            _time_label(col[-1])
             col[-1].xaxis.set_tick_params(labelbottom=True)
     return axs[:n]
+
+
+def _time_label(ax) -> None:
+    """"t [s]" a fixed 22 points below the axes (under one line of tick digits): placed by
+    matplotlib, a shared x axis measures every sibling's tick labels at every draw (5 % of a
+    job figure's drawing time)."""
+    from matplotlib.transforms import offset_copy
+
+    ax.set_xlabel("t [s]")
+    ax.xaxis.set_label_coords(0.5, 0.0, transform=offset_copy(ax.transAxes, ax.figure,
+                                                              y=-22.0, units="points"))
 
 
 def _ocp_style(n_nodes: int) -> dict:
@@ -362,7 +373,7 @@ def _positions_figure(robot, final, ocp, title, path):
         _panel_title(ax, name)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the axes
-    axs[-1].set_xlabel("t [s]")
+    _time_label(axs[-1])
     _suptitle(fig, "joint positions", title, final, ocp)
     return _save(fig, path)
 
@@ -380,7 +391,7 @@ def _gripper_xyz_figure(p_final, final, p_ocp, ocp, title, path):
         _panel_title(ax, f"gripper {name}")
         ax.grid(True, alpha=0.3)
     _figure_legend(fig, axs[0])
-    axs[-1].set_xlabel("t [s]")
+    _time_label(axs[-1])
     _suptitle(fig, "gripper coordinates (base frame)", title, final, ocp)
     return _save(fig, path)
 
