@@ -318,8 +318,22 @@ def _transcription_section(chk: Checker, raw: dict, law, moves) -> dict:
         if mv.law == "accel_decel" and (mv.intervals or intervals or 2) < 2:
             chk.fail(f"moves[{i}].intervals", mv.intervals or intervals,
                      "accel_decel needs at least 2 intervals")
+    _cap_cycle_intervals(chk, moves, intervals)
     return {"intervals": intervals, "scheme": scheme, "degree": degree,
             "ocp_jerk": bool(ocp_jerk)}
+
+
+def _cap_cycle_intervals(chk: Checker, moves, intervals) -> None:
+    """A cycle is one NLP: its moves' meshes together are capped like one move's."""
+    if len(moves) < 2 or intervals is None or any(
+            not isinstance(mv.intervals or intervals, int) for mv in moves):
+        return
+    total = sum(mv.intervals or intervals for mv in moves)
+    if total > MAX_INTERVALS:
+        chk.fail("moves", f"{len(moves)} moves of {total} intervals in all",
+                 f"at most {MAX_INTERVALS} intervals in all (a cycle is one NLP, which grows "
+                 "with its mesh; README: Input limits): fewer intervals per move "
+                 "(transcription.intervals, moves[i].intervals)")
 
 
 def _solver_section(chk: Checker, raw: dict, is_cycle: bool) -> dict:

@@ -321,6 +321,12 @@ def test_study_sweeps_a_moves_payload_and_sizes_a_line_by_the_cycle(tmp_path):
     # were accepted: the job was still setting up when the fuzzer's 60 s timeout killed it)
     ([{"target": {"joints": [1.0]}, "intervals": 10**6}, {"target": "start"}], {},
      r"moves\[0\]\.intervals = 1000000, must be at most 5000"),
+    # a cycle is one NLP: its moves' meshes together have the cap of one move's (3 x 2000
+    # intervals were accepted)
+    ([{"target": {"joints": [1.0]}, "intervals": 2000},
+      {"target": {"joints": [0.5]}, "intervals": 2000}, {"target": "start"}],
+     {"transcription": {"intervals": 1001}},
+     r"cycle\.yaml: moves = '3 moves of 5001 intervals in all', at most 5000 intervals"),
     # move names identify the moves (summary.json moves, report, limiting): unique
     ([{"name": "pick", "target": {"joints": [1.0]}}, {"name": "pick", "target": "start"}], {},
      r"cycle\.yaml: moves\[1\]\.name = 'pick', moves\[0\] has this name too"),
