@@ -38,6 +38,7 @@ from ocp.problem.guess import initial_guess
 from ocp.problem.min_time import MinTimeProblem
 from ocp.problem.solve import WarmStart, guess_from_result, solve_problem
 from ocp.problem.transcription import (
+    REGULARISATION,
     RESTO_MAX_ITER,
     Collocation,
     OcpResult,
@@ -130,10 +131,26 @@ class CycleTranscription:
         fallback or a study's warm start): CasADi fixes nlpsol options at creation."""
         if getattr(self, "_feasible", None) is None:
             t0 = time.perf_counter()
-            self._feasible = ca.nlpsol("cycle_feasible", "ipopt", self._nlp,
+            nlp = {**self._nlp, "f": self._nlp["f"] + self._law_regulariser()}
+            self._feasible = ca.nlpsol("cycle_feasible", "ipopt", nlp,
                                        {**self._options, **FEASIBLE_START_OPTIONS})
             self.setup_time += time.perf_counter() - t0
         return self._feasible
+
+    def _law_regulariser(self):
+        """The path law's z-accelerations regularised like the joints' (``REGULARISATION``):
+        in Hermite-Simpson every node's z'' up by c and every midpoint's down by c/2 leaves
+        every defect unchanged (results/bench/cycles.md), a direction with no curvature
+        along which IPOPT's steps were ~1e17 long: a Panda cycle with a path via failed from
+        its feasible start in 600 iterations and solves in 52 with it. Only in the fallback
+        solver: the first attempt's NLP, and so every cycle that solves at once, is
+        unchanged (in single moves it cost iterations: paper path 77 -> 167)."""
+        extra = ca.MX(0)
+        for tp in self.parts:
+            if "UZ" in tp.cols.v:
+                uz = tp.cols.v["UZ"]
+                extra = extra + REGULARISATION * ca.sumsqr(uz) / uz.numel()
+        return extra
 
     def solve(self, problems: list[MinTimeProblem], hints: list | None = None,
               guesses: list | None = None, max_iter: int | None = None,
@@ -222,7 +239,8 @@ class _IterationBudget(ca.Callback):
 #: restoration phase: 10 iterations in a row within 1e-4 are accepted (its T is then the
 #: tightly converged one to 1e-6; the OCP check and the table's verification still apply).
 #: A fuzzed PUMA cycle (30/8/8 intervals) that failed from every start in 1618 iterations
-#: solves in 36-55 iterations (results/bench/cycles.md).
+#: solves in 36-55 iterations (results/bench/cycles.md). Its NLP also regularises the path
+#: law's z-accelerations (``_law_regulariser``).
 FEASIBLE_START_OPTIONS = {"ipopt.warm_start_init_point": "yes",
                           "ipopt.warm_start_bound_push": 1e-6,
                           "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.mu_init": 1e-4,

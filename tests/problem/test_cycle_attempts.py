@@ -129,6 +129,44 @@ def test_the_moves_alone_joined_are_feasible_and_the_cycle_solves_from_them():
     assert res.cycle_time <= sum(r.cycle_time for r in alone) * (1 + 1e-6)
 
 
+PANDA = read_robot_file(Path(__file__).resolve().parents[2] / "configs" / "robots" /
+                        "panda.yaml")
+
+
+def test_a_panda_cycle_with_a_path_via_solves_from_its_moves_alone():
+    """(~25 s) A fuzzed Panda cycle of 5 moves (a path via on 9 intervals first) failed from
+    the moves alone too, its steps ~1e17 long: in Hermite-Simpson the path law's z'' at the nodes
+    and midpoints have a direction that changes no defect and nothing else. The fallback
+    solver regularises z'' as the joints' accelerations are. Reference: the moves alone, a
+    feasible point of the same NLP (the regulariser's share of the objective is < 1e-6)."""
+    data = {"name": "panda-via", "robot": copy.deepcopy(PANDA),
+            "start": {"joints": [-0.321, -1.1449, -0.7043, -1.279, -2.2175, 2.9974, 1.6413]},
+            "moves": [{"name": "m0", "target": {"position": [-0.6349, -0.1102, 0.9487]},
+                       "law": {"type": "path"}, "via": True, "intervals": 9},
+                      {"name": "m1", "target": {"joints": [-0.4294, -1.019, -0.5343, -0.9238,
+                                                           -0.4005, 2.4083, 0.3794]},
+                       "via": True, "intervals": 14},
+                      {"name": "m2", "target": {"position": [-0.4219, 0.2812, -0.1965]},
+                       "dwell": 0.054},
+                      {"name": "m3", "target": {"position": [-0.2404, 0.5483, 0.0372]},
+                       "via": True},
+                      {"name": "m4", "target": {"joints": [-1.9068, -0.9564, 1.1891, -1.9246,
+                                                           0.7125, 0.5878, -1.6655]},
+                       "dwell": 0.464, "intervals": 30, "payload": {"mass": 0.198}}],
+            "transcription": {"intervals": 11}, "postprocess": {"cycle": 0.001},
+            "plots": False, "solver": {"codegen": "off"}}
+    job, setup = setup_of(data)
+    ct = cycle_mod.transcribe_cycle(setup.problems, setup.methods, job.solver)
+    alone, _, _ = cycle_mod._moves_alone(setup.problems, setup.methods, job.solver,
+                                         setup.hints)
+    assert alone is not None
+    guesses = [cycle_mod.guess_from_result(p, r, tp, exact=True)
+               for p, r, tp in zip(setup.problems, alone, ct.parts)]
+    res = ct.solve(setup.problems, guesses=guesses, max_iter=300, feasible=True)
+    assert res.success, res.status
+    assert res.cycle_time <= sum(r.cycle_time for r in alone) * (1 + 1e-6)
+
+
 def test_a_coarse_cycle_that_fails_is_started_from_a_finer_mesh(monkeypatch):
     """The first attempt forced to fail (3 iterations), the moves alone too: the cycle on
     twice the intervals solves, and the requested mesh from it reaches the direct solve's
