@@ -102,14 +102,20 @@ def puma_via_then_coarse() -> dict:
             "plots": False, "solver": {"codegen": "off"}}
 
 
-def test_the_moves_alone_joined_are_feasible_and_the_cycle_solves_from_them():
-    job, setup = setup_of(puma_via_then_coarse())
+def joined_moves_alone(data):
+    """(setup, cycle NLP, the moves solved alone, their joined start: one guess per move)."""
+    job, setup = setup_of(data)
     ct = cycle_mod.transcribe_cycle(setup.problems, setup.methods, job.solver)
     alone, _, _ = cycle_mod._moves_alone(setup.problems, setup.methods, job.solver,
                                          setup.hints)
     assert alone is not None
     guesses = [cycle_mod.guess_from_result(p, r, tp, exact=True)
                for p, r, tp in zip(setup.problems, alone, ct.parts)]
+    return setup, ct, alone, guesses
+
+
+def test_the_moves_alone_joined_are_feasible_and_the_cycle_solves_from_them():
+    setup, ct, alone, guesses = joined_moves_alone(puma_via_then_coarse())
     # reference: the cycle NLP's own rows at the joined point, against their bounds
     import casadi as ca
 
@@ -155,13 +161,7 @@ def test_a_panda_cycle_with_a_path_via_solves_from_its_moves_alone():
                        "dwell": 0.464, "intervals": 30, "payload": {"mass": 0.198}}],
             "transcription": {"intervals": 11}, "postprocess": {"cycle": 0.001},
             "plots": False, "solver": {"codegen": "off"}}
-    job, setup = setup_of(data)
-    ct = cycle_mod.transcribe_cycle(setup.problems, setup.methods, job.solver)
-    alone, _, _ = cycle_mod._moves_alone(setup.problems, setup.methods, job.solver,
-                                         setup.hints)
-    assert alone is not None
-    guesses = [cycle_mod.guess_from_result(p, r, tp, exact=True)
-               for p, r, tp in zip(setup.problems, alone, ct.parts)]
+    setup, ct, alone, guesses = joined_moves_alone(data)
     res = ct.solve(setup.problems, guesses=guesses, max_iter=300, feasible=True)
     assert res.success, res.status
     assert res.cycle_time <= sum(r.cycle_time for r in alone) * (1 + 1e-6)
