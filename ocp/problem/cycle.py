@@ -40,6 +40,7 @@ from ocp.problem.solve import WarmStart, guess_from_result, solve_problem
 from ocp.problem.transcription import (
     REGULARISATION,
     RESTO_MAX_ITER,
+    WARM_OPTIONS,
     Collocation,
     OcpResult,
     TranscribedProblem,
@@ -64,6 +65,8 @@ class CycleResult:
     solve_time: float
     setup_time: float
     stats: dict = field(default_factory=dict)
+    #: the NLP point IPOPT returned, for a study's next case (``CycleTranscription.solve``)
+    point: CyclePoint | None = field(default=None, repr=False)
 
     @property
     def durations(self) -> np.ndarray:
@@ -73,6 +76,17 @@ class CycleResult:
     @property
     def cycle_time(self) -> float:
         return float(np.sum(self.durations))
+
+
+@dataclass
+class CyclePoint:
+    """A cycle NLP's solution as IPOPT returned it: the multipliers of its bounds and rows, and
+    per move the parameters and t_ref its part was scaled by."""
+
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    pars: list
+    t_refs: list
 
 
 class CycleTranscription:
@@ -154,13 +168,14 @@ class CycleTranscription:
 
     def solve(self, problems: list[MinTimeProblem], hints: list | None = None,
               guesses: list | None = None, max_iter: int | None = None,
-              feasible: bool = False) -> CycleResult:
+              feasible: bool = False, point: CyclePoint | None = None) -> CycleResult:
         """Solve from the single-move guesses (each move from the previous target's IK
         joints to its own, rest to rest; ``hints``) or from ``guesses`` (one per move, the keys
         of ``TranscribedProblem.solve``'s), joined into one start point. ``max_iter``: stop
         after that many iterations (``status`` "Iteration_Budget_Spent"), below the solver's
         own ``max_iter``. ``feasible``: the guesses are a (nearly) feasible point, kept as it
-        is (``feasible_solver``)."""
+        is (``feasible_solver``). ``point``: the guesses are a neighbour's solution, started
+        with its multipliers (``warm_solver``; a study)."""
         if guesses is None:
             guesses = [initial_guess(p, tp, h) for tp, p, h in zip(self.parts, problems, hints)]
         starts = [tp.start_point(p, g) for tp, p, g in zip(self.parts, problems, guesses)]
@@ -170,10 +185,14 @@ class CycleTranscription:
         lbg = np.concatenate([s["lbg"] for s in starts] + links)
         ubg = np.concatenate([s["ubg"] for s in starts] + links)
         solver = self.feasible_solver() if feasible else self.solver
+        duals = {}
+        if point is not None:
+            solver = self.warm_solver()
+            duals = self._warm_duals(point, starts)
         self.budget.arm(max_iter)
         t0 = time.perf_counter()
         sol = solver(x0=cat["w0"], p=cat["par"], lbx=cat["lbx"], ubx=cat["ubx"],
-                     lbg=lbg, ubg=ubg)
+                     lbg=lbg, ubg=ubg, **duals)
         spent = self.budget.spent
         self.budget.arm(None)
         raise_if_interrupted(None if spent else solver)
@@ -189,7 +208,41 @@ class CycleTranscription:
         return CycleResult(parts, bool(stats.get("success", False)) and not spent, status,
                            int(stats.get("iter_count", -1)), solve_time, self.setup_time,
                            {k: stats[k] for k in stats
-                            if isinstance(stats[k], (int, float, str, bool))})
+                            if isinstance(stats[k], (int, float, str, bool))},
+                           CyclePoint(np.array(sol["lam_x"]).ravel(),
+                                      np.array(sol["lam_g"]).ravel(),
+                                      [s["par"] for s in starts],
+                                      [s["t_ref"] for s in starts]))
+
+    def warm_solver(self):
+        """IPOPT with the single moves' warm-start options (``WARM_OPTIONS``: the given
+        multipliers, pushes 1e-3) on the same NLP, built at its first use (a study)."""
+        if getattr(self, "_warm", None) is None:
+            t0 = time.perf_counter()
+            self._warm = ca.nlpsol("cycle_warm", "ipopt", self._nlp,
+                                   {**self._options, **WARM_OPTIONS})
+            self.setup_time += time.perf_counter() - t0
+        return self._warm
+
+    def _warm_duals(self, point: CyclePoint, starts: list) -> dict:
+        """A neighbour's multipliers re-scaled to this case (as
+        ``TranscribedProblem.warm_start_point`` does for one move): the objective is the
+        cycle time over the sum of the parts' t_ref, so every multiplier scales with the
+        ratio r of the old sum to the new; row and variable scales per part."""
+        r = float(np.sum(point.t_refs)) / float(np.sum([s["t_ref"] for s in starts]))
+        lam_x, lam_g = [], []
+        ox = og = 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for tp, old, new in zip(self.parts, point.pars, starts):
+                nx, ng = tp.layout.size, tp.ng
+                gs = tp.row_scales(old) / tp.row_scales(new["par"])
+                xs = tp.variable_scales(new["par"]) / tp.variable_scales(old)
+                lam_x.append(r * point.lam_x[ox:ox + nx] * xs)
+                lam_g.append(r * point.lam_g[og:og + ng] * gs)
+                ox, og = ox + nx, og + ng
+            lam_g.append(r * point.lam_g[og:])  # the links between the moves
+        clean = lambda a: np.nan_to_num(np.concatenate(a), nan=0.0, posinf=0.0, neginf=0.0)
+        return {"lam_x0": clean(lam_x), "lam_g0": clean(lam_g)}
 
 
 class _IterationBudget(ca.Callback):
@@ -300,8 +353,9 @@ def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solv
     and solve time count them all.
 
     ``warm`` (studies, ``ocp.problem.solve.WarmStart``): first from the nearest finished case
-    of the same structure (its moves' motions as the start: primal only, at most
-    ``WARM_ITER`` iterations), then as above; a solved cycle is kept for the next cases."""
+    of the same structure (its moves' node values and its multipliers, re-scaled: primal and
+    dual; at most ``WARM_ITER`` iterations), then as above; a solved cycle is kept for the
+    next cases."""
     ct = transcribe_cycle(problems, methods, solver)
     max_iter = int(solver.get("max_iter", 3000))
     near = None if warm is None else _from_a_neighbour(ct, problems, warm,
@@ -331,9 +385,9 @@ def _from_a_neighbour(ct, problems, warm: WarmStart, budget: int) -> CycleResult
         return None
     warm.source = stored.label
     try:
-        guesses = [guess_from_result(p, r, tp)
+        guesses = [guess_from_result(p, r, tp, exact=True)
                    for p, r, tp in zip(problems, stored.point.parts, ct.parts)]
-        res = ct.solve(problems, guesses=guesses, max_iter=budget)
+        res = ct.solve(problems, guesses=guesses, max_iter=budget, point=stored.point.point)
     except (ValueError, RuntimeError) as exc:  # (as for one move: a bad point, an IPOPT error)
         warm.status, warm.reason = "fallback", f"{type(exc).__name__}: {exc}"
         log.info("cycle warm start from %s failed (%s); cold start", stored.label, warm.reason)

@@ -230,3 +230,19 @@ def test_a_study_case_warm_started_from_its_neighbour_reaches_the_cold_optimum()
     assert warm.cycle_time == pytest.approx(cold.cycle_time, rel=1e-6)
     assert warm.iterations < cold.iterations, (warm.iterations, cold.iterations)
     assert len(store) == 2
+
+
+def test_a_neighbours_multipliers_come_back_unchanged_for_the_same_case():
+    """A neighbour's multipliers (a study's warm start) are re-scaled by the ratio of the
+    cases' t_ref sums and by each part's row and variable scales: the same case, with the
+    same parameters and t_ref, gets IPOPT's multipliers back unchanged, one per row and
+    variable of the cycle NLP (links included)."""
+    job, setup = setup_of(pick_and_home(8))
+    ct = cycle_mod.transcribe_cycle(setup.problems, setup.methods, job.solver)
+    res = ct.solve(setup.problems, setup.hints)
+    assert res.success and res.point is not None
+    starts = [{"par": par, "t_ref": t} for par, t in zip(res.point.pars, res.point.t_refs)]
+    same = ct._warm_duals(res.point, starts)
+    np.testing.assert_allclose(same["lam_x0"], res.point.lam_x, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(same["lam_g0"], res.point.lam_g, rtol=1e-12, atol=0)
+    assert np.size(same["lam_g0"]) == ct.ng
