@@ -362,6 +362,10 @@ VIA_ATTEMPTS = 6
 #: reference, can never catch up (two straight lines along a gantry's diagonal: "error in step
 #: 1" after 53 cycles); 2 % slower leaves it 4 % of the acceleration limit to do so
 VIA_RUCKIG_SLOWDOWN = 1.02
+#: the most a via section's Ruckig table is slowed (``MAX_TABLE_SLOWDOWN`` for a sampled one):
+#: Ruckig cuts a via's corner less the slower it runs, by far more than a sampled table's
+#: breaches ask (a gantry's 90-degree corner with a low jerk limit: 3.5x)
+MAX_TRACKING_SLOWDOWN = 20.0
 
 
 def _via_section(job: Job, ctxs: list[TableContext], first: int):
@@ -371,7 +375,7 @@ def _via_section(job: Job, ctxs: list[TableContext], first: int):
     the sampled OCP slows itself for the first move's payload only; the table is then made
     again from the OCP motion slowed by max(r_v, sqrt(r_a), cbrt(r_j), sqrt(r_tau)), each
     move's rows checked with its own payload."""
-    from ocp.profile.smooth import sampled_profile, smooth
+    from ocp.profile.smooth import MAX_TABLE_SLOWDOWN, sampled_profile, smooth
 
     robot = ctxs[0].problem.robot
     traj, starts = _joined(ctxs)
@@ -398,9 +402,12 @@ def _via_section(job: Job, ctxs: list[TableContext], first: int):
         if not all_jerk:  # Ruckig's tracking cuts the corner at a via (less when slower)
             grow = max(grow, np.cbrt(_via_miss_ratio(job, ctxs, sm.trajectory, local, first)))
         failed = None
-        if grow <= 1.0:
+        # (held, or past the cap: the table then fails its verification with the breach)
+        if grow <= 1.0 or slow * grow * (1.0 + 1e-3) > (
+                MAX_TABLE_SLOWDOWN if all_jerk else MAX_TRACKING_SLOWDOWN):
             break
         scale = slow * grow * (1.0 + 1e-3)
+        log.info("via section from moves[%d]: slowed %.3gx", first, scale)
     if failed is not None:  # (the last attempt could not be made)
         return failed
     return Candidate(name, smoothed=sm, table=sm.trajectory), local + first

@@ -35,6 +35,13 @@ MARGIN = 1e-9
 #: rows past a limit by less than this fraction of the range are not lifted (the row check
 #: allows ten times as much, ``tables.verify_table``'s tol)
 IGNORED = 1e-7
+#: the most a bump may add to a joint's velocity, acceleration and jerk, as a fraction of its
+#: limits (the OCP keeps 3 % from the jerk limit): the fade is made long enough. A 0.1 s fade
+#: of a 3.5 mrad lift added 184 rad/s^3 to a UR10 elbow limited to 60, a breach no slowing
+#: down removes (fuzzed: the via section's table was slowed 7362x before it gave up)
+BUMP_SHARE = 0.02
+#: max |S'|, |S''|, |S'''| of the smoothstep on [0, 1] (``_smoothstep``)
+_PEAKS = (2.1875, 7.513188403792246, 52.5)
 
 
 def _smoothstep(x: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -54,15 +61,28 @@ def _stretches(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
 
 
-def _bump(t: np.ndarray, runs: list[tuple[int, int]], height: float, cycle: float):
-    """(b, b', b'') at the rows: ``height`` over each run, faded over the ramps; None if a run
-    reaches an end of the table or a ramp would be shorter than MIN_RAMP_CYCLES."""
+def _shortest_fade(height: float, velocity: float, acceleration: float, jerk: float) -> float:
+    """The shortest fade [s] over which a bump of ``height`` adds at most BUMP_SHARE of each
+    finite limit to the joint's velocity, acceleration and jerk."""
+    w = 0.0
+    for order, (limit, peak) in enumerate(zip((velocity, acceleration, jerk), _PEAKS), 1):
+        if np.isfinite(limit) and limit > 0:
+            w = max(w, (height * peak / (BUMP_SHARE * limit)) ** (1.0 / order))
+    return w
+
+
+def _bump(t: np.ndarray, runs: list[tuple[int, int]], height: float, cycle: float,
+          shortest: float = 0.0):
+    """(b, b', b'') at the rows: ``height`` over each run, faded over the ramps (``RAMP_S``,
+    or ``shortest`` where that is longer); None if a run reaches an end of the table or a ramp
+    would be shorter than MIN_RAMP_CYCLES or ``shortest``."""
     b, db, ddb = (np.zeros_like(t) for _ in range(3))
     for k, (i0, i1) in enumerate(runs):
         left_room = t[i0] - (t[runs[k - 1][1]] if k else t[0])
         right_room = (t[runs[k + 1][0]] if k + 1 < len(runs) else t[-1]) - t[i1]
-        w = min(RAMP_S, left_room / (2 if k else 1), right_room / (2 if k + 1 < len(runs) else 1))
-        if i0 == 0 or i1 == t.size - 1 or w < MIN_RAMP_CYCLES * cycle:
+        w = min(max(RAMP_S, shortest), left_room / (2 if k else 1),
+                right_room / (2 if k + 1 < len(runs) else 1))
+        if i0 == 0 or i1 == t.size - 1 or w < max(MIN_RAMP_CYCLES * cycle, shortest):
             return None
         up, down = t < t[i0], t > t[i1]
         s, d1, d2, _ = _smoothstep((t - (t[i0] - w)) / w)
@@ -117,7 +137,9 @@ def lift_off_limits(robot, table: Trajectory, cycle: float) -> tuple[Trajectory,
             # outside these stretches the joint is inside, or past by less than a tenth of what
             # the row check allows (a joint that rides its limit from the start, at 0 or a
             # round-off past it): a lift >= 0 keeps it so
-            bump = _bump(t, _stretches(inside < -IGNORED * span), height, cycle)
+            shortest = _shortest_fade(height, float(lim.velocity[j]),
+                                      float(lim.acceleration[j]), float(lim.jerk[j]))
+            bump = _bump(t, _stretches(inside < -IGNORED * span), height, cycle, shortest)
             if bump is None:
                 continue
             q[:, j] += sign * bump[0]

@@ -726,6 +726,14 @@ def executable_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
 # ------------------------------------------------------------------------------------------------
 # a jerk-limited OCP solution sampled directly
 # ------------------------------------------------------------------------------------------------
+#: A table is never made more than this many times slower than its OCP motion: a breach that
+#: is still there at that speed is no matter of speed (a gravity torque past the limit where
+#: the arm rests, a jump), and the factors compound: a UR10 via section reached 7362x in six
+#: attempts, a table of millions of rows and 5.6 GB, for 11 minutes (fuzzed). The table then
+#: fails its verification with the breach, and the job with it (exit 1).
+MAX_TABLE_SLOWDOWN = 3.0
+
+
 def slowdown_factor(ver: dict, torque_ratio: float | None = None) -> float:
     """By how much a table's motion must run slower for ``verify_table``'s figures ``ver`` to
     hold (1: they hold): max(r_v, sqrt(r_a), cbrt(r_j), sqrt(r_tau)), exact for the kinematic
@@ -751,7 +759,8 @@ def sampled_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
     Between its nodes the OCP holds its limits only to its discretisation error; if the table
     breaks one (velocity ratio r_v, acceleration r_a, jerk r_j, effort r_tau), s is raised by
     max(r_v, sqrt(r_a), cbrt(r_j), sqrt(r_tau)) (exact for the kinematic limits, the effort's
-    inertial part) and the table made again, up to ``max_attempts`` times. Accepted on
+    inertial part) and the table made again, up to ``max_attempts`` times and at most
+    ``MAX_TABLE_SLOWDOWN`` times slower than ``traj``. Accepted on
     ``verify_table`` alone; ``status`` says whether it verified. No Ruckig, no filter: the path
     is the OCP's (deviation 0 up to sampling), the overhead only the rounding and the s found.
     """
@@ -779,7 +788,10 @@ def sampled_profile(robot: Robot, traj: Trajectory, cycle: float = 0.004, *,
                            effort_scale=effort_scale, jerk_limit=jerk)
         if ver["ok"]:
             break
-        scale = s * max(slowdown_factor(ver), 1.0 + 1e-4) * (1.0 + 1e-6)
+        after = s * max(slowdown_factor(ver), 1.0 + 1e-4) * (1.0 + 1e-6)
+        if after > MAX_TABLE_SLOWDOWN:
+            break
+        scale = after
     status = "ok" if ver["ok"] else "verification_failed"
     message = "" if ver["ok"] else "; ".join(ver["violations"][:3])
     joint_dev, tool_dev = path_deviation(robot, traj, table.position, cycle)

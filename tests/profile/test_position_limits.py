@@ -171,3 +171,40 @@ def test_round_off_past_a_limit_is_set_onto_it_and_nothing_else_moves():
     assert changed.sum() == 2 and changed[-1, Q5] and changed[-2, Q5]
     lo, hi = robot.limits.position_lower, robot.limits.position_upper
     assert np.all((out.position >= lo) | (out.position == q))
+
+
+def test_a_deeper_lift_fades_slowly_enough_for_the_jerk_limit():
+    """A dip of a few tenths of a MAX_LIFT x range on a joint with a low jerk limit: the 0.1 s
+    fade added ~3x the jerk limit (a fuzzed UR10 elbow: 184 against 60 rad/s^3), a breach
+    that slowing the table down never removed. The fade is now as long as the bump needs to
+    add at most BUMP_SHARE of the limits. Reference: the finite-difference jerk of the lifted
+    table's accelerations against the limit, and verify_table."""
+    import dataclasses
+
+    robot = paper()
+    lim = robot.limits
+    jerk = np.array(lim.jerk, float)
+    jerk[Q5] = 2.0  # [m/s^3]: low, as the UR10 elbow's 60 rad/s^3 against its 3.5 mrad lift
+    robot = dataclasses.replace(robot, limits=dataclasses.replace(lim, jerk=jerk))
+    depth = 0.25 * pl.MAX_LIFT * 0.3
+    table = dipping_table(robot, depth, centre=1.0, width=0.05, duration=2.0)
+    out, lifted = pl.lift_off_limits(robot, table, CYCLE)
+    assert set(lifted) == {"q5"}
+    added = np.abs(np.diff(out.acceleration[:, Q5] - table.acceleration[:, Q5]) / CYCLE).max()
+    assert added <= 1.05 * pl.BUMP_SHARE * 2.0, added
+    # at the old 0.1 s fade the same lift adds more than the whole limit
+    assert depth * pl._PEAKS[2] / pl.RAMP_S**3 > 2.0
+
+
+def test_a_breach_that_slowing_down_does_not_remove_stops_at_the_slowdown_cap():
+    """The sampled table is slowed by the factor its breach asks for, attempt after attempt:
+    a breach that does not shrink with speed (here the arm's gravity torque, above 1 % of its
+    effort limits) compounded the factors (a fuzzed UR10 section reached 7362x, millions of
+    rows, 5.6 GB). Now at most MAX_TABLE_SLOWDOWN x the motion's duration; the table fails."""
+    from ocp.profile import smooth
+
+    robot = paper()
+    table = dipping_table(robot, 0.0, duration=0.5)
+    out = smooth.sampled_profile(robot, table, CYCLE, effort_scale=0.01)
+    assert out.status == "verification_failed"
+    assert out.trajectory.time[-1] <= smooth.MAX_TABLE_SLOWDOWN * 0.5 + CYCLE
