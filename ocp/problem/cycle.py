@@ -141,8 +141,8 @@ class CycleTranscription:
         return rows
 
     def feasible_solver(self):
-        """IPOPT with ``FEASIBLE_START_OPTIONS`` on the same NLP, built at its first use (a
-        fallback or a study's warm start): CasADi fixes nlpsol options at creation."""
+        """IPOPT with ``FEASIBLE_START_OPTIONS`` on the same NLP (the path law regularised),
+        built at its first use (a fallback): CasADi fixes nlpsol options at creation."""
         if getattr(self, "_feasible", None) is None:
             t0 = time.perf_counter()
             nlp = {**self._nlp, "f": self._nlp["f"] + self._law_regulariser()}
