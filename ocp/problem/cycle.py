@@ -121,6 +121,7 @@ class CycleTranscription:
         self.budget = _IterationBudget(nlp["x"].numel(), self.ng, nlp["p"].numel())
         self._nlp, self._options = nlp, {**_ipopt_options(solver),
                                          "iteration_callback": self.budget}
+        self._variants: dict = {}  # (``_variant``)
         self.solver = ca.nlpsol("cycle", "ipopt", nlp, self._options)
         self.setup_time = time.perf_counter() - t0
         log.info("built cycle NLP: %d moves, %d variables, %d constraints in %.2f s",
@@ -140,16 +141,22 @@ class CycleTranscription:
                 rows.append((a.cols.Qdd[:, -1] - b.cols.Qdd[:, 0]) / a_ref)
         return rows
 
-    def feasible_solver(self):
-        """IPOPT with ``FEASIBLE_START_OPTIONS`` on the same NLP (the path law regularised),
-        built at its first use (a fallback): CasADi fixes nlpsol options at creation."""
-        if getattr(self, "_feasible", None) is None:
+    def _variant(self, name: str, options: dict, extra_objective=None):
+        """Another IPOPT on this NLP (CasADi fixes nlpsol options at creation), built at its
+        first use and kept, ``extra_objective()`` added to its objective; its set-up counts
+        in ``setup_time``."""
+        if name not in self._variants:
             t0 = time.perf_counter()
-            nlp = {**self._nlp, "f": self._nlp["f"] + self._law_regulariser()}
-            self._feasible = ca.nlpsol("cycle_feasible", "ipopt", nlp,
-                                       {**self._options, **FEASIBLE_START_OPTIONS})
+            nlp = dict(self._nlp)
+            if extra_objective is not None:
+                nlp["f"] = nlp["f"] + extra_objective()
+            self._variants[name] = ca.nlpsol(name, "ipopt", nlp, {**self._options, **options})
             self.setup_time += time.perf_counter() - t0
-        return self._feasible
+        return self._variants[name]
+
+    def feasible_solver(self):
+        """IPOPT with ``FEASIBLE_START_OPTIONS``, the path law regularised (a fallback)."""
+        return self._variant("cycle_feasible", FEASIBLE_START_OPTIONS, self._law_regulariser)
 
     def _law_regulariser(self):
         """The path law's z-accelerations regularised like the joints' (``REGULARISATION``):
@@ -216,13 +223,8 @@ class CycleTranscription:
 
     def warm_solver(self):
         """IPOPT with the single moves' warm-start options (``WARM_OPTIONS``: the given
-        multipliers, pushes 1e-3) on the same NLP, built at its first use (a study)."""
-        if getattr(self, "_warm", None) is None:
-            t0 = time.perf_counter()
-            self._warm = ca.nlpsol("cycle_warm", "ipopt", self._nlp,
-                                   {**self._options, **WARM_OPTIONS})
-            self.setup_time += time.perf_counter() - t0
-        return self._warm
+        multipliers, pushes 1e-3; a study)."""
+        return self._variant("cycle_warm", WARM_OPTIONS)
 
     def _warm_duals(self, point: CyclePoint, starts: list) -> dict:
         """A neighbour's multipliers re-scaled to this case (as
@@ -232,17 +234,15 @@ class CycleTranscription:
         r = float(np.sum(point.t_refs)) / float(np.sum([s["t_ref"] for s in starts]))
         lam_x, lam_g = [], []
         ox = og = 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for tp, old, new in zip(self.parts, point.pars, starts):
-                nx, ng = tp.layout.size, tp.ng
-                gs = tp.row_scales(old) / tp.row_scales(new["par"])
-                xs = tp.variable_scales(new["par"]) / tp.variable_scales(old)
-                lam_x.append(r * point.lam_x[ox:ox + nx] * xs)
-                lam_g.append(r * point.lam_g[og:og + ng] * gs)
-                ox, og = ox + nx, og + ng
-            lam_g.append(r * point.lam_g[og:])  # the links between the moves
-        clean = lambda a: np.nan_to_num(np.concatenate(a), nan=0.0, posinf=0.0, neginf=0.0)
-        return {"lam_x0": clean(lam_x), "lam_g0": clean(lam_g)}
+        for tp, old, new in zip(self.parts, point.pars, starts):
+            nx, ng = tp.layout.size, tp.ng
+            lx, lg = tp.rescaled_multipliers(point.lam_x[ox:ox + nx], point.lam_g[og:og + ng],
+                                             old, new["par"], r)
+            lam_x.append(lx)
+            lam_g.append(lg)
+            ox, og = ox + nx, og + ng
+        lam_g.append(r * point.lam_g[og:])  # the links between the moves
+        return {"lam_x0": np.concatenate(lam_x), "lam_g0": np.concatenate(lam_g)}
 
 
 class _IterationBudget(ca.Callback):

@@ -848,15 +848,21 @@ class TranscribedProblem:
         if sizes != (self.layout.size, self.layout.size, self.ng, self.par.size):
             raise ValueError("the warm-start point is not of this NLP's structure")
         start = self.start_point(problem, guess)
-        r = point.t_ref / start["t_ref"]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gs = self.row_scales(point.par) / self.row_scales(start["par"])
-            xs = self.variable_scales(start["par"]) / self.variable_scales(point.par)
-            lam_g = r * np.asarray(point.lam_g, float) * gs
-            lam_x = r * np.asarray(point.lam_x, float) * xs
-        start["lam_g0"] = np.nan_to_num(lam_g, nan=0.0, posinf=0.0, neginf=0.0)
-        start["lam_x0"] = np.nan_to_num(lam_x, nan=0.0, posinf=0.0, neginf=0.0)
+        start["lam_x0"], start["lam_g0"] = self.rescaled_multipliers(
+            point.lam_x, point.lam_g, point.par, start["par"], point.t_ref / start["t_ref"])
         return start
+
+    def rescaled_multipliers(self, lam_x, lam_g, par_old, par_new, r: float):
+        """Multipliers of this NLP at parameters ``par_old`` for the same NLP at ``par_new``,
+        the objective's scale changed by ``r`` (``warm_start_point``): r lam_x sigma_new /
+        sigma_old and r lam_g s_old / s_new; non-finite ratios give 0."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gs = self.row_scales(par_old) / self.row_scales(par_new)
+            xs = self.variable_scales(par_new) / self.variable_scales(par_old)
+            lam_g = r * np.asarray(lam_g, float) * gs
+            lam_x = r * np.asarray(lam_x, float) * xs
+        return (np.nan_to_num(lam_x, nan=0.0, posinf=0.0, neginf=0.0),
+                np.nan_to_num(lam_g, nan=0.0, posinf=0.0, neginf=0.0))
 
     def solve_warm(self, problem: MinTimeProblem, point: SolutionPoint,
                    guess: dict) -> OcpResult:

@@ -232,11 +232,12 @@ def test_a_study_case_warm_started_from_its_neighbour_reaches_the_cold_optimum()
     assert len(store) == 2
 
 
-def test_a_neighbours_multipliers_come_back_unchanged_for_the_same_case():
+def test_a_neighbours_multipliers_are_rescaled_to_the_new_case():
     """A neighbour's multipliers (a study's warm start) are re-scaled by the ratio of the
     cases' t_ref sums and by each part's row and variable scales: the same case, with the
     same parameters and t_ref, gets IPOPT's multipliers back unchanged, one per row and
-    variable of the cycle NLP (links included)."""
+    variable of the cycle NLP (links included); scaled otherwise, it gets the multipliers
+    IPOPT finds at that scaling."""
     job, setup = setup_of(pick_and_home(8))
     ct = cycle_mod.transcribe_cycle(setup.problems, setup.methods, job.solver)
     res = ct.solve(setup.problems, setup.hints)
@@ -246,3 +247,16 @@ def test_a_neighbours_multipliers_come_back_unchanged_for_the_same_case():
     np.testing.assert_allclose(same["lam_x0"], res.point.lam_x, rtol=1e-12, atol=0)
     np.testing.assert_allclose(same["lam_g0"], res.point.lam_g, rtol=1e-12, atol=0)
     assert np.size(same["lam_g0"]) == ct.ng
+    # reference: IPOPT's own multipliers of the same optimum scaled otherwise. Solved again
+    # from its node values, the case is scaled by the optimal durations instead of the IK
+    # guess's (t_ref 1.94 -> 0.78 s); the first solve's multipliers re-scaled to it must be
+    # the second solve's (unscaled they are off by up to 19)
+    guesses = [cycle_mod.guess_from_result(p, r, tp, exact=True)
+               for p, r, tp in zip(setup.problems, res.parts, ct.parts)]
+    again = ct.solve(setup.problems, guesses=guesses)
+    assert again.success
+    assert abs(sum(again.point.t_refs) / sum(res.point.t_refs) - 1) > 0.3
+    starts = [{"par": par, "t_ref": t} for par, t in zip(again.point.pars, again.point.t_refs)]
+    moved = ct._warm_duals(res.point, starts)
+    for key, ref in (("lam_x0", again.point.lam_x), ("lam_g0", again.point.lam_g)):
+        np.testing.assert_allclose(moved[key], ref, rtol=0, atol=1e-5 * np.abs(ref).max() + 1e-9)
