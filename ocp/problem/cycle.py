@@ -36,7 +36,7 @@ from models.errors import raise_if_interrupted
 
 from ocp.problem.guess import initial_guess
 from ocp.problem.min_time import MinTimeProblem
-from ocp.problem.solve import WarmStart, guess_from_result, solve_problem
+from ocp.problem.solve import OUT_OF_TIME, WarmStart, guess_from_result, solve_problem
 from ocp.problem.transcription import (
     REGULARISATION,
     RESTO_MAX_ITER,
@@ -51,6 +51,8 @@ log = logging.getLogger(__name__)
 _CACHE: dict = {}
 #: ``CycleTranscription.solve``'s status when its ``max_iter`` stopped IPOPT
 BUDGET_SPENT = "Iteration_Budget_Spent"
+#: its status when its ``cpu_left`` ran out (IPOPT's own name for its ``max_cpu_time``)
+CPU_SPENT = "Maximum_CpuTime_Exceeded"
 
 
 @dataclass
@@ -175,14 +177,17 @@ class CycleTranscription:
 
     def solve(self, problems: list[MinTimeProblem], hints: list | None = None,
               guesses: list | None = None, max_iter: int | None = None,
-              feasible: bool = False, point: CyclePoint | None = None) -> CycleResult:
+              feasible: bool = False, point: CyclePoint | None = None,
+              cpu_left: float | None = None) -> CycleResult:
         """Solve from the single-move guesses (each move from the previous target's IK
         joints to its own, rest to rest; ``hints``) or from ``guesses`` (one per move, the keys
         of ``TranscribedProblem.solve``'s), joined into one start point. ``max_iter``: stop
         after that many iterations (``status`` "Iteration_Budget_Spent"), below the solver's
         own ``max_iter``. ``feasible``: the guesses are a (nearly) feasible point, kept as it
         is (``feasible_solver``). ``point``: the guesses are a neighbour's solution, started
-        with its multipliers (``warm_solver``; a study)."""
+        with its multipliers (``warm_solver``; a study). ``cpu_left``: stop once this process
+        has spent that much CPU time in the solve (status ``CPU_SPENT``; the solver's own
+        ``max_cpu_time`` is fixed at its creation, the budget is the whole cycle's)."""
         if guesses is None:
             guesses = [initial_guess(p, tp, h) for tp, p, h in zip(self.parts, problems, hints)]
         starts = [tp.start_point(p, g) for tp, p, g in zip(self.parts, problems, guesses)]
@@ -196,7 +201,7 @@ class CycleTranscription:
         if point is not None:
             solver = self.warm_solver()
             duals = self._warm_duals(point, starts)
-        self.budget.arm(max_iter)
+        self.budget.arm(max_iter, cpu_left)
         t0 = time.perf_counter()
         sol = solver(x0=cat["w0"], p=cat["par"], lbx=cat["lbx"], ubx=cat["ubx"],
                      lbg=lbg, ubg=ubg, **duals)
@@ -211,7 +216,7 @@ class CycleTranscription:
             size = tp.layout.size
             parts.append(tp.result(p, wopt[offset:offset + size], s["t_ref"], stats, 0.0))
             offset += size
-        status = BUDGET_SPENT if spent else str(stats.get("return_status", "unknown"))
+        status = spent or str(stats.get("return_status", "unknown"))
         return CycleResult(parts, bool(stats.get("success", False)) and not spent, status,
                            int(stats.get("iter_count", -1)), solve_time, self.setup_time,
                            {k: stats[k] for k in stats
@@ -246,18 +251,21 @@ class CycleTranscription:
 
 
 class _IterationBudget(ca.Callback):
-    """IPOPT's iteration callback: asks it to stop after ``arm(limit)`` iterations (None: no
-    limit). IPOPT then ends in User_Requested_Stop, which ``spent`` tells apart from a Ctrl-C
-    (``models.errors.raise_if_interrupted``)."""
+    """IPOPT's iteration callback: asks it to stop after ``arm(limit, cpu)`` iterations or
+    seconds of this process's CPU time (None: no limit). IPOPT then ends in
+    User_Requested_Stop, which ``spent`` (the status to report instead, or None) tells apart
+    from a Ctrl-C (``models.errors.raise_if_interrupted``)."""
 
     def __init__(self, nx: int, ng: int, npar: int):
         ca.Callback.__init__(self)
         self._sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "p": npar, "lam_p": npar}
-        self.limit, self.count, self.spent = None, 0, False
+        self.limit, self.count, self.spent = None, 0, None
+        self.cpu_end = None
         self.construct("iteration_budget", {})
 
-    def arm(self, limit: int | None) -> None:
-        self.limit, self.count, self.spent = limit, 0, False
+    def arm(self, limit: int | None, cpu: float | None = None) -> None:
+        self.limit, self.count, self.spent = limit, 0, None
+        self.cpu_end = None if cpu is None else time.process_time() + cpu
 
     def get_n_in(self):
         return ca.nlpsol_n_out()
@@ -278,7 +286,10 @@ class _IterationBudget(ca.Callback):
     def eval(self, arg):
         self.count += 1
         # (the callback sees iteration 0, the start, too: ``count - 1`` iterations are done)
-        self.spent = self.limit is not None and self.count - 1 >= self.limit
+        if self.limit is not None and self.count - 1 >= self.limit:
+            self.spent = BUDGET_SPENT
+        elif self.cpu_end is not None and time.process_time() >= self.cpu_end:
+            self.spent = CPU_SPENT
         return [1 if self.spent else 0]
 
 
@@ -334,7 +345,7 @@ def transcribe_cycle(problems: list[MinTimeProblem], methods: list[Collocation],
 FIRST_ATTEMPT_ITER = 600
 #: Statuses after which no other start is tried (the user's time is spent, or the solve was
 #: stopped)
-NO_FALLBACK = ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded", "User_Requested_Stop")
+NO_FALLBACK = OUT_OF_TIME
 
 
 #: A warm start's iterations (studies): from a finished neighbour the example cycles took
@@ -355,28 +366,51 @@ def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solv
     ``warm`` (studies, ``ocp.problem.solve.WarmStart``): first from the nearest finished case
     of the same structure (its moves' node values and its multipliers, re-scaled: primal and
     dual; at most ``WARM_ITER`` iterations), then as above; a solved cycle is kept for the
-    next cases."""
+    next cases.
+
+    ``solver["max_cpu_time"]`` is the budget of the whole solve, every attempt's CPU time
+    together (each IPOPT's own is the same number): once it is spent no other start is tried
+    and the status is ``CPU_SPENT``."""
     ct = transcribe_cycle(problems, methods, solver)
     max_iter = int(solver.get("max_iter", 3000))
+    clock = _CpuBudget(float(solver.get("max_cpu_time", 300.0)))
     near = None if warm is None else _from_a_neighbour(ct, problems, warm,
-                                                       min(max_iter, WARM_ITER))
+                                                       min(max_iter, WARM_ITER), clock)
     if near is not None and near.success:
         near.stats["attempts"] = [{"start": "warm", "from": warm.source,
                                    "status": near.status, "iterations": near.iterations}]
         return _kept(warm, near)
-    first = ct.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER))
-    run = _Attempts(first, near, warm.source if near is not None else None)
+    first = ct.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER),
+                     cpu_left=clock.left())
+    run = _Attempts(first, near, warm.source if near is not None else None, clock)
     if first.success or first.status in NO_FALLBACK:
         return _kept(warm, run.result())
     log.info("cycle solve from the IK guesses failed (%s); trying other starts", first.status)
-    for attempt in (_from_moves_alone, _from_a_finer_mesh, _continued):
+    for start, attempt in FALLBACKS:
+        if clock.left() <= 0:
+            run.log.append({"start": start, "status": f"not tried: {CPU_SPENT}",
+                            "iterations": 0})
+            run.out_of_time = True
+            break
         res = attempt(ct, problems, methods, solver, hints, run, max_iter)
-        if res is not None and res.success:
+        if res is not None and (res.success or res.status == CPU_SPENT):
             break
     return _kept(warm, run.result())
 
 
-def _from_a_neighbour(ct, problems, warm: WarmStart, budget: int) -> CycleResult | None:
+class _CpuBudget:
+    """The CPU seconds left of a cycle solve's ``max_cpu_time`` (this process's CPU time:
+    IPOPT's own measure)."""
+
+    def __init__(self, seconds: float):
+        self.end = time.process_time() + seconds
+
+    def left(self) -> float:
+        return self.end - time.process_time()
+
+
+def _from_a_neighbour(ct, problems, warm: WarmStart, budget: int,
+                      clock: _CpuBudget) -> CycleResult | None:
     """The cycle solved from the nearest stored case's moves (None: no neighbour stored);
     fills in ``warm``'s source and status as ``ocp.problem.solve`` does for one move."""
     warm.store_key = warm.key(ct)
@@ -387,7 +421,8 @@ def _from_a_neighbour(ct, problems, warm: WarmStart, budget: int) -> CycleResult
     try:
         guesses = [guess_from_result(p, r, tp, exact=True)
                    for p, r, tp in zip(problems, stored.point.parts, ct.parts)]
-        res = ct.solve(problems, guesses=guesses, max_iter=budget, point=stored.point.point)
+        res = ct.solve(problems, guesses=guesses, max_iter=budget, point=stored.point.point,
+                       cpu_left=clock.left())
     except (ValueError, RuntimeError) as exc:  # (as for one move: a bad point, an IPOPT error)
         warm.status, warm.reason = "fallback", f"{type(exc).__name__}: {exc}"
         log.info("cycle warm start from %s failed (%s); cold start", stored.label, warm.reason)
@@ -413,8 +448,11 @@ class _Attempts:
     (to count their iterations and time once), and the winner. ``near``: a failed warm start
     before the first (cold) attempt, from the stored case ``source``."""
 
-    def __init__(self, first: CycleResult, near: CycleResult | None = None, source=None):
+    def __init__(self, first: CycleResult, near: CycleResult | None = None, source=None,
+                 clock: _CpuBudget | None = None):
         self.first, self.tried = first, [first]
+        self.clock = clock or _CpuBudget(float("inf"))
+        self.out_of_time = False  # (an attempt not tried for want of CPU time)
         self.log = [{"start": "ik", "status": first.status, "iterations": first.iterations}]
         if near is not None:
             self.tried.insert(0, near)
@@ -436,6 +474,8 @@ class _Attempts:
                 res.solve_time += other.solve_time
         res.iterations += self.extra_iterations  # (every IPOPT iteration the job took)
         res.solve_time += self.extra_time
+        if not res.success and (self.out_of_time or self.tried[-1].status == CPU_SPENT):
+            res.status = CPU_SPENT  # (the budget ended the search: the user's max_cpu_time)
         if res.status == BUDGET_SPENT:  # (what the user's max_iter would have said)
             res.status = "Maximum_Iterations_Exceeded"
         res.stats["attempts"] = self.log
@@ -443,16 +483,19 @@ class _Attempts:
 
 
 def _from_moves_alone(ct, problems, methods, solver, hints, run, max_iter):
-    alone, spent, spent_time = _moves_alone(problems, methods, solver, hints)
+    alone, spent, spent_time = _moves_alone(problems, methods, solver, hints, run.clock)
     run.extra_iterations += spent
     run.extra_time += spent_time
     if alone is None:
-        run.log.append({"start": "moves alone", "status": "a move alone failed",
+        run.out_of_time = run.clock.left() <= 0
+        run.log.append({"start": "moves alone", "status": f"not finished: {CPU_SPENT}"
+                        if run.out_of_time else "a move alone failed",
                         "iterations": 0, "moves_iterations": spent})
         return None
     res = ct.solve(problems, guesses=[guess_from_result(p, r, tp, exact=True)
                                       for p, r, tp in zip(problems, alone, ct.parts)],
-                   max_iter=min(max_iter, FIRST_ATTEMPT_ITER), feasible=True)
+                   max_iter=min(max_iter, FIRST_ATTEMPT_ITER), feasible=True,
+                   cpu_left=run.clock.left())
     return run.add("moves alone", res, moves_iterations=spent)
 
 
@@ -467,7 +510,8 @@ def _from_a_finer_mesh(ct, problems, methods, solver, hints, run, max_iter):
         return None
     fine_methods = [Collocation(2 * m.intervals, m.scheme, m.degree) for m in methods]
     fine = transcribe_cycle(problems, fine_methods, solver)
-    on_fine = fine.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER))
+    on_fine = fine.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER),
+                         cpu_left=run.clock.left())
     run.extra_iterations += on_fine.iterations
     run.extra_time += on_fine.solve_time
     if not on_fine.success:
@@ -477,7 +521,8 @@ def _from_a_finer_mesh(ct, problems, methods, solver, hints, run, max_iter):
         return None
     res = ct.solve(problems, guesses=[guess_from_result(p, r, tp)
                                       for p, r, tp in zip(problems, on_fine.parts, ct.parts)],
-                   max_iter=min(max_iter, FIRST_ATTEMPT_ITER), feasible=True)
+                   max_iter=min(max_iter, FIRST_ATTEMPT_ITER), feasible=True,
+                   cpu_left=run.clock.left())
     return run.add("finer mesh", res, fine_iterations=on_fine.iterations)
 
 
@@ -488,8 +533,14 @@ def _continued(ct, problems, methods, solver, hints, run, max_iter):
         return None
     res = ct.solve(problems, guesses=[guess_from_result(p, r, tp)
                                       for p, r, tp in zip(problems, first.parts, ct.parts)],
-                   max_iter=left)
+                   max_iter=left, cpu_left=run.clock.left())
     return run.add("ik, continued", res)
+
+
+#: the other starts after a failed first attempt, in turn (``solve_cycle``), by their names in
+#: ``stats["attempts"]``
+FALLBACKS = (("moves alone", _from_moves_alone), ("finer mesh", _from_a_finer_mesh),
+             ("ik, continued", _continued))
 
 
 def _resumable(res: CycleResult) -> bool:
@@ -499,15 +550,18 @@ def _resumable(res: CycleResult) -> bool:
 
 
 def _moves_alone(problems: list[MinTimeProblem], methods: list[Collocation], solver: dict,
-                 hints: list) -> tuple[list[OcpResult] | None, int, float]:
+                 hints: list, clock: _CpuBudget | None = None
+                 ) -> tuple[list[OcpResult] | None, int, float]:
     """Every move solved on its own, in order, each a stop from where the last one ended
     (``solve_problem``, with its own fallbacks; a via reached exactly, at rest): joined, they
     are a feasible point of the cycle's NLP (at rest where it may move). (results or None if
-    a move fails, iterations and solve time spent)."""
+    a move fails or ``clock`` runs out, iterations and solve time spent)."""
     q, out, spent, spent_time = np.asarray(problems[0].q_start, float), [], 0, 0.0
     # (interpreted: a compiled library of each move alone would serve nothing afterwards)
     solver = {**solver, "codegen": "off"}
     for k, (p, m, hint) in enumerate(zip(problems, methods, hints)):
+        if clock is not None and clock.left() <= 0:
+            return None, spent, spent_time
         alone = dataclasses.replace(p, q_start=q, start_linked=False, start_moving=False,
                                     end_moving=False, end_tolerance=0.0)
         res = solve_problem(alone, m, solver, q_end_hint=hint)

@@ -239,7 +239,7 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
                      "iterations": res.iterations - spent_iter})
     n_coarse = COARSE_INTERVALS if method.intervals > COARSE_INTERVALS else \
         max(method.intervals // 2, 2 * problem.n_phases)
-    if not res.success and n_coarse < method.intervals:
+    if not res.success and n_coarse < method.intervals and res.status not in OUT_OF_TIME:
         log.info("direct solve failed (%s); trying coarse-to-fine continuation", res.status)
         ctp = transcribe(problem, Collocation(n_coarse, method.scheme, method.degree), solver)
         coarse = ctp.solve(problem, initial_guess(problem, ctp, q_end_hint))
@@ -264,11 +264,13 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
     return res
 
 
+#: IPOPT statuses that end a solve's attempts: the user's time budget is spent (each attempt
+#: would get the whole ``max_cpu_time`` again) or the user stopped it
+OUT_OF_TIME = ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded", "User_Requested_Stop")
 #: IPOPT statuses after which no restart is tried: the user's time budget is spent, the last
 #: iterate holds no numbers to start from, or IPOPT ended at a point of local infeasibility
 #: (a restart from it would most likely end there again: an infeasible job fails without it)
-NO_RESTART = ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded", "Invalid_Number_Detected",
-              "User_Requested_Stop", "Infeasible_Problem_Detected")
+NO_RESTART = OUT_OF_TIME + ("Invalid_Number_Detected", "Infeasible_Problem_Detected")
 
 
 def _restartable(res: OcpResult) -> bool:

@@ -5,6 +5,7 @@ directly (same NLP, so the same optimum), and the moves solved alone (a feasible
 the cycle's optimum is no slower)."""
 
 import copy
+import time
 from pathlib import Path
 
 import numpy as np
@@ -42,10 +43,10 @@ def _first_attempt_cut_to(monkeypatch, setup, job, iterations: int) -> None:
     ct = cycle_mod.transcribe_cycle(setup.problems, setup.methods, job.solver)
     real, calls = ct.solve, []
 
-    def first_cut(problems, hints=None, guesses=None, max_iter=None, feasible=False):
+    def first_cut(problems, hints=None, guesses=None, max_iter=None, **more):
         calls.append(max_iter)
         return real(problems, hints, guesses, iterations if len(calls) == 1 else max_iter,
-                    feasible=feasible)
+                    **more)
 
     monkeypatch.setattr(ct, "solve", first_cut)
 
@@ -260,3 +261,39 @@ def test_a_neighbours_multipliers_are_rescaled_to_the_new_case():
     moved = ct._warm_duals(res.point, starts)
     for key, ref in (("lam_x0", again.point.lam_x), ("lam_g0", again.point.lam_g)):
         np.testing.assert_allclose(moved[key], ref, rtol=0, atol=1e-5 * np.abs(ref).max() + 1e-9)
+
+
+def test_a_cpu_budget_stops_the_solver_mid_solve():
+    """``cpu_left``: IPOPT is stopped at its next iteration once the CPU time is spent (the
+    solver's own ``max_cpu_time`` is fixed when it is built)."""
+    job, setup = setup_of(pick_and_home(8))
+    ct = cycle_mod.transcribe_cycle(setup.problems, setup.methods, job.solver)
+    res = ct.solve(setup.problems, setup.hints, cpu_left=0.0)
+    assert not res.success and res.status == "Maximum_CpuTime_Exceeded"
+    assert res.iterations <= 1
+    assert ct.solve(setup.problems, setup.hints).success  # (the budget is per call)
+
+
+def test_max_cpu_time_is_the_whole_cycle_solves_budget(monkeypatch):
+    """Every attempt's CPU time counts against ``solver.max_cpu_time``: once the moves alone
+    have spent it, no other start is tried and the user sees the CPU budget's status (each
+    attempt used to get the whole budget again: a Panda cycle took 405 s at 300)."""
+    budget = 1.5
+    job, setup = setup_of(pick_and_home(8, max_cpu_time=budget))
+    _first_attempt_cut_to(monkeypatch, setup, job, 4)
+    real = cycle_mod._moves_alone
+
+    def slow_moves_alone(problems, methods, solver, hints, clock):
+        while clock.left() > 0:  # (the moves alone taking the rest of the budget)
+            pass
+        return real(problems, methods, solver, hints, clock)
+
+    monkeypatch.setattr(cycle_mod, "_moves_alone", slow_moves_alone)
+    c0 = time.process_time()
+    res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    spent = time.process_time() - c0
+    assert not res.success and res.status == "Maximum_CpuTime_Exceeded"
+    attempts = res.stats["attempts"]
+    assert [a["start"] for a in attempts] == ["ik", "moves alone", "finer mesh"]
+    assert attempts[1]["status"] == attempts[2]["status"].replace("not tried", "not finished")
+    assert spent < budget + 0.5, spent

@@ -30,6 +30,18 @@ def test_failed_direct_and_coarse_solves_are_counted_once():
     assert res.status == attempts[0]["status"] == "Maximum_Iterations_Exceeded"
 
 
+def test_a_solve_out_of_cpu_time_tries_no_other_start():
+    """A direct solve that spent ``max_cpu_time`` ends the solve (each attempt would get the
+    whole budget again: three attempts, three times the user's limit)."""
+    job = load_job(JOB)
+    problem, hint = build_problem(job)
+    solver = dict(job.solver, max_cpu_time=1e-3, codegen="off")
+    res = solve_problem(problem, Collocation(30, job.scheme, job.degree), solver, hint)
+    attempts = res.stats["attempts"]
+    assert not res.success and res.status == "Maximum_CpuTime_Exceeded"
+    assert [a["start"] for a in attempts] == ["ik"]
+
+
 def test_a_mesh_whose_attempts_all_fail_is_restarted_from_its_last_iterate(monkeypatch):
     """The first two solves (direct IK start on 30 intervals, the coarse mesh) are forced to
     fail (run by an NLP of the same mesh with max_iter=8); the restart of the 30-interval
