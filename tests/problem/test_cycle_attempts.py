@@ -297,3 +297,33 @@ def test_max_cpu_time_is_the_whole_cycle_solves_budget(monkeypatch):
     assert [a["start"] for a in attempts] == ["ik", "moves alone", "finer mesh"]
     assert attempts[1]["status"] == attempts[2]["status"].replace("not tried", "not finished")
     assert spent < budget + 0.5, spent
+
+
+@pytest.mark.parametrize("variant", ["feasible", "warm"])
+def test_a_solver_variants_derivatives_are_those_of_its_own_nlp(variant):
+    """The fallback and warm-start solvers reuse the first solver's derivative functions (the
+    feasible one adding its regulariser's): at a random point they equal CasADi's own
+    derivatives of the variant's NLP, built from scratch (objective with the regulariser)."""
+    import casadi as ca
+
+    job, setup = setup_of(pick_and_home(8))
+    ct = cycle_mod.transcribe_cycle(setup.problems, setup.methods, job.solver)
+    solver = ct.feasible_solver() if variant == "feasible" else ct.warm_solver()
+    x, p, f, g = (ct._nlp[k] for k in ("x", "p", "f", "g"))
+    if variant == "feasible":
+        f = f + ct._law_regulariser()
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+    lagrangian = lam_f * f + ca.dot(lam_g, g)
+    ref_hess = ca.Function("h", [x, p, lam_f, lam_g], [ca.hessian(lagrangian, x)[0]]).expand()
+    ref_grad = ca.Function("gf", [x, p], [f, ca.gradient(f, x)]).expand()
+    rng = np.random.default_rng(3)
+    xv, pv = rng.uniform(0.5, 1.5, x.numel()), rng.uniform(0.5, 1.5, p.numel())
+    lf, lg = 0.7, rng.normal(size=g.numel())
+    h = np.array(ca.densify(solver.get_function("nlp_hess_l")(xv, pv, lf, lg)))
+    h_ref = np.array(ca.densify(ref_hess(xv, pv, lf, lg)))
+    np.testing.assert_allclose(h, np.triu(h_ref), rtol=1e-10, atol=1e-10 * np.abs(h_ref).max())
+    f_val, grad = solver.get_function("nlp_grad_f")(xv, pv)
+    f_ref, grad_ref = ref_grad(xv, pv)
+    assert float(f_val) == pytest.approx(float(f_ref), rel=1e-12)
+    np.testing.assert_allclose(np.array(grad).ravel(), np.array(grad_ref).ravel(), rtol=1e-10,
+                               atol=1e-12)
