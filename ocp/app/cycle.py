@@ -181,19 +181,25 @@ def solve_moves(job: Job, setup: CycleSetup, warm=None) -> MovesSolved:
                "iterations": res.iterations, "solver_status": res.status,
                "compiled_nlp": False, "solve_attempts": res.stats.get("attempts", [])}
     failure = None if res.success else (f"solver status {res.status}",
-                                        _cycle_failure_hint(res.stats.get("attempts", [])))
+                                        _cycle_failure_hint(res.status,
+                                                            res.stats.get("attempts", [])))
     return MovesSolved([Solved(part, m) for part, m in zip(res.parts, setup.methods)],
                        summary, failure)
 
 
-def _cycle_failure_hint(attempts: list) -> str:
+def _cycle_failure_hint(status: str, attempts: list) -> str:
     """The hint of a cycle OCP that did not converge; it says so where every move solved on
     its own (the cycle is feasible, stopping at each via: the fuzzed PUMA and Panda cycles that
     failed joined solved on a finer mesh)."""
+    if status == "Maximum_CpuTime_Exceeded":
+        return ("the cycle's OCP ran out of solver.max_cpu_time (every attempt's CPU time "
+                "together): raise solver.max_cpu_time, or reduce transcription.intervals (or "
+                "a move's intervals)")
     hint = ("the cycle's OCP did not converge: change transcription.intervals (or a move's "
             "intervals) or raise solver.max_iter")
     alone = [a for a in attempts if a.get("start") == "moves alone"]
-    if alone and not str(alone[0].get("status", "")).startswith("a move alone failed"):
+    status = str(alone[0].get("status", "")) if alone else ""
+    if alone and not status.startswith(("a move alone failed", "not ")):
         hint += ("; every move solved on its own (stopping at each via), so the cycle is "
                  "feasible: a finer mesh is the likelier remedy")
     return hint

@@ -564,11 +564,17 @@ def test_a_cycle_that_did_not_converge_says_whether_its_moves_solved_alone():
     from ocp.app.cycle import _cycle_failure_hint
 
     first = {"start": "ik", "status": "Iteration_Budget_Spent", "iterations": 600}
-    solved_alone = _cycle_failure_hint(
-        [first, {"start": "moves alone", "status": "Maximum_Iterations_Exceeded",
-                 "iterations": 600, "moves_iterations": 90}])
-    failed_alone = _cycle_failure_hint(
-        [first, {"start": "moves alone", "status": "a move alone failed", "iterations": 0}])
+    status = "Maximum_Iterations_Exceeded"
+    solved_alone = _cycle_failure_hint(status, [
+        first, {"start": "moves alone", "status": "Maximum_Iterations_Exceeded",
+                "iterations": 600, "moves_iterations": 90}])
+    failed_alone = _cycle_failure_hint(status, [
+        first, {"start": "moves alone", "status": "a move alone failed", "iterations": 0}])
     assert "every move solved on its own" in solved_alone and "intervals" in solved_alone
     assert "every move solved" not in failed_alone and "max_iter" in failed_alone
-    assert "every move solved" not in _cycle_failure_hint([first])
+    assert "every move solved" not in _cycle_failure_hint(status, [first])
+    # the CPU budget ran out while the moves were solved alone: neither claim, its own hint
+    out_of_time = _cycle_failure_hint("Maximum_CpuTime_Exceeded", [
+        first, {"start": "moves alone", "status": "not finished: Maximum_CpuTime_Exceeded",
+                "iterations": 0}])
+    assert "every move solved" not in out_of_time and "raise solver.max_cpu_time" in out_of_time
