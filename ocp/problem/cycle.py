@@ -53,6 +53,8 @@ _CACHE: dict = {}
 BUDGET_SPENT = "Iteration_Budget_Spent"
 #: its status when its ``cpu_left`` ran out (IPOPT's own name for its ``max_cpu_time``)
 CPU_SPENT = "Maximum_CpuTime_Exceeded"
+#: its status when its ``attempt_cpu`` ran out (a fallback's own share; the next one is tried)
+ATTEMPT_TIME_SPENT = "Attempt_Time_Spent"
 
 
 @dataclass
@@ -206,7 +208,7 @@ class CycleTranscription:
     def solve(self, problems: list[MinTimeProblem], hints: list | None = None,
               guesses: list | None = None, max_iter: int | None = None,
               feasible: bool = False, point: CyclePoint | None = None,
-              cpu_left: float | None = None) -> CycleResult:
+              cpu_left: float | None = None, attempt_cpu: float | None = None) -> CycleResult:
         """Solve from the single-move guesses (each move from the previous target's IK
         joints to its own, rest to rest; ``hints``) or from ``guesses`` (one per move, the keys
         of ``TranscribedProblem.solve``'s), joined into one start point. ``max_iter``: stop
@@ -215,7 +217,8 @@ class CycleTranscription:
         is (``feasible_solver``). ``point``: the guesses are a neighbour's solution, started
         with its multipliers (``warm_solver``; a study). ``cpu_left``: stop once this process
         has spent that much CPU time in the solve (status ``CPU_SPENT``; the solver's own
-        ``max_cpu_time`` is fixed at its creation, the budget is the whole cycle's)."""
+        ``max_cpu_time`` is fixed at its creation, the budget is the whole cycle's);
+        ``attempt_cpu``: likewise, this attempt's own share (status ``ATTEMPT_TIME_SPENT``)."""
         if guesses is None:
             guesses = [initial_guess(p, tp, h) for tp, p, h in zip(self.parts, problems, hints)]
         starts = [tp.start_point(p, g) for tp, p, g in zip(self.parts, problems, guesses)]
@@ -229,7 +232,10 @@ class CycleTranscription:
         if point is not None:
             solver = self.warm_solver()
             duals = self._warm_duals(point, starts)
-        self.budget.arm(max_iter, cpu_left)
+        if attempt_cpu is not None and (cpu_left is None or attempt_cpu < cpu_left):
+            self.budget.arm(max_iter, attempt_cpu, ATTEMPT_TIME_SPENT)
+        else:
+            self.budget.arm(max_iter, cpu_left)
         t0 = time.perf_counter()
         sol = solver(x0=cat["w0"], p=cat["par"], lbx=cat["lbx"], ubx=cat["ubx"],
                      lbg=lbg, ubg=ubg, **duals)
@@ -288,12 +294,14 @@ class _IterationBudget(ca.Callback):
         ca.Callback.__init__(self)
         self._sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "p": npar, "lam_p": npar}
         self.limit, self.count, self.spent = None, 0, None
-        self.cpu_end = None
+        self.cpu_end, self.cpu_status = None, CPU_SPENT
         self.construct("iteration_budget", {})
 
-    def arm(self, limit: int | None, cpu: float | None = None) -> None:
+    def arm(self, limit: int | None, cpu: float | None = None,
+            cpu_status: str = CPU_SPENT) -> None:
         self.limit, self.count, self.spent = limit, 0, None
         self.cpu_end = None if cpu is None else time.process_time() + cpu
+        self.cpu_status = cpu_status
 
     def get_n_in(self):
         return ca.nlpsol_n_out()
@@ -317,7 +325,7 @@ class _IterationBudget(ca.Callback):
         if self.limit is not None and self.count - 1 >= self.limit:
             self.spent = BUDGET_SPENT
         elif self.cpu_end is not None and time.process_time() >= self.cpu_end:
-            self.spent = CPU_SPENT
+            self.spent = self.cpu_status
         return [1 if self.spent else 0]
 
 
@@ -374,6 +382,13 @@ FIRST_ATTEMPT_ITER = 600
 #: Statuses after which no other start is tried (the user's time is spent, or the solve was
 #: stopped)
 NO_FALLBACK = OUT_OF_TIME
+#: A start from a feasible point (the moves alone, a finer mesh) may take as much CPU time as
+#: ``ATTEMPT_SHARE_ITER`` iterations at the first attempt's pace (at least ``MIN_ATTEMPT_CPU``
+#: s), then the next start is tried: such a start usually takes 14-55 iterations at that pace,
+#: but a fuzzed Panda cycle's took 1.7 s an iteration against 0.13 s (its first attempt went
+#: on to solve in 69 iterations, after 300 s in that start).
+ATTEMPT_SHARE_ITER = FIRST_ATTEMPT_ITER
+MIN_ATTEMPT_CPU = 5.0
 
 
 #: A warm start's iterations (studies): from a finished neighbour the example cycles took
@@ -408,9 +423,12 @@ def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solv
         near.stats["attempts"] = [{"start": "warm", "from": warm.source,
                                    "status": near.status, "iterations": near.iterations}]
         return _kept(warm, near)
+    c0 = time.process_time()
     first = ct.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER),
                      cpu_left=clock.left())
     run = _Attempts(first, near, warm.source if near is not None else None, clock)
+    run.attempt_cpu = max(MIN_ATTEMPT_CPU, ATTEMPT_SHARE_ITER * (time.process_time() - c0)
+                          / max(first.iterations, 1))
     if first.success or first.status in NO_FALLBACK:
         return _kept(warm, run.result())
     log.info("cycle solve from the IK guesses failed (%s); trying other starts", first.status)
@@ -481,6 +499,7 @@ class _Attempts:
         self.first, self.tried = first, [first]
         self.clock = clock or _CpuBudget(float("inf"))
         self.out_of_time = False  # (an attempt not tried for want of CPU time)
+        self.attempt_cpu = None  # (a feasible start's CPU share, s)
         self.log = [{"start": "ik", "status": first.status, "iterations": first.iterations}]
         if near is not None:
             self.tried.insert(0, near)
@@ -523,7 +542,7 @@ def _from_moves_alone(ct, problems, methods, solver, hints, run, max_iter):
     res = ct.solve(problems, guesses=[guess_from_result(p, r, tp, exact=True)
                                       for p, r, tp in zip(problems, alone, ct.parts)],
                    max_iter=min(max_iter, FIRST_ATTEMPT_ITER), feasible=True,
-                   cpu_left=run.clock.left())
+                   cpu_left=run.clock.left(), attempt_cpu=run.attempt_cpu)
     return run.add("moves alone", res, moves_iterations=spent)
 
 
@@ -550,7 +569,7 @@ def _from_a_finer_mesh(ct, problems, methods, solver, hints, run, max_iter):
     res = ct.solve(problems, guesses=[guess_from_result(p, r, tp)
                                       for p, r, tp in zip(problems, on_fine.parts, ct.parts)],
                    max_iter=min(max_iter, FIRST_ATTEMPT_ITER), feasible=True,
-                   cpu_left=run.clock.left())
+                   cpu_left=run.clock.left(), attempt_cpu=run.attempt_cpu)
     return run.add("finer mesh", res, fine_iterations=on_fine.iterations)
 
 

@@ -327,3 +327,22 @@ def test_a_solver_variants_derivatives_are_those_of_its_own_nlp(variant):
     assert float(f_val) == pytest.approx(float(f_ref), rel=1e-12)
     np.testing.assert_allclose(np.array(grad).ravel(), np.array(grad_ref).ravel(), rtol=1e-10,
                                atol=1e-12)
+
+
+def test_a_slow_feasible_start_gives_way_to_the_next_start(monkeypatch):
+    """A start from the moves alone gets the CPU time of ATTEMPT_SHARE_ITER iterations at the
+    first attempt's pace; past it the next start is tried (here: its share cut to nothing, so
+    it stops at once, and the cycle on twice the intervals solves) and the whole budget is not
+    spent on it."""
+    job, setup = setup_of(pick_and_home(8))
+    direct = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    assert direct.success
+    cycle_mod._CACHE.clear()
+    _first_attempt_cut_to(monkeypatch, setup, job, 4)
+    monkeypatch.setattr(cycle_mod, "MIN_ATTEMPT_CPU", 0.0)
+    monkeypatch.setattr(cycle_mod, "ATTEMPT_SHARE_ITER", 0)  # (the share: 0 s)
+    res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    attempts = res.stats["attempts"]
+    assert [a["start"] for a in attempts][:3] == ["ik", "moves alone", "finer mesh"]
+    assert attempts[1]["status"] == "Attempt_Time_Spent" and attempts[1]["iterations"] <= 1
+    assert res.status != "Maximum_CpuTime_Exceeded"
