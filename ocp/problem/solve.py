@@ -213,8 +213,21 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
 
     ``warm`` (studies): first solve from the nearest finished case of the same structure
     (``WarmStart``; the same NLP as the cold solve: t_ref, parameters and bounds from the IK
-    guess); if that fails, everything above from the IK guess, as without ``warm``."""
-    t0 = time.perf_counter()
+    guess); if that fails, everything above from the IK guess, as without ``warm``.
+
+    No further attempt starts once the attempts so far have spent ``solver["max_cpu_time"]``
+    of CPU time (each IPOPT run has that limit too): the result then has the status
+    ``Maximum_CpuTime_Exceeded``, and the attempt not tried says so."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    budget = float(solver.get("max_cpu_time", 300.0))
+
+    def time_left(start: str, intervals: int) -> bool:
+        if time.process_time() - c0 < budget:
+            return True
+        attempts.append({"intervals": intervals, "start": start,
+                         "status": "not tried: Maximum_CpuTime_Exceeded", "iterations": 0})
+        return False
+
     tp = transcribe(problem, method, solver)
     guess = initial_guess(problem, tp, q_end_hint)
     attempts = []
@@ -239,7 +252,8 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
                      "iterations": res.iterations - spent_iter})
     n_coarse = COARSE_INTERVALS if method.intervals > COARSE_INTERVALS else \
         max(method.intervals // 2, 2 * problem.n_phases)
-    if not res.success and n_coarse < method.intervals and res.status not in OUT_OF_TIME:
+    if not res.success and n_coarse < method.intervals and res.status not in OUT_OF_TIME \
+            and time_left("ik", n_coarse):
         log.info("direct solve failed (%s); trying coarse-to-fine continuation", res.status)
         ctp = transcribe(problem, Collocation(n_coarse, method.scheme, method.degree), solver)
         coarse = ctp.solve(problem, initial_guess(problem, ctp, q_end_hint))
@@ -249,7 +263,7 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
                  coarse.cycle_time)
         # every attempt counts once: the direct solve (res) is kept when the coarse one failed
         spent_iter, spent_time = coarse.iterations, coarse.solve_time
-        if coarse.success:
+        if coarse.success and time_left("coarse", method.intervals):
             spent_iter += res.iterations
             spent_time += res.solve_time
             res = tp.solve(problem, guess_from_result(problem, coarse, tp))
@@ -257,8 +271,10 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
                              "status": res.status, "iterations": res.iterations})
         res.iterations += spent_iter
         res.solve_time += spent_time
-    if not res.success and _restartable(res):
+    if not res.success and _restartable(res) and time_left("restart", method.intervals):
         res = _restart(problem, tp, res, attempts, method.intervals)
+    if not res.success and attempts[-1]["status"].startswith("not tried"):
+        res.status = "Maximum_CpuTime_Exceeded"  # (the budget ended the search)
     res.stats["attempts"] = attempts
     res.stats["wall_time_s"] = time.perf_counter() - t0
     return res

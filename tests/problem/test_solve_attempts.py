@@ -3,6 +3,7 @@
 ``stats["attempts"]`` lists them; and the restart of the requested mesh from the last iterate
 when every other attempt failed."""
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +41,31 @@ def test_a_solve_out_of_cpu_time_tries_no_other_start():
     attempts = res.stats["attempts"]
     assert not res.success and res.status == "Maximum_CpuTime_Exceeded"
     assert [a["start"] for a in attempts] == ["ik"]
+
+
+def test_no_attempt_starts_once_the_attempts_have_spent_max_cpu_time(monkeypatch):
+    """The direct solve fails (max_iter) after the attempts' CPU time passed max_cpu_time: the
+    coarse mesh and the restart are not tried (each attempt would get the whole budget again),
+    and the status says the budget ended the search."""
+    job = load_job(JOB)
+    problem, hint = build_problem(job)
+    solver = dict(job.solver, max_iter=3, max_cpu_time=0.3, codegen="off")
+    real_solve = TranscribedProblem.solve
+
+    def slow(self, problem, guess):
+        c0 = time.process_time()
+        while time.process_time() - c0 < 0.3:  # (an attempt that took the budget)
+            pass
+        return real_solve(self, problem, guess)
+
+    monkeypatch.setattr(TranscribedProblem, "solve", slow)
+    res = solve_problem(problem, Collocation(30, job.scheme, job.degree), solver, hint)
+    attempts = res.stats["attempts"]
+    assert [(a["start"], a["intervals"]) for a in attempts] == \
+        [("ik", 30), ("ik", 20), ("restart", 30)]
+    assert attempts[0]["status"] == "Maximum_Iterations_Exceeded"
+    assert [a["status"] for a in attempts[1:]] == ["not tried: Maximum_CpuTime_Exceeded"] * 2
+    assert not res.success and res.status == "Maximum_CpuTime_Exceeded"
 
 
 def test_a_mesh_whose_attempts_all_fail_is_restarted_from_its_last_iterate(monkeypatch):
