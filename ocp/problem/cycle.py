@@ -17,9 +17,9 @@ phase's durations are scaled by its own T_ref), plus the phases' acceleration re
 Dwells are constants, added by the caller. A cycle of one move is that move's own NLP
 (``ocp.problem.build.transcribe``).
 
-``solve_cycle`` starts from the joined single-move IK guesses; where IPOPT does not converge
-from there within ``FIRST_ATTEMPT_ITER`` iterations it tries other starts (its docstring;
-results/bench/cycles.md has the measurements).
+``solve_cycle`` starts from the moves solved one by one and joined (a feasible point); where
+IPOPT does not converge from there it tries other starts, the joined single-move IK guesses
+first (its docstring; results/bench/cycles.md has the measurements).
 """
 
 from __future__ import annotations
@@ -33,7 +33,6 @@ import casadi as ca
 import numpy as np
 
 from models.errors import raise_if_interrupted
-
 from ocp.problem.guess import initial_guess
 from ocp.problem.min_time import MinTimeProblem
 from ocp.problem.solve import OUT_OF_TIME, WarmStart, guess_from_result, solve_problem
@@ -374,10 +373,10 @@ def transcribe_cycle(problems: list[MinTimeProblem], methods: list[Collocation],
     return ct
 
 
-#: The first attempt's iterations (the default ``max_iter`` is 3000): the example cycles take
-#: 90-200, and one that has not converged by then is most often stalled in a region it will not
-#: leave (a path move then home at 12 intervals: primal infeasibility ~1.3 for 3000 iterations,
-#: 53 s), where starting from the moves solved one by one converges.
+#: The iterations of a start from the moves alone or the IK guesses (the default ``max_iter``
+#: is 3000): from the IK guesses the example cycles took 90-200, random ones at most 252, and
+#: one that has not converged by then is most often stalled in a region it will not leave (a
+#: path move then home at 12 intervals: primal infeasibility ~1.3 for 3000 iterations, 53 s).
 FIRST_ATTEMPT_ITER = 600
 #: Statuses after which no other start is tried (the user's time is spent, or the solve was
 #: stopped)
@@ -398,13 +397,20 @@ WARM_ITER = 200
 
 def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solver: dict,
                 hints: list, warm: WarmStart | None = None) -> CycleResult:
-    """Solve the cycle from the moves' IK guesses (at most ``FIRST_ATTEMPT_ITER``
-    iterations). If that fails, in turn until one solves: from the moves solved one by one
-    (``_moves_alone``: a feasible point of the cycle's NLP); on a coarse mesh (fewer than
-    ``FINE_INTERVALS`` per move), from the cycle solved on twice as many intervals; the first
-    attempt continued from its last iterate with the rest of ``max_iter``. If none solves,
-    the first attempt's result stands. ``stats["attempts"]`` lists the attempts; iterations
-    and solve time count them all.
+    """Solve the cycle from the moves solved one by one (``_moves_alone``: a feasible point of
+    the cycle's NLP; ``feasible_solver``, at most ``FIRST_ATTEMPT_ITER`` iterations and half
+    the CPU time left). If a move alone fails or that start does, in turn until one solves:
+    from the moves' IK guesses (at most ``FIRST_ATTEMPT_ITER`` iterations); on a coarse mesh
+    (fewer than ``FINE_INTERVALS`` per move), from the cycle solved on twice as many
+    intervals; the IK start continued from its last iterate with the rest of ``max_iter``. If
+    none solves, the IK start's result stands. ``stats["attempts"]`` lists the attempts;
+    iterations and solve time count them all.
+
+    The moves alone come first because the IK start, rest to rest through every via on the
+    straight joint-space lines, led IPOPT to local optima up to 30 % slower than the moves
+    alone joined on a quarter of random cycles, and on the README's paper cycle took 189
+    iterations (21 s) where the moves alone and their start took 6.8 s to the same T
+    (results/bench/cycles.md, session 12).
 
     ``warm`` (studies, ``ocp.problem.solve.WarmStart``): first from the nearest finished case
     of the same structure (its moves' node values and its multipliers, re-scaled: primal and
@@ -423,21 +429,21 @@ def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solv
         near.stats["attempts"] = [{"start": "warm", "from": warm.source,
                                    "status": near.status, "iterations": near.iterations}]
         return _kept(warm, near)
-    c0 = time.process_time()
-    first = ct.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER),
-                     cpu_left=clock.left())
-    run = _Attempts(first, near, warm.source if near is not None else None, clock)
-    run.attempt_cpu = max(MIN_ATTEMPT_CPU, ATTEMPT_SHARE_ITER * (time.process_time() - c0)
-                          / max(first.iterations, 1))
+    run = _Attempts(near, warm.source if near is not None else None, clock)
+    run.attempt_cpu = MOVES_ALONE_SHARE * clock.left()
+    res = _from_moves_alone(ct, problems, methods, solver, hints, run, max_iter)
+    if res is not None and (res.success or res.status in NO_FALLBACK):
+        return _kept(warm, run.result())
+    log.info("cycle solve from the moves alone failed (%s); trying other starts",
+             res.status if res is not None else run.log[-1]["status"])
+    if run.tried and clock.left() <= 0:
+        return _kept(warm, _out_of_time(run, [name for name, _ in FALLBACKS]))
+    first = _from_the_ik_guesses(ct, problems, hints, run, max_iter)
     if first.success or first.status in NO_FALLBACK:
         return _kept(warm, run.result())
-    log.info("cycle solve from the IK guesses failed (%s); trying other starts", first.status)
     for start, attempt in FALLBACKS:
         if clock.left() <= 0:
-            run.log.append({"start": start, "status": f"not tried: {CPU_SPENT}",
-                            "iterations": 0})
-            run.out_of_time = True
-            break
+            return _kept(warm, _out_of_time(run, [start]))
         res = attempt(ct, problems, methods, solver, hints, run, max_iter)
         if res is not None and (res.success or res.status == CPU_SPENT):
             break
@@ -453,6 +459,32 @@ class _CpuBudget:
 
     def left(self) -> float:
         return self.end - time.process_time()
+
+
+#: the share of the CPU time left that the start from the moves alone may take (the IK start
+#: keeps the rest: a fuzzed Panda cycle's feasible start took 1.7 s an iteration against
+#: 0.13 s from the IK guesses)
+MOVES_ALONE_SHARE = 0.5
+
+
+def _from_the_ik_guesses(ct, problems, hints, run, max_iter) -> CycleResult:
+    """The cycle from the joined single-move IK guesses (at most ``FIRST_ATTEMPT_ITER``
+    iterations); its pace sets the CPU share of a later feasible start."""
+    c0 = time.process_time()
+    first = ct.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER),
+                     cpu_left=max(run.clock.left(), 0.0))
+    run.first = run.add("ik", first)
+    run.attempt_cpu = max(MIN_ATTEMPT_CPU, ATTEMPT_SHARE_ITER * (time.process_time() - c0)
+                          / max(first.iterations, 1))
+    return first
+
+
+def _out_of_time(run, starts: list) -> CycleResult:
+    """The result once the CPU budget is spent, the starts not tried listed."""
+    for start in starts:
+        run.log.append({"start": start, "status": f"not tried: {CPU_SPENT}", "iterations": 0})
+    run.out_of_time = True
+    return run.result()
 
 
 def _from_a_neighbour(ct, problems, warm: WarmStart, budget: int,
@@ -492,19 +524,19 @@ def _kept(warm: WarmStart | None, res: CycleResult) -> CycleResult:
 class _Attempts:
     """The attempts of one cycle solve: what each started from and how it ended, every result
     (to count their iterations and time once), and the winner. ``near``: a failed warm start
-    before the first (cold) attempt, from the stored case ``source``."""
+    before the cold attempts, from the stored case ``source``. ``first``: the IK start's
+    result (what a failed cycle reports), once it ran."""
 
-    def __init__(self, first: CycleResult, near: CycleResult | None = None, source=None,
+    def __init__(self, near: CycleResult | None = None, source=None,
                  clock: _CpuBudget | None = None):
-        self.first, self.tried = first, [first]
+        self.first, self.tried, self.log = None, [], []
         self.clock = clock or _CpuBudget(float("inf"))
         self.out_of_time = False  # (an attempt not tried for want of CPU time)
         self.attempt_cpu = None  # (a feasible start's CPU share, s)
-        self.log = [{"start": "ik", "status": first.status, "iterations": first.iterations}]
         if near is not None:
-            self.tried.insert(0, near)
-            self.log.insert(0, {"start": "warm", "from": source, "status": near.status,
-                                "iterations": near.iterations})
+            self.tried.append(near)
+            self.log.append({"start": "warm", "from": source, "status": near.status,
+                             "iterations": near.iterations})
         self.extra_iterations, self.extra_time = 0, 0.0  # solves outside the cycle's NLP
 
     def add(self, start: str, res: CycleResult, **more) -> CycleResult:
@@ -514,7 +546,7 @@ class _Attempts:
         return res
 
     def result(self) -> CycleResult:
-        res = next((r for r in reversed(self.tried) if r.success), self.first)
+        res = next((r for r in reversed(self.tried) if r.success), self.first or self.tried[-1])
         for other in self.tried:
             if other is not res:
                 res.iterations += other.iterations
@@ -584,10 +616,9 @@ def _continued(ct, problems, methods, solver, hints, run, max_iter):
     return run.add("ik, continued", res)
 
 
-#: the other starts after a failed first attempt, in turn (``solve_cycle``), by their names in
-#: ``stats["attempts"]``
-FALLBACKS = (("moves alone", _from_moves_alone), ("finer mesh", _from_a_finer_mesh),
-             ("ik, continued", _continued))
+#: the other starts after the moves alone and the IK start failed, in turn (``solve_cycle``),
+#: by their names in ``stats["attempts"]``
+FALLBACKS = (("finer mesh", _from_a_finer_mesh), ("ik, continued", _continued))
 
 
 def _resumable(res: CycleResult) -> bool:

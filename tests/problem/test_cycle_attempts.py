@@ -51,22 +51,22 @@ def _first_attempt_cut_to(monkeypatch, setup, job, iterations: int) -> None:
     monkeypatch.setattr(ct, "solve", first_cut)
 
 
-def test_a_first_attempt_cut_short_is_solved_from_the_moves_alone(monkeypatch):
+def test_a_start_from_the_moves_alone_cut_short_is_followed_by_the_ik_start(monkeypatch):
     job, setup = setup_of(pick_and_home(8))
     direct = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
-    assert direct.success and [a["start"] for a in direct.stats["attempts"]] == ["ik"]
+    assert direct.success and [a["start"] for a in direct.stats["attempts"]] == ["moves alone"]
     cycle_mod._CACHE.clear()
     _first_attempt_cut_to(monkeypatch, setup, job, 4)  # far too few: it must fail
     res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
     attempts = res.stats["attempts"]
-    assert [a["start"] for a in attempts] == ["ik", "moves alone"]
+    assert [a["start"] for a in attempts] == ["moves alone", "ik"]
     assert attempts[0]["status"] == "Iteration_Budget_Spent" and attempts[0]["iterations"] == 4
     assert res.success and res.status == attempts[1]["status"]
     # the same NLP: the same optimum as the direct solve
     assert res.cycle_time == pytest.approx(direct.cycle_time, rel=1e-6)
     np.testing.assert_allclose(res.durations, direct.durations, rtol=1e-5)
-    # every IPOPT iteration is counted: the cut attempt, the moves alone, the joined start
-    assert res.iterations == 4 + attempts[1]["moves_iterations"] + attempts[1]["iterations"]
+    # every IPOPT iteration is counted: the moves alone, the cut start, the IK start
+    assert res.iterations == attempts[0]["moves_iterations"] + 4 + attempts[1]["iterations"]
 
 
 def test_the_moves_alone_are_a_feasible_start_no_faster_than_the_cycle():
@@ -169,7 +169,7 @@ def test_a_panda_cycle_with_a_path_via_solves_from_its_moves_alone():
 
 
 def test_a_coarse_cycle_that_fails_is_started_from_a_finer_mesh(monkeypatch):
-    """The first attempt forced to fail (3 iterations), the moves alone too: the cycle on
+    """The moves alone made to fail, the IK start forced to (3 iterations): the cycle on
     twice the intervals solves, and the requested mesh from it reaches the direct solve's
     optimum (same NLP)."""
     job, setup = setup_of(pick_and_home(8))
@@ -179,7 +179,7 @@ def test_a_coarse_cycle_that_fails_is_started_from_a_finer_mesh(monkeypatch):
     monkeypatch.setattr(cycle_mod, "_moves_alone", lambda *a: (None, 0, 0.0))
     res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
     starts = [a["start"] for a in res.stats["attempts"]]
-    assert starts == ["ik", "moves alone", "finer mesh"] and res.success
+    assert starts == ["moves alone", "ik", "finer mesh"] and res.success
     assert res.stats["attempts"][2]["fine_iterations"] > 0
     assert res.cycle_time == pytest.approx(direct.cycle_time, rel=1e-6)
     assert [m.intervals for m in setup.methods] == [8, 8]  # (the requested mesh's result)
@@ -191,19 +191,18 @@ def test_when_every_attempt_fails_the_user_sees_max_iterations():
     res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
     assert not res.success and res.status == "Maximum_Iterations_Exceeded"
     starts = [a["start"] for a in res.stats["attempts"]]
-    assert starts[0] == "ik" and "moves alone" in starts
+    assert starts[:2] == ["moves alone", "ik"]
 
 
 @pytest.mark.slow
 def test_a_stalled_cycle_solves_and_its_table_verifies(tmp_path):
-    """(20 s) The job that failed after 3000 iterations (53 s): solved, its table verified, and its
-    OCP T within 1 % of the same cycle on 20 intervals (which solves directly)."""
+    """(10 s) The job that failed from the IK guesses after 3000 iterations (53 s): solved,
+    its table verified, and its OCP T within 1 % of the same cycle on 20 intervals."""
     s = run_job(job_from_dict(pick_and_home(12), "cycle.yaml"), tmp_path / "12")
     assert s["status"] == "solved", s.get("reason")
-    assert [a["start"] for a in s["solve_attempts"]][:2] == ["ik", "moves alone"]
+    assert [a["start"] for a in s["solve_attempts"]] == ["moves alone"]
     fine = run_job(job_from_dict(pick_and_home(20), "cycle.yaml"), tmp_path / "20")
     assert fine["status"] == "solved"
-    assert [a["start"] for a in fine["solve_attempts"]] == ["ik"]
     assert s["ocp_cycle_time_s"] == pytest.approx(fine["ocp_cycle_time_s"], rel=1e-2)
 
 
@@ -276,15 +275,15 @@ def test_a_cpu_budget_stops_the_solver_mid_solve():
 
 def test_max_cpu_time_is_the_whole_cycle_solves_budget(monkeypatch):
     """Every attempt's CPU time counts against ``solver.max_cpu_time``: once the moves alone
-    have spent it, no other start is tried and the user sees the CPU budget's status (each
-    attempt used to get the whole budget again: a Panda cycle took 405 s at 300)."""
+    have spent it, no other start runs (the IK start stops at its first iteration, to have a
+    result to report) and the user sees the CPU budget's status (each attempt used to get the
+    whole budget again: a Panda cycle took 405 s at 300)."""
     budget = 1.5
     job, setup = setup_of(pick_and_home(8, max_cpu_time=budget))
-    _first_attempt_cut_to(monkeypatch, setup, job, 4)
     real = cycle_mod._moves_alone
 
     def slow_moves_alone(problems, methods, solver, hints, clock):
-        while clock.left() > 0:  # (the moves alone taking the rest of the budget)
+        while clock.left() > 0:  # (the moves alone taking the whole budget)
             pass
         return real(problems, methods, solver, hints, clock)
 
@@ -294,9 +293,10 @@ def test_max_cpu_time_is_the_whole_cycle_solves_budget(monkeypatch):
     spent = time.process_time() - c0
     assert not res.success and res.status == "Maximum_CpuTime_Exceeded"
     attempts = res.stats["attempts"]
-    assert [a["start"] for a in attempts] == ["ik", "moves alone", "finer mesh"]
-    assert attempts[1]["status"] == attempts[2]["status"].replace("not tried", "not finished")
-    assert spent < budget + 0.5, spent
+    assert [a["start"] for a in attempts] == ["moves alone", "ik"]
+    assert attempts[0]["status"] == "not finished: Maximum_CpuTime_Exceeded"
+    assert attempts[1]["status"] == "Maximum_CpuTime_Exceeded" and attempts[1]["iterations"] <= 1
+    assert spent < budget + 1.5, spent  # (+ the IK guesses, made before the start stops)
 
 
 @pytest.mark.parametrize("variant", ["feasible", "warm"])
@@ -330,19 +330,25 @@ def test_a_solver_variants_derivatives_are_those_of_its_own_nlp(variant):
 
 
 def test_a_slow_feasible_start_gives_way_to_the_next_start(monkeypatch):
-    """A start from the moves alone gets the CPU time of ATTEMPT_SHARE_ITER iterations at the
-    first attempt's pace; past it the next start is tried (here: its share cut to nothing, so
-    it stops at once, and the cycle on twice the intervals solves) and the whole budget is not
-    spent on it."""
+    """The start from the moves alone may take half the CPU time left, a start from a finer
+    mesh the CPU time of ATTEMPT_SHARE_ITER iterations at the IK start's pace; past its share
+    the next start is tried (here each share cut to nothing: it stops at once) and the whole
+    budget is not spent on it."""
     job, setup = setup_of(pick_and_home(8))
-    direct = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
-    assert direct.success
-    cycle_mod._CACHE.clear()
-    _first_attempt_cut_to(monkeypatch, setup, job, 4)
-    monkeypatch.setattr(cycle_mod, "MIN_ATTEMPT_CPU", 0.0)
-    monkeypatch.setattr(cycle_mod, "ATTEMPT_SHARE_ITER", 0)  # (the share: 0 s)
+    monkeypatch.setattr(cycle_mod, "MOVES_ALONE_SHARE", 0.0)
     res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
     attempts = res.stats["attempts"]
-    assert [a["start"] for a in attempts][:3] == ["ik", "moves alone", "finer mesh"]
-    assert attempts[1]["status"] == "Attempt_Time_Spent" and attempts[1]["iterations"] <= 1
-    assert res.status != "Maximum_CpuTime_Exceeded"
+    assert [a["start"] for a in attempts] == ["moves alone", "ik"]
+    assert attempts[0]["status"] == "Attempt_Time_Spent" and attempts[0]["iterations"] <= 1
+    assert res.success and res.status == attempts[1]["status"]
+    # the finer mesh's start: the IK start cut to 3 iterations, the moves alone failing
+    cycle_mod._CACHE.clear()
+    _first_attempt_cut_to(monkeypatch, setup, job, 3)
+    monkeypatch.setattr(cycle_mod, "_moves_alone", lambda *a: (None, 0, 0.0))
+    monkeypatch.setattr(cycle_mod, "MIN_ATTEMPT_CPU", 0.0)
+    monkeypatch.setattr(cycle_mod, "ATTEMPT_SHARE_ITER", 0)
+    res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    attempts = res.stats["attempts"]
+    assert [a["start"] for a in attempts] == ["moves alone", "ik", "finer mesh", "ik, continued"]
+    assert attempts[2]["status"] == "Attempt_Time_Spent" and attempts[2]["iterations"] <= 1
+    assert res.success and res.status == attempts[3]["status"]
