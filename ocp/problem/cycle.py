@@ -407,8 +407,8 @@ def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solv
     iterations and solve time count them all.
 
     The moves alone come first because the IK start, rest to rest through every via on the
-    straight joint-space lines, led IPOPT to local optima 1.5-84 % slower on 15 of 61 random
-    cycles (0.6 % faster on one), and on the README's paper cycle took 189 iterations (21 s)
+    straight joint-space lines, led IPOPT to local optima 1.5-84 % slower on 15 of 65 random
+    cycles and failed on 2 more (0.6 % faster on one), and on the README's paper cycle took 189 iterations (21 s)
     where the moves alone and their start took 6.8 s to the same T (results/bench/cycles.md,
     session 12).
 
