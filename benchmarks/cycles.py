@@ -3,7 +3,9 @@
 The paper's arm moves between two gripper points, M = 1, 2, 4, 8 moves (free law, 12 intervals
 per move), once with every move a stop and once with every move but the last a via (fly-by).
 Per M: the NLP set-up (built once, in a fresh process per configuration would add the import
-time), the IPOPT solve time (median of REPEATS solves of the same NLP from the same guess),
+time), the IPOPT solve time (median of REPEATS solves of the same NLP from the same guess: the
+joined IK guesses, which shows how the NLP scales; ``solve_cycle`` itself starts from the
+moves solved alone, results/bench/cycles.md, session 12),
 iterations and the OCP cycle time. The solve should grow about linearly with M (the KKT system
 is banded: each move couples only with its neighbours).
 
