@@ -545,12 +545,19 @@ def _dipping_cycle(intervals: int) -> dict:
 
 
 @pytest.mark.slow
-def test_a_table_past_a_position_limit_between_the_ocp_nodes_hints_at_the_mesh(tmp_path):
+def test_a_table_past_a_position_limit_between_the_ocp_nodes_hints_at_the_mesh(tmp_path,
+                                                                               monkeypatch):
     """The table (the via section is the OCP sampled) fails row by row on q5's position limit:
     the failure had no hint. It now names the move whose OCP passes the limit between its nodes
     and the remedy, which works: on 26 intervals the same cycle solves, and every row of its
-    table is inside q5's range [0, 0.3] m (read from the CSV)."""
-    s = solve(_dipping_cycle(13), tmp_path / "coarse")
+    table is inside q5's range [0, 0.3] m (read from the CSV). (The coarse cycle is solved from
+    the IK guesses, where it showed this: from its moves solved alone, the default start, it
+    ends elsewhere and solves.)"""
+    from ocp.problem import cycle as cycle_mod
+
+    with monkeypatch.context() as m:
+        m.setattr(cycle_mod, "_moves_alone", lambda *a: (None, 0, 0.0))
+        s = solve(_dipping_cycle(13), tmp_path / "coarse")
     assert s["status"] == "failed"
     assert "position of joint q5" in s["reason"], s["reason"]
     assert "intervals" in (s.get("hint") or "") and "moves[1]" in s["hint"], s.get("hint")

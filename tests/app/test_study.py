@@ -513,17 +513,42 @@ def test_example_study_validates(path):
 
 @pytest.mark.slow
 def test_payload_example_runs(tmp_path):
+    """Every case solves except where the drives cannot hold the part at the move's start
+    (the 70 kg part at 0.6 of the drives, from the pick and the place point): those are
+    infeasible, and their variant gets no robot count. Reference for which: the gravity torques
+    at the case's start joints by Pinocchio (the same robot file, the case's payload) against
+    the scaled effort limits."""
+    import pinocchio as pin
+
+    from ocp.problem.min_time import resolve_endpoint
+    from tests.models.test_pinocchio import pinocchio_from_dict
+
     path = ROOT / "configs" / "studies" / "payload.yaml"
-    summary = run_study(load_study(path), tmp_path, workers=2)
-    assert summary["solved"] == summary["cases"] == 18
-    rows = read_csv(tmp_path / "study.csv")
+    study = load_study(path)
+    summary = run_study(study, tmp_path, workers=2)
+    rows = {int(r["case"]): r for r in read_csv(tmp_path / "study.csv")}
+    assert summary["cases"] == len(rows) == 18
+    for case in study.cases:
+        job = job_from_dict(case.job, str(path))
+        q, _ = resolve_endpoint(job.robot, job.start, "start", str(path))
+        ref = pinocchio_from_dict(case.job["robot"])
+        gravity = pin.computeGeneralizedGravity(ref.model, ref.data, q)
+        holds = np.all(np.abs(gravity) <= job.robot.limits.effort * job.torque_scale)
+        row = rows[case.index]
+        assert row["status"] == ("solved" if holds else "infeasible"), (case.index, row)
+        if not holds:
+            assert "to hold the pose against gravity" in row["reason"], row["reason"]
+    assert summary["infeasible"] == 2  # (the example as shipped: its docstring's variant)
     takt = summary["line"]["takt_time_s"]
     for e in summary["line"]["variants"]:
         v = e["values"]
-        mine = [float(r["cycle_time_s"]) for r in rows
+        mine = [r for r in rows.values()
                 if float(r["payload_kg"]) == v["payload_kg"] and float(r["drive"]) == v["drive"]]
         assert len(mine) == 3
-        assert e["robots"] == math.ceil(sum(mine) / takt)
+        if all(r["status"] == "solved" for r in mine):
+            assert e["robots"] == math.ceil(sum(float(r["cycle_time_s"]) for r in mine) / takt)
+        else:
+            assert e["robots"] is None and e["status"] != "ok", e
 
 
 def test_case_digest_changes_with_the_code_version(monkeypatch):

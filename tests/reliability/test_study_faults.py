@@ -164,7 +164,9 @@ def test_ctrl_c_at_many_moments_then_resume(tmp_path, study_file, cli):
     out = tmp_path / "out"
     for after_s in (0.3, 0.8, 1.2, 2.0, 3.0, 4.0, 6.0):
         rc, lines = _interrupt(study_file, out, after_s)
-        assert rc in (0, 130) and len(lines) == 1, (after_s, lines)
+        # interrupted: one line saying so; finished before the signal (the earlier runs' cases
+        # are kept, so a later run may have little left): quiet, nothing
+        assert (rc == 130 and len(lines) == 1) or (rc == 0 and not lines), (after_s, rc, lines)
     rc, lines, _ = cli("study", study_file, "--out", out, "--quiet")
     assert rc == 0, lines
     for c in load_study(study_file).cases:
