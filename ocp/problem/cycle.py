@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from models.errors import raise_if_interrupted
+from models.errors import CycleoptError, is_interrupt, raise_if_interrupted
 from ocp.problem.guess import initial_guess
 from ocp.problem.min_time import MinTimeProblem
 from ocp.problem.solve import OUT_OF_TIME, WarmStart, guess_from_result, solve_problem
@@ -642,7 +642,14 @@ def _moves_alone(problems: list[MinTimeProblem], methods: list[Collocation], sol
             return None, spent, spent_time
         alone = dataclasses.replace(p, q_start=q, start_linked=False, start_moving=False,
                                     end_moving=False, end_tolerance=0.0)
-        res = solve_problem(alone, m, solver, q_end_hint=hint)
+        try:
+            res = solve_problem(alone, m, solver, q_end_hint=hint)
+        except (CycleoptError, RuntimeError, ValueError, ArithmeticError) as exc:
+            if is_interrupt(exc):
+                raise
+            # (a start of the cycle's own making, not the job: the other starts remain)
+            log.info("move %d alone: %s: %s", k, type(exc).__name__, exc)
+            return None, spent, spent_time
         spent += res.iterations
         spent_time += res.solve_time
         log.info("move %d alone: %s, T = %.4f s", k, res.status, res.cycle_time)

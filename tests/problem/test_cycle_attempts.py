@@ -352,3 +352,18 @@ def test_a_slow_feasible_start_gives_way_to_the_next_start(monkeypatch):
     assert [a["start"] for a in attempts] == ["moves alone", "ik", "finer mesh", "ik, continued"]
     assert attempts[2]["status"] == "Attempt_Time_Spent" and attempts[2]["iterations"] <= 1
     assert res.success and res.status == attempts[3]["status"]
+
+
+def test_a_move_alone_that_raises_leaves_the_ik_start(monkeypatch):
+    """The moves alone are a start of the cycle's own making: an error in one (here any
+    solve_problem call raising) is one more failed start, not the job's failure."""
+    job, setup = setup_of(pick_and_home(8))
+
+    def broken(*a, **k):
+        raise RuntimeError("Error in Function::call for 'mintime'")
+
+    monkeypatch.setattr(cycle_mod, "solve_problem", broken)
+    res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    attempts = res.stats["attempts"]
+    assert [a["start"] for a in attempts][:2] == ["moves alone", "ik"]
+    assert attempts[0]["status"] == "a move alone failed" and res.success
