@@ -50,9 +50,9 @@ log = logging.getLogger(__name__)
 _CACHE: dict = {}
 #: ``CycleTranscription.solve``'s status when its ``max_iter`` stopped IPOPT
 BUDGET_SPENT = "Iteration_Budget_Spent"
-#: its status when its ``cpu_left`` ran out (IPOPT's own name for its ``max_cpu_time``)
+#: its status when its ``cpu_end`` passed (IPOPT's own name for its ``max_cpu_time``)
 CPU_SPENT = "Maximum_CpuTime_Exceeded"
-#: its status when its ``attempt_cpu`` ran out (a fallback's own share; the next one is tried)
+#: its status when its ``attempt_end`` passed (a start's own share; the next one is tried)
 ATTEMPT_TIME_SPENT = "Attempt_Time_Spent"
 
 
@@ -186,7 +186,8 @@ class CycleTranscription:
                                   grad.name_in(), grad.name_out())}
 
     def feasible_solver(self):
-        """IPOPT with ``FEASIBLE_START_OPTIONS``, the path law regularised (a fallback)."""
+        """IPOPT with ``FEASIBLE_START_OPTIONS``, the path law regularised (the start from
+        the moves alone, and from a finer mesh)."""
         return self._variant("cycle_feasible", FEASIBLE_START_OPTIONS, self._law_regulariser)
 
     def _law_regulariser(self):
@@ -194,9 +195,10 @@ class CycleTranscription:
         in Hermite-Simpson every node's z'' up by c and every midpoint's down by c/2 leaves
         every defect unchanged (results/bench/cycles.md), a direction with no curvature
         along which IPOPT's steps were ~1e17 long: a Panda cycle with a path via failed from
-        its feasible start in 600 iterations and solves in 52 with it. Only in the fallback
-        solver: the first attempt's NLP, and so every cycle that solves at once, is
-        unchanged (in single moves it cost iterations: paper path 77 -> 167)."""
+        its feasible start in 600 iterations and solves in 52 with it. Only in this solver
+        (the start from the moves alone, most cycles' solve): the IK start's NLP is without
+        it (in single moves it cost iterations: paper path 77 -> 167). Its share of the
+        objective is below 1e-6 at the optimum."""
         extra = ca.MX(0)
         for tp in self.parts:
             if "UZ" in tp.cols.v:
@@ -207,17 +209,18 @@ class CycleTranscription:
     def solve(self, problems: list[MinTimeProblem], hints: list | None = None,
               guesses: list | None = None, max_iter: int | None = None,
               feasible: bool = False, point: CyclePoint | None = None,
-              cpu_left: float | None = None, attempt_cpu: float | None = None) -> CycleResult:
+              cpu_end: float | None = None, attempt_end: float | None = None) -> CycleResult:
         """Solve from the single-move guesses (each move from the previous target's IK
         joints to its own, rest to rest; ``hints``) or from ``guesses`` (one per move, the keys
         of ``TranscribedProblem.solve``'s), joined into one start point. ``max_iter``: stop
         after that many iterations (``status`` "Iteration_Budget_Spent"), below the solver's
         own ``max_iter``. ``feasible``: the guesses are a (nearly) feasible point, kept as it
         is (``feasible_solver``). ``point``: the guesses are a neighbour's solution, started
-        with its multipliers (``warm_solver``; a study). ``cpu_left``: stop once this process
-        has spent that much CPU time in the solve (status ``CPU_SPENT``; the solver's own
-        ``max_cpu_time`` is fixed at its creation, the budget is the whole cycle's);
-        ``attempt_cpu``: likewise, this attempt's own share (status ``ATTEMPT_TIME_SPENT``)."""
+        with its multipliers (``warm_solver``; a study). ``cpu_end``: stop once this
+        process's CPU time (``time.process_time``) passes it (status ``CPU_SPENT``; the
+        solver's own ``max_cpu_time`` is fixed at its creation, the budget is the whole
+        cycle's); ``attempt_end``: likewise, this attempt's own share (status
+        ``ATTEMPT_TIME_SPENT``)."""
         if guesses is None:
             guesses = [initial_guess(p, tp, h) for tp, p, h in zip(self.parts, problems, hints)]
         starts = [tp.start_point(p, g) for tp, p, g in zip(self.parts, problems, guesses)]
@@ -231,10 +234,10 @@ class CycleTranscription:
         if point is not None:
             solver = self.warm_solver()
             duals = self._warm_duals(point, starts)
-        if attempt_cpu is not None and (cpu_left is None or attempt_cpu < cpu_left):
-            self.budget.arm(max_iter, attempt_cpu, ATTEMPT_TIME_SPENT)
+        if attempt_end is not None and (cpu_end is None or attempt_end < cpu_end):
+            self.budget.arm(max_iter, attempt_end, ATTEMPT_TIME_SPENT)
         else:
-            self.budget.arm(max_iter, cpu_left)
+            self.budget.arm(max_iter, cpu_end)
         t0 = time.perf_counter()
         sol = solver(x0=cat["w0"], p=cat["par"], lbx=cat["lbx"], ubx=cat["ubx"],
                      lbg=lbg, ubg=ubg, **duals)
@@ -284,8 +287,8 @@ class CycleTranscription:
 
 
 class _IterationBudget(ca.Callback):
-    """IPOPT's iteration callback: asks it to stop after ``arm(limit, cpu)`` iterations or
-    seconds of this process's CPU time (None: no limit). IPOPT then ends in
+    """IPOPT's iteration callback: asks it to stop after ``arm(limit, cpu_end)`` iterations
+    or once this process's CPU time passes ``cpu_end`` (None: no limit). IPOPT then ends in
     User_Requested_Stop, which ``spent`` (the status to report instead, or None) tells apart
     from a Ctrl-C (``models.errors.raise_if_interrupted``)."""
 
@@ -296,10 +299,10 @@ class _IterationBudget(ca.Callback):
         self.cpu_end, self.cpu_status = None, CPU_SPENT
         self.construct("iteration_budget", {})
 
-    def arm(self, limit: int | None, cpu: float | None = None,
+    def arm(self, limit: int | None, cpu_end: float | None = None,
             cpu_status: str = CPU_SPENT) -> None:
         self.limit, self.count, self.spent = limit, 0, None
-        self.cpu_end = None if cpu is None else time.process_time() + cpu
+        self.cpu_end = cpu_end
         self.cpu_status = cpu_status
 
     def get_n_in(self):
@@ -329,7 +332,7 @@ class _IterationBudget(ca.Callback):
 
 
 #: IPOPT options of a cycle solve from a feasible point (the moves solved one by one and
-#: joined, the cycle on a finer mesh), a fallback after the first attempt failed: IPOPT's
+#: joined, the first start; the cycle on a finer mesh, a fallback): IPOPT's
 #: default start moves every variable 1e-2 off its bounds and opens the barrier at mu = 0.1,
 #: which undoes the point's feasibility (a time-optimal motion sits on its bounds); kept
 #: within 1e-6 of it, with a small barrier. Such a cycle can then stall at its optimum with a
@@ -430,20 +433,23 @@ def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solv
                                    "status": near.status, "iterations": near.iterations}]
         return _kept(warm, near)
     run = _Attempts(near, warm.source if near is not None else None, clock)
-    run.attempt_cpu = MOVES_ALONE_SHARE * clock.left()
-    res = _from_moves_alone(ct, problems, methods, solver, hints, run, max_iter)
+    res = _from_moves_alone(ct, problems, methods, solver, hints, run, max_iter,
+                            _CpuBudget(MOVES_ALONE_SHARE * max(clock.left(), 0.0)))
     if res is not None and (res.success or res.status in NO_FALLBACK):
         return _kept(warm, run.result())
     log.info("cycle solve from the moves alone failed (%s); trying other starts",
              res.status if res is not None else run.log[-1]["status"])
+    later = [name for name, _ in FALLBACKS if name != "finer mesh"
+             or max(m.intervals for m in methods) < FINE_INTERVALS]
     if run.tried and clock.left() <= 0:
-        return _kept(warm, _out_of_time(run, [name for name, _ in FALLBACKS]))
+        return _kept(warm, _out_of_time(run, ["ik", *later]))
     first = _from_the_ik_guesses(ct, problems, hints, run, max_iter)
     if first.success or first.status in NO_FALLBACK:
         return _kept(warm, run.result())
-    for start, attempt in FALLBACKS:
+    for k, (start, attempt) in enumerate(FALLBACKS):
         if clock.left() <= 0:
-            return _kept(warm, _out_of_time(run, [start]))
+            return _kept(warm, _out_of_time(run, [n for n in later
+                                                  if n in dict(FALLBACKS[k:])]))
         res = attempt(ct, problems, methods, solver, hints, run, max_iter)
         if res is not None and (res.success or res.status == CPU_SPENT):
             break
@@ -472,7 +478,7 @@ def _from_the_ik_guesses(ct, problems, hints, run, max_iter) -> CycleResult:
     iterations); its pace sets the CPU share of a later feasible start."""
     c0 = time.process_time()
     first = ct.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER),
-                     cpu_left=max(run.clock.left(), 0.0))
+                     cpu_end=run.clock.end)
     run.first = run.add("ik", first)
     run.attempt_cpu = max(MIN_ATTEMPT_CPU, ATTEMPT_SHARE_ITER * (time.process_time() - c0)
                           / max(first.iterations, 1))
@@ -500,8 +506,10 @@ def _from_a_neighbour(ct, problems, warm: WarmStart, budget: int,
         guesses = [guess_from_result(p, r, tp, exact=True)
                    for p, r, tp in zip(problems, stored.point.parts, ct.parts)]
         res = ct.solve(problems, guesses=guesses, max_iter=budget, point=stored.point.point,
-                       cpu_left=clock.left())
+                       cpu_end=clock.end)
     except (ValueError, RuntimeError) as exc:  # (as for one move: a bad point, an IPOPT error)
+        if is_interrupt(exc):
+            raise
         warm.status, warm.reason = "fallback", f"{type(exc).__name__}: {exc}"
         log.info("cycle warm start from %s failed (%s); cold start", stored.label, warm.reason)
         return None
@@ -532,7 +540,7 @@ class _Attempts:
         self.first, self.tried, self.log = None, [], []
         self.clock = clock or _CpuBudget(float("inf"))
         self.out_of_time = False  # (an attempt not tried for want of CPU time)
-        self.attempt_cpu = None  # (a feasible start's CPU share, s)
+        self.attempt_cpu = None  # (a finer mesh's start: its CPU share, s)
         if near is not None:
             self.tried.append(near)
             self.log.append({"start": "warm", "from": source, "status": near.status,
@@ -561,20 +569,33 @@ class _Attempts:
         return res
 
 
-def _from_moves_alone(ct, problems, methods, solver, hints, run, max_iter):
-    alone, spent, spent_time = _moves_alone(problems, methods, solver, hints, run.clock)
+def _from_moves_alone(ct, problems, methods, solver, hints, run, max_iter, share):
+    """The cycle from its moves solved alone and joined, within ``share`` (a ``_CpuBudget``:
+    the moves alone and the joined start together). An error in any of it is a failed start
+    (the start is of the cycle's own making; the IK start follows)."""
+    alone, spent, spent_time = _moves_alone(problems, methods, solver, hints, share)
     run.extra_iterations += spent
     run.extra_time += spent_time
     if alone is None:
         run.out_of_time = run.clock.left() <= 0
-        run.log.append({"start": "moves alone", "status": f"not finished: {CPU_SPENT}"
-                        if run.out_of_time else "a move alone failed",
+        status = (f"not finished: {CPU_SPENT}" if run.out_of_time else
+                  f"not finished: {ATTEMPT_TIME_SPENT}" if share.left() <= 0 else
+                  "a move alone failed")
+        run.log.append({"start": "moves alone", "status": status, "iterations": 0,
+                        "moves_iterations": spent})
+        return None
+    try:
+        res = ct.solve(problems, guesses=[guess_from_result(p, r, tp, exact=True)
+                                          for p, r, tp in zip(problems, alone, ct.parts)],
+                       max_iter=min(max_iter, FIRST_ATTEMPT_ITER), feasible=True,
+                       cpu_end=run.clock.end, attempt_end=share.end)
+    except (CycleoptError, RuntimeError, ValueError, ArithmeticError) as exc:
+        if is_interrupt(exc):
+            raise
+        log.info("cycle from the moves alone: %s: %s", type(exc).__name__, exc)
+        run.log.append({"start": "moves alone", "status": f"error: {type(exc).__name__}",
                         "iterations": 0, "moves_iterations": spent})
         return None
-    res = ct.solve(problems, guesses=[guess_from_result(p, r, tp, exact=True)
-                                      for p, r, tp in zip(problems, alone, ct.parts)],
-                   max_iter=min(max_iter, FIRST_ATTEMPT_ITER), feasible=True,
-                   cpu_left=run.clock.left(), attempt_cpu=run.attempt_cpu)
     return run.add("moves alone", res, moves_iterations=spent)
 
 
@@ -590,7 +611,7 @@ def _from_a_finer_mesh(ct, problems, methods, solver, hints, run, max_iter):
     fine_methods = [Collocation(2 * m.intervals, m.scheme, m.degree) for m in methods]
     fine = transcribe_cycle(problems, fine_methods, solver)
     on_fine = fine.solve(problems, hints, max_iter=min(max_iter, FIRST_ATTEMPT_ITER),
-                         cpu_left=run.clock.left())
+                         cpu_end=run.clock.end)
     run.extra_iterations += on_fine.iterations
     run.extra_time += on_fine.solve_time
     if not on_fine.success:
@@ -601,7 +622,7 @@ def _from_a_finer_mesh(ct, problems, methods, solver, hints, run, max_iter):
     res = ct.solve(problems, guesses=[guess_from_result(p, r, tp)
                                       for p, r, tp in zip(problems, on_fine.parts, ct.parts)],
                    max_iter=min(max_iter, FIRST_ATTEMPT_ITER), feasible=True,
-                   cpu_left=run.clock.left(), attempt_cpu=run.attempt_cpu)
+                   cpu_end=run.clock.end, attempt_end=time.process_time() + run.attempt_cpu)
     return run.add("finer mesh", res, fine_iterations=on_fine.iterations)
 
 
@@ -612,7 +633,7 @@ def _continued(ct, problems, methods, solver, hints, run, max_iter):
         return None
     res = ct.solve(problems, guesses=[guess_from_result(p, r, tp)
                                       for p, r, tp in zip(problems, first.parts, ct.parts)],
-                   max_iter=left, cpu_left=run.clock.left())
+                   max_iter=left, cpu_end=run.clock.end)
     return run.add("ik, continued", res)
 
 
@@ -643,7 +664,8 @@ def _moves_alone(problems: list[MinTimeProblem], methods: list[Collocation], sol
         alone = dataclasses.replace(p, q_start=q, start_linked=False, start_moving=False,
                                     end_moving=False, end_tolerance=0.0)
         try:
-            res = solve_problem(alone, m, solver, q_end_hint=hint)
+            res = solve_problem(alone, m, solver, q_end_hint=hint,
+                                cpu_end=None if clock is None else clock.end)
         except (CycleoptError, RuntimeError, ValueError, ArithmeticError) as exc:
             if is_interrupt(exc):
                 raise

@@ -9,9 +9,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ocp.problem.build import transcribe
 from ocp.problem.guess import initial_guess
 from ocp.problem.min_time import MinTimeProblem
-from ocp.problem.build import transcribe
 from ocp.problem.transcription import Collocation, OcpResult, TranscribedProblem
 
 log = logging.getLogger(__name__)
@@ -199,7 +199,8 @@ def _warm_attempt(problem, tp, guess, warm: WarmStart) -> OcpResult | None:
 
 
 def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
-                  q_end_hint=None, warm: WarmStart | None = None) -> OcpResult:
+                  q_end_hint=None, warm: WarmStart | None = None,
+                  cpu_end: float | None = None) -> OcpResult:
     """Solve on the requested mesh from the IK guess; if that fails, solve a coarser mesh
     (COARSE_INTERVALS, or half the requested one if that is not finer) and start the requested
     mesh from its solution.
@@ -216,13 +217,15 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
     guess); if that fails, everything above from the IK guess, as without ``warm``.
 
     No further attempt starts once the attempts so far have spent ``solver["max_cpu_time"]``
-    of CPU time (each IPOPT run has that limit too): the result then has the status
-    ``Maximum_CpuTime_Exceeded``, and the attempt not tried says so."""
+    of CPU time (each IPOPT run has that limit too), or once this process's CPU time passes
+    ``cpu_end`` (a caller's budget: a cycle's moves solved alone): the result then has the
+    status ``Maximum_CpuTime_Exceeded``, and the attempt not tried says so."""
     t0, c0 = time.perf_counter(), time.process_time()
     budget = float(solver.get("max_cpu_time", 300.0))
 
     def time_left(start: str, intervals: int) -> bool:
-        if time.process_time() - c0 < budget:
+        now = time.process_time()
+        if now - c0 < budget and (cpu_end is None or now < cpu_end):
             return True
         attempts.append({"intervals": intervals, "start": start,
                          "status": "not tried: Maximum_CpuTime_Exceeded", "iterations": 0})

@@ -1,8 +1,10 @@
-"""The cycle OCP's fallbacks (``ocp.problem.cycle.solve_cycle``): a first attempt from the IK
-guesses within ``FIRST_ATTEMPT_ITER`` iterations; else the moves solved one by one, joined
-(a feasible start); else the first attempt continued. References: the same cycle solved
-directly (same NLP, so the same optimum), and the moves solved alone (a feasible point, so
-the cycle's optimum is no slower)."""
+"""The cycle OCP's starts (``ocp.problem.cycle.solve_cycle``): first the moves solved one by
+one, joined (a feasible start); else the IK guesses within ``FIRST_ATTEMPT_ITER`` iterations;
+else a finer mesh; else the IK start continued; and the CPU budget over them all. References:
+the same cycle solved from another start (the same NLP up to the feasible solver's
+regulariser, < 1e-6 of the objective: the same optimum), the moves solved alone (a feasible
+point, so the cycle's optimum is no slower), CasADi's own derivatives of a solver variant's
+NLP."""
 
 import copy
 import time
@@ -62,7 +64,7 @@ def test_a_start_from_the_moves_alone_cut_short_is_followed_by_the_ik_start(monk
     assert [a["start"] for a in attempts] == ["moves alone", "ik"]
     assert attempts[0]["status"] == "Iteration_Budget_Spent" and attempts[0]["iterations"] == 4
     assert res.success and res.status == attempts[1]["status"]
-    # the same NLP: the same optimum as the direct solve
+    # the same NLP (up to the regulariser): the same optimum as the direct solve
     assert res.cycle_time == pytest.approx(direct.cycle_time, rel=1e-6)
     np.testing.assert_allclose(res.durations, direct.durations, rtol=1e-5)
     # every IPOPT iteration is counted: the moves alone, the cut start, the IK start
@@ -263,11 +265,11 @@ def test_a_neighbours_multipliers_are_rescaled_to_the_new_case():
 
 
 def test_a_cpu_budget_stops_the_solver_mid_solve():
-    """``cpu_left``: IPOPT is stopped at its next iteration once the CPU time is spent (the
+    """``cpu_end``: IPOPT is stopped at its next iteration once the CPU time is spent (the
     solver's own ``max_cpu_time`` is fixed when it is built)."""
     job, setup = setup_of(pick_and_home(8))
     ct = cycle_mod.transcribe_cycle(setup.problems, setup.methods, job.solver)
-    res = ct.solve(setup.problems, setup.hints, cpu_left=0.0)
+    res = ct.solve(setup.problems, setup.hints, cpu_end=time.process_time())
     assert not res.success and res.status == "Maximum_CpuTime_Exceeded"
     assert res.iterations <= 1
     assert ct.solve(setup.problems, setup.hints).success  # (the budget is per call)
@@ -282,10 +284,11 @@ def test_max_cpu_time_is_the_whole_cycle_solves_budget(monkeypatch):
     job, setup = setup_of(pick_and_home(8, max_cpu_time=budget))
     real = cycle_mod._moves_alone
 
-    def slow_moves_alone(problems, methods, solver, hints, clock):
-        while clock.left() > 0:  # (the moves alone taking the whole budget)
+    def slow_moves_alone(problems, methods, solver, hints, share):
+        # (the moves alone taking the whole budget: their share is half of it)
+        while share.left() > -0.5 * budget - 0.01:
             pass
-        return real(problems, methods, solver, hints, clock)
+        return real(problems, methods, solver, hints, share)
 
     monkeypatch.setattr(cycle_mod, "_moves_alone", slow_moves_alone)
     c0 = time.process_time()
@@ -332,14 +335,15 @@ def test_a_solver_variants_derivatives_are_those_of_its_own_nlp(variant):
 def test_a_slow_feasible_start_gives_way_to_the_next_start(monkeypatch):
     """The start from the moves alone may take half the CPU time left, a start from a finer
     mesh the CPU time of ATTEMPT_SHARE_ITER iterations at the IK start's pace; past its share
-    the next start is tried (here each share cut to nothing: it stops at once) and the whole
-    budget is not spent on it."""
+    the next start is tried (here each share cut to nothing: the moves alone stop before the
+    first, the finer mesh's start at its first iteration) and the whole budget is not spent
+    on it."""
     job, setup = setup_of(pick_and_home(8))
     monkeypatch.setattr(cycle_mod, "MOVES_ALONE_SHARE", 0.0)
     res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
     attempts = res.stats["attempts"]
     assert [a["start"] for a in attempts] == ["moves alone", "ik"]
-    assert attempts[0]["status"] == "Attempt_Time_Spent" and attempts[0]["iterations"] <= 1
+    assert attempts[0]["status"] == "not finished: Attempt_Time_Spent"
     assert res.success and res.status == attempts[1]["status"]
     # the finer mesh's start: the IK start cut to 3 iterations, the moves alone failing
     cycle_mod._CACHE.clear()
@@ -367,3 +371,25 @@ def test_a_move_alone_that_raises_leaves_the_ik_start(monkeypatch):
     attempts = res.stats["attempts"]
     assert [a["start"] for a in attempts][:2] == ["moves alone", "ik"]
     assert attempts[0]["status"] == "a move alone failed" and res.success
+
+
+def test_slow_moves_alone_leave_the_ik_start_the_other_half(monkeypatch):
+    """The moves alone (solved one by one, then joined) may take half the CPU budget; past it
+    they stop and the IK start gets the rest (it used to be armed with all that was left,
+    and a moves-alone start that ran out took the IK start's chance with it)."""
+    budget = 4.0
+    job, setup = setup_of(pick_and_home(8, max_cpu_time=budget))
+    real = cycle_mod._moves_alone
+
+    def slow_moves_alone(problems, methods, solver, hints, share):
+        assert share.left() <= 0.5 * budget + 1e-6
+        while share.left() > 0:  # (the moves alone taking their whole share)
+            pass
+        return real(problems, methods, solver, hints, share)
+
+    monkeypatch.setattr(cycle_mod, "_moves_alone", slow_moves_alone)
+    res = cycle_mod.solve_cycle(setup.problems, setup.methods, job.solver, setup.hints)
+    attempts = res.stats["attempts"]
+    assert [a["start"] for a in attempts] == ["moves alone", "ik"]
+    assert attempts[0]["status"] == "not finished: Attempt_Time_Spent"
+    assert res.success and res.status == attempts[1]["status"]
