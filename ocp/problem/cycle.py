@@ -467,6 +467,9 @@ class _CpuBudget:
         return self.end - time.process_time()
 
 
+#: what a start of the cycle's own making (the moves alone, joined) may raise and still leave
+#: the other starts to try (a Ctrl-C in disguise is re-raised: ``is_interrupt``)
+START_ERRORS = (CycleoptError, RuntimeError, ValueError, ArithmeticError)
 #: the share of the CPU time left that the start from the moves alone may take (the IK start
 #: keeps the rest: a fuzzed Panda cycle's feasible start took 1.7 s an iteration against
 #: 0.13 s from the IK guesses)
@@ -589,7 +592,7 @@ def _from_moves_alone(ct, problems, methods, solver, hints, run, max_iter, share
                                           for p, r, tp in zip(problems, alone, ct.parts)],
                        max_iter=min(max_iter, FIRST_ATTEMPT_ITER), feasible=True,
                        cpu_end=run.clock.end, attempt_end=share.end)
-    except (CycleoptError, RuntimeError, ValueError, ArithmeticError) as exc:
+    except START_ERRORS as exc:
         if is_interrupt(exc):
             raise
         log.info("cycle from the moves alone: %s: %s", type(exc).__name__, exc)
@@ -666,7 +669,7 @@ def _moves_alone(problems: list[MinTimeProblem], methods: list[Collocation], sol
         try:
             res = solve_problem(alone, m, solver, q_end_hint=hint,
                                 cpu_end=None if clock is None else clock.end)
-        except (CycleoptError, RuntimeError, ValueError, ArithmeticError) as exc:
+        except START_ERRORS as exc:
             if is_interrupt(exc):
                 raise
             # (a start of the cycle's own making, not the job: the other starts remain)
