@@ -467,6 +467,10 @@ class _CpuBudget:
         return self.end - time.process_time()
 
 
+#: the iterations of each IPOPT run of a move solved alone (single moves take 13-190 with
+#: their fallbacks): the paper cycle on 8 intervals spent 4757 iterations (32 s) on a move
+#: alone that failed, where the IK start then solved in 38
+MOVE_ALONE_ITER = 300
 #: what a start of the cycle's own making (the moves alone, joined) may raise and still leave
 #: the other starts to try (a Ctrl-C in disguise is re-raised: ``is_interrupt``)
 START_ERRORS = (CycleoptError, RuntimeError, ValueError, ArithmeticError)
@@ -659,8 +663,10 @@ def _moves_alone(problems: list[MinTimeProblem], methods: list[Collocation], sol
     are a feasible point of the cycle's NLP (at rest where it may move). (results or None if
     a move fails or ``clock`` runs out, iterations and solve time spent)."""
     q, out, spent, spent_time = np.asarray(problems[0].q_start, float), [], 0, 0.0
-    # (interpreted: a compiled library of each move alone would serve nothing afterwards)
-    solver = {**solver, "codegen": "off"}
+    # (interpreted: a compiled library of each move alone would serve nothing afterwards;
+    # a start, so a move that does not converge soon gives way: ``MOVE_ALONE_ITER``)
+    solver = {**solver, "codegen": "off",
+              "max_iter": min(int(solver.get("max_iter", 3000)), MOVE_ALONE_ITER)}
     for k, (p, m, hint) in enumerate(zip(problems, methods, hints)):
         if clock is not None and clock.left() <= 0:
             return None, spent, spent_time

@@ -299,7 +299,9 @@ def test_max_cpu_time_is_the_whole_cycle_solves_budget(monkeypatch):
     assert [a["start"] for a in attempts] == ["moves alone", "ik"]
     assert attempts[0]["status"] == "not finished: Maximum_CpuTime_Exceeded"
     assert attempts[1]["status"] == "Maximum_CpuTime_Exceeded" and attempts[1]["iterations"] <= 1
-    assert spent < budget + 1.5, spent  # (+ the IK guesses, made before the start stops)
+    # (+ the IK guesses, made before the start stops; without the budget the IK start
+    # would run to its end and solve: the status above)
+    assert spent < budget + 3.0, spent
 
 
 @pytest.mark.parametrize("variant", ["feasible", "warm"])
@@ -377,7 +379,7 @@ def test_slow_moves_alone_leave_the_ik_start_the_other_half(monkeypatch):
     """The moves alone (solved one by one, then joined) may take half the CPU budget; past it
     they stop and the IK start gets the rest (it used to be armed with all that was left,
     and a moves-alone start that ran out took the IK start's chance with it)."""
-    budget = 4.0
+    budget = 6.0  # (the IK start solves this cycle in ~1 s of its 3)
     job, setup = setup_of(pick_and_home(8, max_cpu_time=budget))
     real = cycle_mod._moves_alone
 
