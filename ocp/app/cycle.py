@@ -163,19 +163,24 @@ class MovesSolved:
     failure: tuple[str, str] | None = None
 
 
-def solve_moves(job: Job, setup: CycleSetup, warm=None) -> MovesSolved:
+def solve_moves(job: Job, setup: CycleSetup, warm=None, start: MovesSolved | None = None,
+                cpu_seconds: float | None = None) -> MovesSolved:
     """One move: its own OCP (``stages.solve_ocp``); several: one OCP of all
     (``ocp.problem.cycle.solve_cycle``), split into the moves' parts. Either is warm-started
-    from ``warm`` in a study."""
+    from ``warm`` in a study, or started from ``start``, the moves solved on another mesh
+    (``ocp.app.refine``: the CPU time left, ``cpu_seconds``, bounds that solve)."""
+    first = None if start is None else [s.res for s in start.moves]
     if len(setup.problems) == 1:
         mjob = move_job(job, 0)
         solved = solve_ocp(mjob, setup.problems[0], setup.hints[0], method=setup.methods[0],
-                           warm=warm)
+                           warm=warm, start=None if first is None else first[0],
+                           cpu_seconds=cpu_seconds)
         return MovesSolved([solved], solved.summary(mjob, setup.problems[0]),
                            None if solved.ok else solved.failure(mjob))
     from ocp.problem.cycle import solve_cycle
 
-    res = solve_cycle(setup.problems, setup.methods, job.solver, setup.hints, warm=warm)
+    res = solve_cycle(setup.problems, setup.methods, job.solver, setup.hints, warm=warm,
+                      start=first, cpu_seconds=cpu_seconds)
     summary = {"ocp_cycle_time_s": res.cycle_time, "ocp_durations_s": res.durations.tolist(),
                "solve_time_s": res.solve_time, "setup_time_s": res.setup_time,
                "iterations": res.iterations, "solver_status": res.status,

@@ -32,14 +32,9 @@ from ocp.app.candidates import (
     make_candidates,
     table_summary,
 )
-from ocp.app.cycle import (
-    build_cycle,
-    check_moves,
-    cycle_outputs,
-    solve_moves,
-    write_cycle,
-)
+from ocp.app.cycle import build_cycle, cycle_outputs, write_cycle
 from ocp.app.job import Job
+from ocp.app.refine import Checked, solve_and_check
 from ocp.app.stages import (  # noqa: F401  (build_problem: part of this module's API)
     build_problem,
     failed,
@@ -75,16 +70,15 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
 
     # (an exception, Ctrl-C included, ends early figures: nothing once write_job took them)
     with early or contextlib.nullcontext():
-        solved = solve_moves(job, setup, warm=warm)
-        summary.update(solved.summary)
-        if solved.failure:
-            reason, hint = solved.failure
-            return fail(reason, hint=hint)
-
-        ctxs, checks, path_failure = check_moves(job, setup, solved, lean=lean)
-        summary["ocp_verification"] = checks if job.is_cycle else checks[0]
-        if path_failure:
-            reason, hint = path_failure
+        checked = solve_and_check(job, setup, warm=warm, lean=lean)
+        setup, ctxs = checked.setup, checked.ctxs
+        summary.update(checked.solved.summary)
+        _mesh_keys(job, checked, summary)
+        if checked.checks is not None:
+            summary["ocp_verification"] = (checked.checks if job.is_cycle
+                                           else checked.checks[0])
+        if checked.failure:
+            reason, hint = checked.failure
             return fail(reason, hint=hint)
 
         if job.is_cycle:
@@ -105,6 +99,19 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
             else:
                 write_job(out, ctxs[0], chosen, summary, draw, early=early)
         return summary
+
+
+def _mesh_keys(job: Job, checked: Checked, summary: dict) -> None:
+    """The meshes the moves were solved on (a move's may be finer than the job asked for:
+    ``ocp.app.refine``): ``intervals`` of a single move, ``move_intervals`` of a cycle, and
+    ``mesh_refinement`` where a round was tried."""
+    methods = checked.setup.methods
+    if job.is_cycle:
+        summary["move_intervals"] = [m.intervals for m in methods]
+    else:
+        summary["intervals"] = methods[0].intervals
+    if checked.rounds:
+        summary["mesh_refinement"] = checked.rounds
 
 
 class _EarlyPlots:

@@ -423,6 +423,7 @@ def _summary_section(f: JobFolder, share: dict, where: str) -> str:
             parts.append(f"<p>hint: {esc(s['hint'])}</p>")
     if s.get("postprocess"):
         parts.append(f"<h3>post-processing</h3><p>{esc(s['postprocess'])}</p>")
+    parts += _refinement_notes(s.get("mesh_refinement") or [])
     ver = s.get("verification") or {}
     if ver:
         parts.append("<h3>verification of every row</h3>"
@@ -452,6 +453,23 @@ def _summary_section(f: JobFolder, share: dict, where: str) -> str:
     for w in s.get("warnings") or []:
         parts.append(f'<p class="note">warning: {esc(w)}</p>')
     return "".join(parts)
+
+
+def _refinement_notes(rounds: list) -> list[str]:
+    """A paragraph per mesh refinement round (``ocp.app.refine``): which move, why, how."""
+    out = []
+    for r in rounds if isinstance(rounds, list) else []:
+        moves = r.get("moves") if isinstance(r, dict) else None
+        for m in moves if isinstance(moves, list) else []:
+            if not isinstance(m, dict):
+                continue
+            out.append(
+                f'<p class="note">mesh refined: {esc(m.get("name"))} '
+                f'{esc(m.get("intervals_before"))} &rarr; {esc(m.get("intervals_after"))} '
+                f'intervals (its OCP passed {esc(m.get("joint"))}\'s position limit by '
+                f'{esc(fmt(m.get("past_limit"), 3))} between its nodes; the table may lift '
+                f'{esc(fmt(m.get("lift_limit"), 3))}): {esc(r.get("status"))}</p>')
+    return out
 
 
 def job_report_html(directory) -> str:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import platform
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -166,14 +167,18 @@ class Solved:
 
 
 def solve_ocp(job: Job, problem: MinTimeProblem, q_target_hint, method=None,
-              warm=None) -> Solved:
+              warm=None, start: OcpResult | None = None,
+              cpu_seconds: float | None = None) -> Solved:
     """The OCP on the job's mesh (or ``method``; from an IK guess along the law, a coarser mesh
     only if that fails); for the free law also the point-to-point reference
     (``_free_law_with_ptp``). ``warm`` (``ocp.problem.solve.WarmStart``, studies): start from
     the nearest finished case of the same structure first, and keep this solution for the
-    next ones."""
+    next ones. ``start``: the move solved on another mesh, the first start
+    (``ocp.app.refine``), within ``cpu_seconds`` of CPU time if given."""
     method = method or Collocation(job.intervals, job.scheme, job.degree)
-    res = solve_problem(problem, method, job.solver, q_end_hint=q_target_hint, warm=warm)
+    cpu_end = None if cpu_seconds is None else time.process_time() + cpu_seconds
+    res = solve_problem(problem, method, job.solver, q_end_hint=q_target_hint, warm=warm,
+                        start=start, cpu_end=cpu_end)
     ptp = None
     if job.law == "free" and not problem.keep_orientation and res.success:
         ptp, res = _free_law_with_ptp(job, problem, method, res)

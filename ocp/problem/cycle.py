@@ -399,7 +399,9 @@ WARM_ITER = 200
 
 
 def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solver: dict,
-                hints: list, warm: WarmStart | None = None) -> CycleResult:
+                hints: list, warm: WarmStart | None = None,
+                start: list[OcpResult] | None = None,
+                cpu_seconds: float | None = None) -> CycleResult:
     """Solve the cycle from the moves solved one by one (``_moves_alone``: a feasible point of
     the cycle's NLP; ``feasible_solver``, at most ``FIRST_ATTEMPT_ITER`` iterations and half
     the CPU time left). If a move alone fails or that start does, in turn until one solves:
@@ -421,18 +423,29 @@ def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solv
     next cases.
 
     ``solver["max_cpu_time"]`` is the budget of the whole solve, every attempt's CPU time
-    together (each IPOPT's own is the same number): once it is spent no other start is tried
-    and the status is ``CPU_SPENT``."""
+    together (each IPOPT's own is the same number), or ``cpu_seconds`` where given (a
+    caller's budget): once it is spent no other start is tried and the status is
+    ``CPU_SPENT``.
+
+    ``start`` (``ocp.app.refine``): the moves' solutions on another mesh of the same cycle,
+    resampled onto this one and solved from first (attempt ``"refine"``, at most
+    ``FIRST_ATTEMPT_ITER`` iterations); then, if that fails, everything above."""
     ct = transcribe_cycle(problems, methods, solver)
     max_iter = int(solver.get("max_iter", 3000))
-    clock = _CpuBudget(float(solver.get("max_cpu_time", 300.0)))
-    near = None if warm is None else _from_a_neighbour(ct, problems, warm,
-                                                       min(max_iter, WARM_ITER), clock)
+    clock = _CpuBudget(float(solver.get("max_cpu_time", 300.0)) if cpu_seconds is None
+                       else cpu_seconds)
+    near, how = None, "warm"
+    if warm is not None:
+        near = _from_a_neighbour(ct, problems, warm, min(max_iter, WARM_ITER), clock)
+    if near is None and start is not None:
+        how = "refine"
+        near = _from_another_mesh(ct, problems, start, min(max_iter, FIRST_ATTEMPT_ITER), clock)
+    source = warm.source if near is not None and how == "warm" else None
     if near is not None and near.success:
-        near.stats["attempts"] = [{"start": "warm", "from": warm.source,
+        near.stats["attempts"] = [{"start": how, **({"from": source} if how == "warm" else {}),
                                    "status": near.status, "iterations": near.iterations}]
         return _kept(warm, near)
-    run = _Attempts(near, warm.source if near is not None else None, clock)
+    run = _Attempts(near, source, clock, how)
     res = _from_moves_alone(ct, problems, methods, solver, hints, run, max_iter,
                             _CpuBudget(MOVES_ALONE_SHARE * max(clock.left(), 0.0)))
     if res is not None and (res.success or res.status in NO_FALLBACK):
@@ -529,6 +542,22 @@ def _from_a_neighbour(ct, problems, warm: WarmStart, budget: int,
     return res
 
 
+def _from_another_mesh(ct, problems, start: list[OcpResult], budget: int,
+                       clock: _CpuBudget) -> CycleResult | None:
+    """The cycle solved from its moves' solutions on another mesh, resampled onto this one
+    (a nearly feasible point: ``feasible_solver``); None if that start raised (logged: the
+    other starts follow)."""
+    try:
+        guesses = [guess_from_result(p, r, tp) for p, r, tp in zip(problems, start, ct.parts)]
+        return ct.solve(problems, guesses=guesses, max_iter=budget, feasible=True,
+                        cpu_end=clock.end)
+    except START_ERRORS as exc:
+        if is_interrupt(exc):
+            raise
+        log.info("cycle from another mesh: %s: %s", type(exc).__name__, exc)
+        return None
+
+
 def _kept(warm: WarmStart | None, res: CycleResult) -> CycleResult:
     """``res``, stored for the next cases of a study if it solved."""
     if warm is not None and warm.store_key is not None and res.success:
@@ -543,15 +572,16 @@ class _Attempts:
     result (what a failed cycle reports), once it ran."""
 
     def __init__(self, near: CycleResult | None = None, source=None,
-                 clock: _CpuBudget | None = None):
+                 clock: _CpuBudget | None = None, near_start: str = "warm"):
         self.first, self.tried, self.log = None, [], []
         self.clock = clock or _CpuBudget(float("inf"))
         self.out_of_time = False  # (an attempt not tried for want of CPU time)
         self.attempt_cpu = None  # (a finer mesh's start: its CPU share, s)
         if near is not None:
             self.tried.append(near)
-            self.log.append({"start": "warm", "from": source, "status": near.status,
-                             "iterations": near.iterations})
+            self.log.append({"start": near_start,
+                             **({"from": source} if near_start == "warm" else {}),
+                             "status": near.status, "iterations": near.iterations})
         self.extra_iterations, self.extra_time = 0, 0.0  # solves outside the cycle's NLP
 
     def add(self, start: str, res: CycleResult, **more) -> CycleResult:

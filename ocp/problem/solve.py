@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from models.errors import is_interrupt
+
 from ocp.problem.build import transcribe
 from ocp.problem.guess import initial_guess
 from ocp.problem.min_time import MinTimeProblem
@@ -200,7 +202,7 @@ def _warm_attempt(problem, tp, guess, warm: WarmStart) -> OcpResult | None:
 
 def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
                   q_end_hint=None, warm: WarmStart | None = None,
-                  cpu_end: float | None = None) -> OcpResult:
+                  cpu_end: float | None = None, start: OcpResult | None = None) -> OcpResult:
     """Solve on the requested mesh from the IK guess; if that fails, solve a coarser mesh
     (COARSE_INTERVALS, or half the requested one if that is not finer) and start the requested
     mesh from its solution.
@@ -219,7 +221,11 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
     No further attempt starts once the attempts so far have spent ``solver["max_cpu_time"]``
     of CPU time (each IPOPT run has that limit too), or once this process's CPU time passes
     ``cpu_end`` (a caller's budget: a cycle's moves solved alone): the result then has the
-    status ``Maximum_CpuTime_Exceeded``, and the attempt not tried says so."""
+    status ``Maximum_CpuTime_Exceeded``, and the attempt not tried says so.
+
+    ``start``: a solution of the same problem on another mesh (``ocp.app.refine``: the coarser
+    one), resampled onto this one and solved from first (attempt ``"refine"``); if that
+    fails, everything above from the IK guess."""
     t0, c0 = time.perf_counter(), time.process_time()
     budget = float(solver.get("max_cpu_time", 300.0))
 
@@ -235,18 +241,12 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
     guess = initial_guess(problem, tp, q_end_hint)
     attempts = []
     spent_iter, spent_time = 0, 0.0
-    res = None
-    if warm is not None:
-        warm.store_key = warm.key(tp) if getattr(tp, "warm_starts", False) else None
-        res = _warm_attempt(problem, tp, guess, warm)
+    res = _early_attempt(problem, tp, guess, method, warm, start, attempts)
+    if res is not None and res.success:
+        res.stats["attempts"] = attempts
+        res.stats["wall_time_s"] = time.perf_counter() - t0
+        return res
     if res is not None:
-        attempts.append({"intervals": method.intervals, "start": "warm",
-                         "from": warm.source, "status": res.status,
-                         "iterations": res.iterations})
-        if res.success:
-            res.stats["attempts"] = attempts
-            res.stats["wall_time_s"] = time.perf_counter() - t0
-            return res
         spent_iter, spent_time = res.iterations, res.solve_time
     res = tp.solve(problem, guess)
     res.iterations += spent_iter
@@ -290,6 +290,41 @@ OUT_OF_TIME = ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded", "User_Re
 #: iterate holds no numbers to start from, or IPOPT ended at a point of local infeasibility
 #: (a restart from it would most likely end there again: an infeasible job fails without it)
 NO_RESTART = OUT_OF_TIME + ("Invalid_Number_Detected", "Infeasible_Problem_Detected")
+
+
+def _early_attempt(problem, tp, guess, method, warm: WarmStart | None,
+                   start: OcpResult | None, attempts: list) -> OcpResult | None:
+    """The attempt before the IK guess's, if any (listed in ``attempts``): from a study's
+    nearest finished case (``warm``), else from another mesh's solution (``start``)."""
+    if warm is not None:
+        warm.store_key = warm.key(tp) if getattr(tp, "warm_starts", False) else None
+        res = _warm_attempt(problem, tp, guess, warm)
+        if res is not None:
+            attempts.append({"intervals": method.intervals, "start": "warm",
+                             "from": warm.source, "status": res.status,
+                             "iterations": res.iterations})
+            return res
+    if start is None:
+        return None
+    res, status = _from_another_mesh(problem, tp, start)
+    attempts.append({"intervals": method.intervals, "start": "refine", "status": status,
+                     "iterations": 0 if res is None else res.iterations})
+    return res
+
+
+def _from_another_mesh(problem: MinTimeProblem, tp: TranscribedProblem,
+                       start: OcpResult) -> tuple[OcpResult | None, str]:
+    """(the problem solved on ``tp``'s mesh from ``start``, a solution on another mesh,
+    resampled; its status). An error in that start is a failed attempt (result None): the IK
+    start follows."""
+    try:
+        res = tp.solve(problem, guess_from_result(problem, start, tp))
+    except (ValueError, RuntimeError, ArithmeticError) as exc:
+        if is_interrupt(exc):
+            raise
+        log.info("start from the other mesh failed: %s: %s", type(exc).__name__, exc)
+        return None, f"error: {type(exc).__name__}"
+    return res, res.status
 
 
 def _restartable(res: OcpResult) -> bool:

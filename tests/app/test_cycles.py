@@ -545,25 +545,30 @@ def _dipping_cycle(intervals: int) -> dict:
 
 
 @pytest.mark.slow
-def test_a_table_past_a_position_limit_between_the_ocp_nodes_hints_at_the_mesh(tmp_path,
-                                                                               monkeypatch):
-    """The table (the via section is the OCP sampled) fails row by row on q5's position limit:
-    the failure had no hint. It now names the move whose OCP passes the limit between its nodes
-    and the remedy, which works: on 26 intervals the same cycle solves, and every row of its
-    table is inside q5's range [0, 0.3] m (read from the CSV). (The coarse cycle is solved from
-    the IK guesses, where it showed this: from its moves solved alone, the default start, it
-    ends elsewhere and solves.)"""
+def test_a_table_past_a_position_limit_between_the_ocp_nodes_is_refined(tmp_path, monkeypatch):
+    """The table (the via section is the OCP sampled) failed row by row on q5's position limit,
+    with no hint. Without refinement (``ocp.app.refine``) it names the move whose OCP passes
+    the limit between its nodes and the remedy; with it, that move is solved again on a finer
+    mesh and every row of the table is inside q5's range [0, 0.3] m (read from the CSV). (The
+    coarse cycle is solved from the IK guesses, where it showed this: from its moves solved
+    alone, the default start, it ends elsewhere and solves.)"""
+    from ocp.app import refine
     from ocp.problem import cycle as cycle_mod
 
+    monkeypatch.setattr(cycle_mod, "_moves_alone", lambda *a: (None, 0, 0.0))
     with monkeypatch.context() as m:
-        m.setattr(cycle_mod, "_moves_alone", lambda *a: (None, 0, 0.0))
+        m.setattr(refine, "MAX_ROUNDS", 0)
         s = solve(_dipping_cycle(13), tmp_path / "coarse")
     assert s["status"] == "failed"
     assert "position of joint q5" in s["reason"], s["reason"]
     assert "intervals" in (s.get("hint") or "") and "moves[1]" in s["hint"], s.get("hint")
-    s = solve(_dipping_cycle(26), tmp_path / "fine")
-    assert s["status"] == "solved", s.get("reason")
-    q5 = np.array([float(r["q5_position"]) for r in read_table(tmp_path / "fine" / "setpoints.csv")])
+    s = solve(_dipping_cycle(13), tmp_path / "refined")
+    assert s["status"] == "solved", (s.get("reason"), s.get("mesh_refinement"))
+    moved = {m["move"]: m for r in s["mesh_refinement"] for m in r["moves"]}
+    assert 1 in moved and moved[1]["joint"] == "q5", moved
+    assert s["move_intervals"][1] > 13 and s["move_intervals"][3] == 30
+    q5 = np.array([float(r["q5_position"])
+                   for r in read_table(tmp_path / "refined" / "setpoints.csv")])
     assert q5.min() >= -0.3e-6 and q5.max() <= 0.3 + 0.3e-6
 
 

@@ -1,0 +1,161 @@
+"""Solve the moves, check their OCP, and refine the mesh of a move whose OCP passes a position
+limit between its nodes by more than a table can take.
+
+The OCP bounds the joint positions at its nodes only (``ocp.profile.position_limits``). Where
+a joint rides a limit, its motion between the nodes dips past it by the discretisation error;
+the table that follows the OCP lifts a dip of up to ``MAX_LIFT`` x the joint's range back
+inside, and fails the row check on a deeper one whatever the retiming, which leaves the path,
+and so the dip, where it is (fuzzed cycles failed so with exit 1: a Panda elbow 6.1 mrad past
+on 12 intervals, the paper arm's q5 3.55 mm past on 8). Such a dip shrinks with the mesh
+(about as h^1.7: q5 0.55 mm on 24 intervals, none the table could not lift on 48), so every
+move whose OCP dips deeper than the lift takes is solved again on a finer mesh, from the
+solution resampled onto it, the other moves on their meshes: its intervals x (dip /
+(``TARGET`` x lift)) ^ (1 / ``ORDER``), at most ``MAX_FACTOR`` x per round and
+``MAX_REFINED`` in all; at most ``MAX_ROUNDS`` rounds, within the CPU time left of
+``solver.max_cpu_time``. A refinement that does not solve leaves the solution it started
+from (the job then fails on the table as before, with the hint to raise the intervals).
+``summary["mesh_refinement"]`` lists the rounds. A dip the lift takes is left to the lift:
+jobs that never dip that deep are solved exactly as before.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ocp.app.cycle import CycleSetup, MovesSolved, check_moves, solve_moves
+from ocp.app.job import Job
+from ocp.profile.position_limits import MAX_LIFT
+from ocp.problem.transcription import Collocation
+
+#: rounds of refinement at most (each solves the whole cycle again)
+MAX_ROUNDS = 2
+#: a refined move's intervals at most this many times its mesh's, per round
+MAX_FACTOR = 4
+#: the most intervals refinement gives a move (the NLP grows with the mesh)
+MAX_REFINED = 200
+#: the dip a refined mesh aims at, as a share of what the lift takes
+TARGET = 0.5
+#: the order the dip is assumed to shrink with the interval length (measured ~1.7; lower
+#: asks for more intervals)
+ORDER = 1.5
+#: samples per interval of the search for a dip (the OCP check's grid has 10)
+SAMPLES = 20
+
+
+@dataclass
+class Dip:
+    """Move ``move``'s OCP motion past joint ``joint``'s limit by ``depth`` ([rad] or [m])
+    between its nodes, more than the lift takes (``allowed``)."""
+
+    move: int
+    joint: str
+    depth: float
+    allowed: float
+
+
+@dataclass
+class Checked:
+    """What ``solve_and_check`` returns: the setup and the moves as finally solved, the table
+    contexts and OCP check figures (None where the solve failed), why the job fails here
+    ((reason, hint) or None), and the refinement rounds."""
+
+    setup: CycleSetup
+    solved: MovesSolved
+    ctxs: list
+    checks: list | None
+    failure: tuple[str, str] | None
+    rounds: list[dict] = field(default_factory=list)
+
+
+def solve_and_check(job: Job, setup: CycleSetup, warm=None, lean: bool = False) -> Checked:
+    """Solve the moves (``solve_moves``) and check their OCP (``check_moves``), refining the
+    mesh of the moves that dip past a position limit (module docstring)."""
+    c0 = time.process_time()
+    budget = float(job.solver.get("max_cpu_time", 300.0))
+    solved = solve_moves(job, setup, warm=warm)
+    rounds: list[dict] = []
+    while True:
+        if solved.failure:
+            return Checked(setup, solved, [], None, solved.failure, rounds)
+        ctxs, checks, path_failure = check_moves(job, setup, solved, lean=lean)
+        if path_failure:
+            return Checked(setup, solved, ctxs, checks, path_failure, rounds)
+        dips = deep_dips(setup, solved)
+        if not dips or len(rounds) >= MAX_ROUNDS:
+            return Checked(setup, solved, ctxs, checks, None, rounds)
+        methods = finer_methods(setup.methods, dips)
+        record = {"moves": [_dip_record(job, d, setup.methods, methods) for d in dips]}
+        rounds.append(record)
+        left = budget - (time.process_time() - c0)
+        if methods == setup.methods or left <= 0:
+            record["status"] = ("not tried: Maximum_CpuTime_Exceeded" if left <= 0 else
+                                f"not tried: every such move has {MAX_REFINED} intervals")
+            return Checked(setup, solved, ctxs, checks, None, rounds)
+        finer = dataclasses.replace(setup, methods=methods)
+        again = solve_moves(job, finer, start=solved, cpu_seconds=left)
+        record.update(status=again.summary.get("solver_status"),
+                      iterations=again.summary.get("iterations"),
+                      solve_time_s=again.summary.get("solve_time_s"))
+        if again.failure:  # the coarser solution stands (its table may still hold)
+            _count_into(solved.summary, again.summary)
+            return Checked(setup, solved, ctxs, checks, None, rounds)
+        _count_into(again.summary, solved.summary, before=True)
+        setup, solved = finer, again
+
+
+def deep_dips(setup: CycleSetup, solved: MovesSolved) -> list[Dip]:
+    """Per move, the joint whose OCP motion passes a position limit by the most (relative to
+    what the lift takes), where that is more than the lift takes."""
+    out = []
+    for k, (prob, sol) in enumerate(zip(setup.problems, solved.moves)):
+        res, lim = sol.res, prob.robot.limits
+        if res.trajectory is None:
+            continue
+        t = np.linspace(0.0, res.cycle_time, SAMPLES * (len(res.node_times) - 1) + 1)
+        q = np.asarray(res.trajectory.sample(t)[0], float)
+        lo = np.asarray(lim.position_lower, float)
+        hi = np.asarray(lim.position_upper, float)
+        span = hi - lo
+        ok = np.isfinite(span) & (span > 0)
+        if not ok.any():
+            continue
+        past = np.maximum(np.max(lo - q, axis=0), np.max(q - hi, axis=0))
+        allowed = MAX_LIFT * np.where(ok, span, 1.0)
+        share = np.where(ok, past / allowed, 0.0)  # (a joint without a range: never past)
+        j = int(np.argmax(share))
+        if share[j] > 1.0:
+            out.append(Dip(k, prob.robot.joint_names[j], float(past[j]), float(allowed[j])))
+    return out
+
+
+def finer_methods(methods: list[Collocation], dips: list[Dip]) -> list[Collocation]:
+    """The moves' methods with the dipping moves' intervals raised (module docstring)."""
+    out = list(methods)
+    for d in dips:
+        m = methods[d.move]
+        want = math.ceil(m.intervals * (d.depth / (TARGET * d.allowed)) ** (1.0 / ORDER))
+        n = min(want, MAX_FACTOR * m.intervals, max(MAX_REFINED, m.intervals))
+        out[d.move] = Collocation(max(n, m.intervals), m.scheme, m.degree)
+    return out
+
+
+def _dip_record(job: Job, d: Dip, before: list, after: list) -> dict:
+    name = job.moves[d.move].name if job.is_cycle else job.name
+    return {"move": d.move, "name": name, "joint": d.joint, "past_limit": d.depth,
+            "lift_limit": d.allowed, "intervals_before": before[d.move].intervals,
+            "intervals_after": after[d.move].intervals}
+
+
+def _count_into(summary: dict, other: dict, before: bool = False) -> None:
+    """Every solve counts: ``other``'s iterations, times and attempts added to ``summary``'s
+    (``before``: its attempts came first)."""
+    for key in ("iterations", "solve_time_s", "setup_time_s"):
+        if isinstance(summary.get(key), (int, float)) and isinstance(other.get(key), (int, float)):
+            summary[key] += other[key]
+    mine, theirs = list(summary.get("solve_attempts", [])), list(other.get("solve_attempts", []))
+    summary["solve_attempts"] = theirs + mine if before else mine + theirs
