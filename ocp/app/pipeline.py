@@ -34,7 +34,7 @@ from ocp.app.candidates import (
 )
 from ocp.app.cycle import build_cycle, cycle_outputs, write_cycle
 from ocp.app.job import Job
-from ocp.app.refine import Checked, solve_and_check
+from ocp.app.refine import Checked, refine_after_table, solve_and_check
 from ocp.app.stages import (  # noqa: F401  (build_problem: part of this module's API)
     build_problem,
     failed,
@@ -71,18 +71,26 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
     # (an exception, Ctrl-C included, ends early figures: nothing once write_job took them)
     with early or contextlib.nullcontext():
         checked = solve_and_check(job, setup, warm=warm, lean=lean)
-        setup, ctxs = checked.setup, checked.ctxs
-        summary.update(checked.solved.summary)
-        _mesh_keys(job, checked, summary)
-        if checked.checks is not None:
-            summary["ocp_verification"] = (checked.checks if job.is_cycle
-                                           else checked.checks[0])
+        _solved_keys(job, checked, summary)
         if checked.failure:
-            reason, hint = checked.failure
-            return fail(reason, hint=hint)
+            return fail(checked.failure[0], hint=checked.failure[1])
+        setup, ctxs = checked.setup, checked.ctxs
 
         if job.is_cycle:
             table, move_of_row, reason = cycle_outputs(job, setup, ctxs, summary)
+            while reason:  # (a shallower dip the lift could not take: ocp.app.refine)
+                again = refine_after_table(job, checked, summary.get("violations", []),
+                                           lean=lean)
+                _mesh_keys(job, checked, summary)  # (a round not made is said too)
+                if again is None:
+                    break
+                checked = again
+                summary.pop("hint", None)
+                _solved_keys(job, checked, summary)
+                if checked.failure:
+                    return fail(checked.failure[0], hint=checked.failure[1])
+                setup, ctxs = checked.setup, checked.ctxs
+                table, move_of_row, reason = cycle_outputs(job, setup, ctxs, summary)
             extra = {}
         else:
             chosen, reason = _one_section(ctxs[0], summary, early)
@@ -99,6 +107,14 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
             else:
                 write_job(out, ctxs[0], chosen, summary, draw, early=early)
         return summary
+
+
+def _solved_keys(job: Job, checked: Checked, summary: dict) -> None:
+    """The summary keys of the solve and the OCP check (``refine.solve_and_check``)."""
+    summary.update(checked.solved.summary)
+    _mesh_keys(job, checked, summary)
+    if checked.checks is not None:
+        summary["ocp_verification"] = checked.checks if job.is_cycle else checked.checks[0]
 
 
 def _mesh_keys(job: Job, checked: Checked, summary: dict) -> None:

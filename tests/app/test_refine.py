@@ -134,6 +134,53 @@ def test_a_refined_mesh_is_capped():
     dips = [refine.Dip(k, "q", 1e3, 1e-3) for k in range(3)]
     out = refine.finer_methods(m, dips)
     assert [c.intervals for c in out] == [4 * refine.MAX_FACTOR, refine.MAX_REFINED, 300]
-    # a small excess asks for a few more intervals, as (dip / target) ** (1 / ORDER)
-    one = refine.finer_methods(m[:1], [refine.Dip(0, "q", 1.0, 1.0)])[0].intervals
-    assert one == int(np.ceil(4 * (1.0 / refine.TARGET) ** (1 / refine.ORDER)))
+    # a small excess asks for a few more intervals, as (dip / aim) ** (1 / ORDER), aiming at
+    # TARGET x the lift or SHRINK x shallower, whichever is shallower
+    for depth in (1.0, 3.0):
+        aim = min(refine.TARGET * 1.0, depth / refine.SHRINK)
+        one = refine.finer_methods(m[:1], [refine.Dip(0, "q", depth, 1.0)])[0].intervals
+        assert one == int(np.ceil(4 * (depth / aim) ** (1 / refine.ORDER)))
+
+
+def test_after_a_table_failed_on_a_position_limit_every_dipping_move_is_refined(monkeypatch):
+    """A cycle's table failed on a position limit the lift could not take: the moves whose OCP
+    dips past a limit at all (here joint b of move 0 by a tenth of what the lift takes; move 1
+    stays inside) get one more round, SHRINK x shallower; a failure of another kind, or no
+    round left, gets none."""
+    d = 0.1 * MAX_LIFT * 2.0
+
+    def q(t):
+        return np.stack([0.2 * t, 1.0 + d * np.sin(np.pi * t)], axis=1)
+
+    from ocp.app.cycle import CycleSetup
+
+    setup = CycleSetup(None, _setup([-1, -1], [1, 1]).problems * 2,
+                       [Collocation(10, "hermite_simpson"), Collocation(12, "hermite_simpson")],
+                       [None, None], np.zeros(2))
+    solved = _solved(q, 1.0, 3)
+    solved.moves.append(_solved(lambda t: 0.0 * q(t), 1.0, 3).moves[0])
+    solved.summary = {"iterations": 10, "solve_time_s": 1.0, "setup_time_s": 0.1,
+                      "solve_attempts": []}
+    calls = []
+
+    def solve_moves(job, finer, start=None, cpu_seconds=None):
+        calls.append(([m.intervals for m in finer.methods], start is solved))
+        return SimpleNamespace(summary={"solver_status": "Solve_Succeeded", "iterations": 5,
+                                        "solve_time_s": 0.5, "setup_time_s": 0.1,
+                                        "solve_attempts": []}, failure=None, moves=solved.moves)
+
+    monkeypatch.setattr(refine, "solve_moves", solve_moves)
+    monkeypatch.setattr(refine, "check_moves", lambda *a, **k: (["ctx"], ["chk"], None))
+    job = SimpleNamespace(is_cycle=True, name="c", moves=[SimpleNamespace(name="m0"),
+                                                         SimpleNamespace(name="m1")])
+    checked = refine.Checked(setup, solved, [], [], None)
+    assert refine.refine_after_table(job, checked, ["the path: 6 mm"]) is None
+    again = refine.refine_after_table(job, checked, ["position of joint b at row 3 ..."])
+    expect = int(np.ceil(10 * refine.SHRINK ** (1 / refine.ORDER)))
+    assert calls == [([expect, 12], True)]
+    assert again is not None and again.ctxs == ["ctx"] and again.failure is None
+    (rnd,) = checked.rounds
+    assert [m["move"] for m in rnd["moves"]] == [0] and rnd["moves"][0]["joint"] == "b"
+    assert again.solved.summary["iterations"] == 15  # both solves count
+    checked.rounds.extend([{}] * refine.MAX_ROUNDS)
+    assert refine.refine_after_table(job, checked, ["position of joint b"]) is None
