@@ -225,7 +225,8 @@ def check_moves(job: Job, setup: CycleSetup, solved: MovesSolved, lean: bool = F
         figures.append(chk.figures)
         if chk.path_error:
             where = f"moves[{k}] ({job.moves[k].name}): " if job.is_cycle else ""
-            return ctxs, figures, (where + chk.path_error, path_hint(mjob))
+            return ctxs, figures, (where + chk.path_error,
+                                   path_hint(mjob, prob_k, sol.res))
         ctxs.append(TableContext(mjob, prob_k, sol, chk, lean=lean))
     return ctxs, figures, None
 

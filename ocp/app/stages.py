@@ -272,12 +272,49 @@ def check_ocp(job: Job, problem: MinTimeProblem, res: OcpResult) -> OcpCheck:
     return check
 
 
-def path_hint(job: Job) -> str:
+def path_hint(job: Job, problem: MinTimeProblem | None = None,
+              res: OcpResult | None = None) -> str:
+    """The hint of an OCP that leaves its law's path between its nodes: a finer mesh, unless
+    the motion passes near a singular configuration of the arm (``near_singular``)."""
+    singular = near_singular(problem, res) if problem is not None and res is not None else None
+    if singular:
+        return singular
     hint = ("the law holds at the collocation points only; between them the motion strays: "
             "raise transcription.intervals")
     if job.scheme == "radau":
         hint += " or use transcription.scheme hermite_simpson"
     return hint
+
+
+#: the tool's position Jacobian is "near singular" where its smallest singular value is below
+#: this share of its largest (a fuzzed paper-arm path move: 2e-4 between nodes that strayed
+#: 0.24-0.42 m from the line, on 17 to 136 intervals alike)
+SINGULAR_RATIO = 1e-2
+
+
+def near_singular(problem: MinTimeProblem, res: OcpResult, samples: int = 10) -> str | None:
+    """A hint naming where the OCP's motion passes near a singular configuration (the
+    tool cannot move in some direction there, so the line cannot be followed through it: the
+    fuzzed move above strayed as far on 136 intervals, its T growing from 7.6 to 279 s), or
+    None."""
+    robot = problem.robot
+    if res.trajectory is None or robot.n_dof < 3:
+        return None
+    t = np.linspace(0.0, res.cycle_time, samples * (len(res.node_times) - 1) + 1)
+    q = np.asarray(res.trajectory.sample(t)[0], float)
+    ratios = []
+    for qi in q:
+        sv = np.linalg.svd(np.reshape(robot.tool_jacobian(qi), (3, robot.n_dof)),
+                           compute_uv=False)
+        ratios.append(sv[-1] / sv[0] if sv[0] > 0 else 0.0)
+    i = int(np.argmin(ratios))
+    if ratios[i] >= SINGULAR_RATIO:
+        return None
+    return (f"the motion passes near a singular configuration of the arm at t = {t[i]:.3g} s "
+            "(smallest / largest singular value of the tool's position Jacobian "
+            f"{ratios[i]:.2g}), where the line cannot be followed and a finer mesh is unlikely to help: "
+            "move the line away from it (another start or target, or a via off the line), "
+            "or use law free")
 
 
 # ------------------------------------------------------------------------------------------------

@@ -184,3 +184,26 @@ def test_after_a_table_failed_on_a_position_limit_every_dipping_move_is_refined(
     assert again.solved.summary["iterations"] == 15  # both solves count
     checked.rounds.extend([{}] * refine.MAX_ROUNDS)
     assert refine.refine_after_table(job, checked, ["position of joint b"]) is None
+
+
+def test_a_path_failure_near_a_singular_configuration_says_so():
+    """A stand-in arm whose tool Jacobian loses a direction at t = 0.3 s (singular values 1
+    and eps there): the hint names that time and says a mesh is unlikely to help; a well-conditioned arm
+    gets the mesh hint."""
+    from ocp.app.stages import SINGULAR_RATIO, near_singular, path_hint
+
+    def jac(eps_of):
+        return lambda q: np.diag([1.0, 1.0, eps_of(float(q[0]))]).ravel()
+
+    traj = SimpleNamespace(sample=lambda t: (np.stack([t, t, t], axis=1), None, None))
+    res = SimpleNamespace(trajectory=traj, cycle_time=1.0, node_times=np.linspace(0, 1, 11))
+    dip = lambda x: max(abs(x - 0.3), 1e-4)  # noqa: E731
+    bad = SimpleNamespace(robot=SimpleNamespace(n_dof=3, tool_jacobian=jac(dip)))
+    hint = near_singular(bad, res)
+    assert hint is not None and "t = 0.3 s" in hint and "finer mesh is unlikely" in hint
+    good = SimpleNamespace(robot=SimpleNamespace(n_dof=3, tool_jacobian=jac(
+        lambda x: 2 * SINGULAR_RATIO)))
+    assert near_singular(good, res) is None
+    job = SimpleNamespace(scheme="hermite_simpson")
+    assert "raise transcription.intervals" in path_hint(job, good, res)
+    assert path_hint(job, bad, res) == hint
