@@ -31,8 +31,8 @@ import numpy as np
 
 from ocp.app.cycle import CycleSetup, MovesSolved, check_moves, solve_moves
 from ocp.app.job import Job
-from ocp.profile.position_limits import MAX_LIFT
 from ocp.problem.transcription import Collocation
+from ocp.profile.position_limits import MAX_LIFT
 
 #: rounds of refinement at most (each solves the whole cycle again)
 MAX_ROUNDS = 2

@@ -312,9 +312,9 @@ def near_singular(problem: MinTimeProblem, res: OcpResult, samples: int = 10) ->
         return None
     return (f"the motion passes near a singular configuration of the arm at t = {t[i]:.3g} s "
             "(smallest / largest singular value of the tool's position Jacobian "
-            f"{ratios[i]:.2g}), where the line cannot be followed and a finer mesh is unlikely to help: "
-            "move the line away from it (another start or target, or a via off the line), "
-            "or use law free")
+            f"{ratios[i]:.2g}), where the line cannot be followed and a finer mesh is unlikely "
+            "to help: move the line away from it (another start or target, or a via off the "
+            "line), or use law free")
 
 
 # ------------------------------------------------------------------------------------------------

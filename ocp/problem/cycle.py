@@ -459,7 +459,7 @@ def solve_cycle(problems: list[MinTimeProblem], methods: list[Collocation], solv
     first = _from_the_ik_guesses(ct, problems, hints, run, max_iter)
     if first.success or first.status in NO_FALLBACK:
         return _kept(warm, run.result())
-    for k, (start, attempt) in enumerate(FALLBACKS):
+    for k, (_, attempt) in enumerate(FALLBACKS):
         if clock.left() <= 0:
             return _kept(warm, _out_of_time(run, [n for n in later
                                                   if n in dict(FALLBACKS[k:])]))

@@ -197,7 +197,7 @@ def test_a_path_failure_near_a_singular_configuration_says_so():
 
     traj = SimpleNamespace(sample=lambda t: (np.stack([t, t, t], axis=1), None, None))
     res = SimpleNamespace(trajectory=traj, cycle_time=1.0, node_times=np.linspace(0, 1, 11))
-    dip = lambda x: max(abs(x - 0.3), 1e-4)  # noqa: E731
+    dip = lambda x: max(abs(x - 0.3), 1e-4)
     bad = SimpleNamespace(robot=SimpleNamespace(n_dof=3, tool_jacobian=jac(dip)))
     hint = near_singular(bad, res)
     assert hint is not None and "t = 0.3 s" in hint and "finer mesh is unlikely" in hint
