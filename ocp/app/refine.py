@@ -32,6 +32,7 @@ import numpy as np
 from ocp.app.cycle import CycleSetup, MovesSolved, check_moves, solve_moves
 from ocp.app.job import Job
 from ocp.problem.transcription import Collocation
+from ocp.problem.verify import dense_times
 from ocp.profile.position_limits import MAX_LIFT
 
 #: rounds of refinement at most (each solves the whole cycle again)
@@ -154,8 +155,7 @@ def deep_dips(setup: CycleSetup, solved: MovesSolved, least: float = 1.0) -> lis
         res, lim = sol.res, prob.robot.limits
         if res.trajectory is None:
             continue
-        t = np.linspace(0.0, res.cycle_time, SAMPLES * (len(res.node_times) - 1) + 1)
-        q = np.asarray(res.trajectory.sample(t)[0], float)
+        q = np.asarray(res.trajectory.sample(dense_times(res, SAMPLES))[0], float)
         lo = np.asarray(lim.position_lower, float)
         hi = np.asarray(lim.position_upper, float)
         span = hi - lo

@@ -300,7 +300,9 @@ def near_singular(problem: MinTimeProblem, res: OcpResult, samples: int = 10) ->
     robot = problem.robot
     if res.trajectory is None or robot.n_dof < 3:
         return None
-    t = np.linspace(0.0, res.cycle_time, samples * (len(res.node_times) - 1) + 1)
+    from ocp.problem.verify import dense_times
+
+    t = dense_times(res, samples)
     q = np.asarray(res.trajectory.sample(t)[0], float)
     ratios = []
     for qi in q:

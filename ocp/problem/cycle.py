@@ -33,6 +33,7 @@ import casadi as ca
 import numpy as np
 
 from models.errors import CycleoptError, is_interrupt, raise_if_interrupted
+
 from ocp.problem.guess import initial_guess
 from ocp.problem.min_time import MinTimeProblem
 from ocp.problem.solve import OUT_OF_TIME, WarmStart, guess_from_result, solve_problem

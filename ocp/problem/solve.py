@@ -229,11 +229,11 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
     t0, c0 = time.perf_counter(), time.process_time()
     budget = float(solver.get("max_cpu_time", 300.0))
 
-    def time_left(start: str, intervals: int) -> bool:
+    def time_left(name: str, intervals: int) -> bool:
         now = time.process_time()
         if now - c0 < budget and (cpu_end is None or now < cpu_end):
             return True
-        attempts.append({"intervals": intervals, "start": start,
+        attempts.append({"intervals": intervals, "start": name,
                          "status": "not tried: Maximum_CpuTime_Exceeded", "iterations": 0})
         return False
 
@@ -242,10 +242,9 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
     attempts = []
     spent_iter, spent_time = 0, 0.0
     res = _early_attempt(problem, tp, guess, method, warm, start, attempts)
-    if res is not None and res.success:
-        res.stats["attempts"] = attempts
-        res.stats["wall_time_s"] = time.perf_counter() - t0
-        return res
+    if res is not None and (res.success or res.status in OUT_OF_TIME
+                            or not time_left("ik", method.intervals)):
+        return _finished(res, attempts, t0)
     if res is not None:
         spent_iter, spent_time = res.iterations, res.solve_time
     res = tp.solve(problem, guess)
@@ -276,6 +275,12 @@ def solve_problem(problem: MinTimeProblem, method: Collocation, solver: dict,
         res.solve_time += spent_time
     if not res.success and _restartable(res) and time_left("restart", method.intervals):
         res = _restart(problem, tp, res, attempts, method.intervals)
+    return _finished(res, attempts, t0)
+
+
+def _finished(res: OcpResult, attempts: list, t0: float) -> OcpResult:
+    """``res`` with its attempts and wall time in ``stats``; a failure that left an attempt
+    untried for want of CPU time says so in its status."""
     if not res.success and attempts[-1]["status"].startswith("not tried"):
         res.status = "Maximum_CpuTime_Exceeded"  # (the budget ended the search)
     res.stats["attempts"] = attempts

@@ -66,6 +66,12 @@ def _step_integrator(geom, n: int):
                          {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 20000})
 
 
+def dense_times(res: OcpResult, factor: int = 10) -> np.ndarray:
+    """Times ``factor`` x denser than the OCP's nodes, both ends included: where the motion
+    between the nodes is checked."""
+    return np.linspace(0.0, res.cycle_time, factor * (len(res.node_times) - 1) + 1)
+
+
 def verify_ocp(problem: MinTimeProblem, res: OcpResult, dense_factor: int = 10,
                simulate: bool = False) -> dict:
     """Figures of the OCP solution on a grid ``dense_factor`` x denser than its nodes; with
@@ -74,7 +80,7 @@ def verify_ocp(problem: MinTimeProblem, res: OcpResult, dense_factor: int = 10,
     the job key ``verify.simulate``, off by default)."""
     robot = problem.robot
     traj = res.trajectory
-    t = np.linspace(0.0, res.cycle_time, dense_factor * (len(res.node_times) - 1) + 1)
+    t = dense_times(res, dense_factor)
     q, qd, qdd = traj.sample(t)
     tau = robot.inverse_dynamics(q, qd, qdd)
     lim = problem.effort_limit

@@ -395,3 +395,24 @@ def test_slow_moves_alone_leave_the_ik_start_the_other_half(monkeypatch):
     assert [a["start"] for a in attempts] == ["moves alone", "ik"]
     assert attempts[0]["status"] == "not finished: Attempt_Time_Spent"
     assert res.success and res.status == attempts[1]["status"]
+
+
+def test_a_cycle_started_from_its_solution_on_a_coarser_mesh_reaches_the_finer_optimum():
+    """``start`` (mesh refinement, ``ocp.app.refine``): the cycle solved on 8 intervals,
+    resampled onto 16 and solved from there in one attempt ("refine"), reaches the optimum the
+    16-interval cycle reaches from its default start (the same NLP up to the feasible
+    solver's regulariser), in fewer iterations than that start took."""
+    job, coarse_setup = setup_of(pick_and_home(8))
+    coarse = cycle_mod.solve_cycle(coarse_setup.problems, coarse_setup.methods, job.solver,
+                                   coarse_setup.hints)
+    assert coarse.success
+    job, fine_setup = setup_of(pick_and_home(16))
+    direct = cycle_mod.solve_cycle(fine_setup.problems, fine_setup.methods, job.solver,
+                                   fine_setup.hints)
+    res = cycle_mod.solve_cycle(fine_setup.problems, fine_setup.methods, job.solver,
+                                fine_setup.hints, start=coarse.parts)
+    assert res.success and [a["start"] for a in res.stats["attempts"]] == ["refine"]
+    assert len(res.parts[0].node_times) == len(direct.parts[0].node_times)
+    assert res.cycle_time == pytest.approx(direct.cycle_time, rel=1e-6)
+    assert res.iterations < direct.iterations + direct.stats["attempts"][0].get(
+        "moves_iterations", 0)

@@ -111,3 +111,24 @@ def test_ipopt_stops_a_solve_stuck_in_restoration():
                               dict(job.solver, codegen="off"))
     opts = tp._warm_source[1]
     assert opts["ipopt.max_resto_iter"] == RESTO_MAX_ITER < opts["ipopt.max_iter"]
+
+
+def test_a_start_from_another_mesh_comes_first_and_out_of_time_ends_the_solve():
+    """``start`` (a solution on another mesh, ``ocp.app.refine``) is the first attempt
+    ("refine"): it reaches the optimum of the requested mesh's own solve from the IK guess; once
+    it has spent ``max_cpu_time``, no IK start follows (it would get the whole budget again)."""
+    job = load_job(JOB)
+    problem, hint = build_problem(job)
+    solver = dict(job.solver, codegen="off")
+    coarse = solve_problem(problem, Collocation(10, job.scheme, job.degree), solver, hint)
+    direct = solve_problem(problem, Collocation(30, job.scheme, job.degree), solver, hint)
+    assert coarse.success and direct.success
+    res = solve_problem(problem, Collocation(30, job.scheme, job.degree), solver, hint,
+                        start=coarse)
+    assert [a["start"] for a in res.stats["attempts"]] == ["refine"] and res.success
+    assert res.cycle_time == pytest.approx(direct.cycle_time, rel=1e-6)
+    tight = dict(solver, max_cpu_time=1e-3)
+    res = solve_problem(problem, Collocation(30, job.scheme, job.degree), tight, hint,
+                        start=coarse)
+    assert [a["start"] for a in res.stats["attempts"]] == ["refine"]
+    assert not res.success and res.status == "Maximum_CpuTime_Exceeded"
