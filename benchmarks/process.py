@@ -51,6 +51,7 @@ def _child(job: str, out: str, result: str) -> int:
     import ocp.app.export as export
     import ocp.app.pipeline as pipeline
     import ocp.app.plots as plots
+    import ocp.app.refine as refine
     import ocp.app.report as report
 
     spent: dict[str, float] = {}
@@ -68,8 +69,8 @@ def _child(job: str, out: str, result: str) -> int:
 
     timed(pipeline, "run_job", "run_job")
     timed(pipeline, "build_cycle", "build_problem")
-    timed(pipeline, "solve_moves", "solve_problem")
-    timed(pipeline, "check_moves", "ocp_check")
+    timed(refine, "solve_moves", "solve_problem")  # the pipeline solves through refine's
+    timed(refine, "check_moves", "ocp_check")  # solve_and_check (the mesh-refinement stage)
     timed(export, "write_outputs", "writing")
     timed(plots, "start_job_plots", "plots_start")
     timed(plots.JobPlots, "wait", "plots_wait")
