@@ -83,15 +83,63 @@ def inverse_kinematics(robot, position, seed=None, rotation=None, restarts: int 
 
 
 def _position_and_jacobian(robot):
-    """q (n,) -> (tool position (3,), tool Jacobian (3, n)): ``robot.tool_position`` and
-    ``robot.tool_jacobian`` (the same Functions, the same numbers) in one call."""
+    """q (n,) -> (tool position (3,), tool Jacobian (3, n), dense): ``robot.tool_position``
+    and ``robot.tool_jacobian`` (the same Functions, the same numbers) in one call."""
     f = robot._wrapped.get("position_and_jacobian")
     if f is None:
         fp, fj = robot.functions["tool_position"], robot.functions["tool_jacobian"]
         q = ca.MX.sym("q", robot.n_dof)
-        f = robot._wrapped["position_and_jacobian"] = ca.Function(
-            "position_and_jacobian", [q], [fp(q), fj(q)])
+        f = robot._wrapped.setdefault("position_and_jacobian", ca.Function(
+            "position_and_jacobian", [q], [fp(q), ca.densify(fj(q))]))
     return f
+
+
+DLS_DAMPING = 1e-4  # of the damped least-squares step, m^2
+DLS_CONVERGED = 1e-10  # m: a point this close needs no further step
+
+
+def _held_step(robot) -> ca.Function:
+    """(q (n,), target (3,)) -> q after one damped least-squares step towards the target, a
+    joint that the step pushes out of its range held (its Jacobian column dropped, until no
+    further joint is), clipped to the limits; no step once the point is within DLS_CONVERGED
+    (where the numpy loop it replaced stopped)."""
+    fp, fj = robot.functions["tool_position"], robot.functions["tool_jacobian"]
+    lo, hi = robot.limits.position_lower, robot.limits.position_upper
+    q, target = ca.SX.sym("q", robot.n_dof), ca.SX.sym("p", 3)
+    damping = DLS_DAMPING * ca.SX.eye(3)
+
+    def dls(jac, err):
+        return ca.mtimes(jac.T, ca.solve(ca.mtimes(jac, jac.T) + damping, err))
+
+    err, jac = target - fp(q), fj(q)
+    step = dls(jac, err)
+    held = ca.SX.zeros(robot.n_dof)
+    for _ in range(robot.n_dof):  # each round holds the joints newly pushed out (none: same)
+        out = (1 - held) * ca.logic_or(ca.logic_and(q <= lo, step < 0),
+                                       ca.logic_and(q >= hi, step > 0))
+        held = ca.fmax(held, out)
+        step = dls(ca.mtimes(jac, ca.diag(1 - held)), err)
+    q_next = ca.if_else(ca.norm_2(err) < DLS_CONVERGED, q, ca.fmin(ca.fmax(q + step, lo), hi))
+    return ca.Function("held_step", [q, target], [q_next])
+
+
+def _held_walk(robot, iterations: int, count: int) -> ca.Function:
+    """``iterations`` of ``_held_step`` (``fold``) at each of ``count`` points, each seeded by
+    the previous (``mapaccum``): (q_start (n,), points (3, count)) -> joints (n, count). One
+    call instead of a Python loop of CasADi calls: the law-path check's 41 points x 20 steps
+    0.027 s -> ~3 ms (issue 13). Remembered on the robot, per form and number of points."""
+    key = ("held_walk", iterations, count)
+    walk = robot._wrapped.get(key)
+    if walk is None:
+        point = robot._wrapped.get(("held_point", iterations))
+        if point is None:
+            step = _held_step(robot)
+            q, target = ca.MX.sym("q", robot.n_dof), ca.MX.sym("p", 3)
+            point = ca.Function("held_point", [q, target],
+                                [step.fold(iterations)(q, ca.repmat(target, 1, iterations))])
+            point = robot._wrapped.setdefault(("held_point", iterations), point)
+        walk = robot._wrapped.setdefault(key, point.mapaccum("held_walk", count))
+    return walk
 
 
 def follow_path(robot, q_start, points, iterations: int = 8, hold_at_limits: bool = False):
@@ -101,39 +149,44 @@ def follow_path(robot, q_start, points, iterations: int = 8, hold_at_limits: boo
     that step (its column of the Jacobian dropped), so that the other joints make up for it.
     Plain clipping instead takes many small steps there: from the paper job's start, with
     its q5 at a limit, 20 steps left 3.5 mm of gap where these reach the line."""
+    points = np.asarray(points, float).reshape(-1, 3)
+    if hold_at_limits and len(points):
+        walk = _held_walk(robot, int(iterations), len(points))
+        return np.array(walk(np.asarray(q_start, float), points.T)).T
+    return _walk_in_numpy(robot, q_start, points, iterations)
+
+
+def _walk_in_numpy(robot, q_start, points, iterations: int) -> np.ndarray:
+    """``follow_path`` without holding, point by point in numpy (LAPACK's 3x3 solves). The
+    initial guesses walk this way: IPOPT's path from a guess can turn on its last bits (the
+    CasADi walk, the same steps to 1e-16, took the constant-acceleration example job to
+    another local optimum, 0.912 -> 0.940 s), and the golden file holds these numbers."""
     lo, hi = robot.limits.position_lower, robot.limits.position_upper
     qs = np.zeros((len(points), robot.n_dof))
     q = np.asarray(q_start, float).copy()
-    lam = 1e-4
-    pos_jac = _position_and_jacobian(robot)
-    damping = lam * np.eye(3)
+    # evaluated in place through memoryviews: ~2 us a call where a call with numpy arguments
+    # takes ~30 (the loop's cost, 0.09 s for the paper job's guess); a buffer per call, so
+    # that threads never share one
+    buffer, evaluate = _position_and_jacobian(robot).buffer()
+    q_in, p_out = np.zeros(robot.n_dof), np.zeros(3)
+    jac_out = np.zeros((robot.n_dof, 3))  # column-major (3, n): its transpose
+    buffer.set_arg(0, memoryview(q_in))
+    buffer.set_res(0, memoryview(p_out))
+    buffer.set_res(1, memoryview(jac_out))
+    damping = DLS_DAMPING * np.eye(3)
     for k, target in enumerate(points):
         for _ in range(iterations):
-            p, jac = pos_jac(q)
-            err = target - np.array(p).ravel()
-            if np.linalg.norm(err) < 1e-10:
+            q_in[:] = q
+            evaluate()
+            err = target - p_out
+            if np.linalg.norm(err) < DLS_CONVERGED:
                 break
-            jac = np.array(jac)
+            jac = np.ascontiguousarray(jac_out.T)  # (the layout np.array(DM) gives: BLAS
+            # sums in another order for another layout, and the guess must keep its bits)
             step = jac.T @ np.linalg.solve(jac @ jac.T + damping, err)
-            if hold_at_limits:
-                step = _held_step(jac, err, damping, q, step, lo, hi)
-            q = np.clip(q + step, lo, hi)
+            q = np.minimum(np.maximum(q + step, lo), hi)  # np.clip's numbers, a third the time
         qs[k] = q
     return qs
-
-
-def _held_step(jac, err, damping, q, step, lo, hi):
-    """The damped least-squares step with the joints at a limit that it pushes outward left
-    out, until no further joint is (at most once per joint)."""
-    held = np.zeros(q.shape, bool)
-    for _ in range(q.size):
-        out = ~held & (((q <= lo) & (step < 0)) | ((q >= hi) & (step > 0)))
-        if not out.any():
-            break
-        held |= out
-        jac = np.where(held, 0.0, jac)
-        step = jac.T @ np.linalg.solve(jac @ jac.T + damping, err)
-    return step
 
 
 def follow_pose_path(robot, q_start, points, keyframes: int = 21):

@@ -281,6 +281,23 @@ class Robot:
             _REACH[key] = float(np.max(np.linalg.norm(self.tool_position(q), axis=1)))
         return _REACH[key]
 
+    def reach_bound(self) -> float:
+        """An upper bound of ``reach()``: the lengths of every translation along the chain
+        summed (each origin's, each A's a and b, a prismatic joint's over its sampling range,
+        the tool offset), which no rotation can lengthen. Free to compute: a tolerance scaled
+        by the reach asks for the sampled one only where this bound leaves it open."""
+        g = self.geometry
+        lo, hi = self.sampling_bounds()
+        total = float(np.linalg.norm(g.tool_offset))
+        for i, kind in enumerate(g.joint_types):
+            a, b = abs(g.a[i]), abs(g.b[i])
+            if kind == "prismatic_z":
+                a = max(abs(g.a[i] + lo[i]), abs(g.a[i] + hi[i]))
+            elif kind == "prismatic_x":
+                b = max(abs(g.b[i] + lo[i]), abs(g.b[i] + hi[i]))
+            total += a + b + (float(np.linalg.norm(g.origin[i][:3])) if g.origin else 0.0)
+        return total
+
     @property
     def total_mass(self) -> float:
         return float(sum(lk.mass for lk in self.links))

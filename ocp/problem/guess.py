@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from models.kinematics import follow_path, follow_pose_path
-from ocp.problem.min_time import MinTimeProblem, length_scale
+from ocp.problem.min_time import MinTimeProblem, beyond
 from ocp.problem.transcription import TranscribedProblem
 
 
@@ -40,7 +40,7 @@ def _line_missed(problem: MinTimeProblem, q_end: np.ndarray) -> bool:
     if problem.law != "free":
         return False
     miss = float(np.linalg.norm(np.ravel(problem.robot.tool_position(q_end)) - problem.p_target))
-    return miss > GUESS_MISS * length_scale(problem.robot)
+    return beyond(miss, GUESS_MISS, problem.robot)
 
 
 def sigma_min_jerk(s):

@@ -111,7 +111,7 @@ class MinTimeProblem:
         gap = float(np.linalg.norm(self.p_target - self.p_start))
         same_q = self.q_target is None or bool(np.all(np.abs(self.q_target - self.q_start)
                                                       <= tol))
-        if gap <= tol * length_scale(self.robot) and same_q and not np.any(self.v0 != 0):
+        if not beyond(gap, tol, self.robot) and same_q and not np.any(self.v0 != 0):
             raise ConfigError(f"{src}: target = start: the move is empty (the gripper is "
                               f"already at {np.round(self.p_target, 6).tolist()}); nothing to "
                               "optimise", src)
@@ -182,12 +182,11 @@ class MinTimeProblem:
         fractions = np.linspace(0.0, 1.0, samples)[1:] if line else np.array([1.0])
         p0, p1 = self.p_start, self.p_target
         q = self.q_start
-        pos_tol = pos_tol * length_scale(self.robot)  # [m] per metre of reach (at least 1 m)
         for f in fractions:
             point = p0 + f * (p1 - p0)
             q_new, dist = inverse_kinematics(self.robot, point, seed=q, rotation=r0)
             a = angle(q_new)
-            if dist > pos_tol or a > rot_tol:
+            if beyond(dist, pos_tol, self.robot) or a > rot_tol:
                 where = ("the target" if f == 1.0 else
                          f"{100 * f:.0f} % of the way along the straight line, "
                          f"{np.round(point, 4).tolist()},")
@@ -216,6 +215,8 @@ class MinTimeProblem:
         qs = follow_path(self.robot, self.q_start, pts, iterations=20, hold_at_limits=True)
         gaps = np.linalg.norm(self.robot.tool_position(qs) - pts, axis=1)
         worst = (0.0, None)
+        if not beyond(float(gaps.max()), tol, self.robot):
+            return
         tol = tol * length_scale(self.robot)  # [m] per metre of reach (at least 1 m)
         for k in np.flatnonzero(gaps > tol):
             _, dist = inverse_kinematics(self.robot, pts[k], seed=qs[k])
@@ -236,6 +237,17 @@ def length_scale(robot: Robot) -> float:
     for a metre-sized arm holds as is there, and grows with an arm given in millimetres).
     ``robot.reach()`` is remembered per geometry and joint range (a job asks three times)."""
     return max(1.0, float(robot.reach()))
+
+
+def beyond(distance: float, tol: float, robot: Robot) -> bool:
+    """``distance > tol * length_scale(robot)``, with the reach sampled only where the answer
+    is open: the scale lies between 1 and ``robot.reach_bound()``. The sample is 20000 forward
+    kinematics, ~30-40 ms of a job's set-up that most jobs do not need (issue 13)."""
+    if distance <= tol:
+        return False
+    if distance > tol * max(1.0, robot.reach_bound()):
+        return True
+    return distance > tol * length_scale(robot)
 
 
 def nearest_turns(robot: Robot, q: np.ndarray, seed) -> np.ndarray:
@@ -270,7 +282,7 @@ def resolve_endpoint(robot: Robot, endpoint, label: str, source: str, seed=None,
     q, dist = inverse_kinematics(robot, p, seed=seed)
     if seed is not None:
         q = nearest_turns(robot, q, seed)
-    if dist > tol * length_scale(robot):
+    if beyond(dist, tol, robot):
         # digits enough to show the gap (a point 29 um outside read "0.0000 m outside" and
         # named itself as the nearest reachable point)
         digits = max(4, int(np.ceil(-np.log10(dist))) + 2)
