@@ -692,8 +692,8 @@ def reexport_cycle(directory: Path, cycle: float | None, fmt: str, summary: dict
     import json
 
     from models.errors import ConfigError, VerificationError
-    from ocp.app.export import (CYCLE_FILE, FORMATS, _cycle_tag, atomic_write, setpoints_csv,
-                                setpoints_json, setpoints_npz)
+    from ocp.app.export import (CYCLE_FILE, FORMATS, _cycle_tag, atomic_write,
+                                check_table_rows, setpoints_csv, setpoints_json, setpoints_npz)
     from ocp.app.job import job_from_dict
     from ocp.app.stages import OCP_LIMIT_SLACK
 
@@ -723,6 +723,7 @@ def reexport_cycle(directory: Path, cycle: float | None, fmt: str, summary: dict
                             solved.jerk_scale)
         if why:
             raise ConfigError(f"export: --cycle = {cycle}, {why}")
+        check_table_rows(summary, float(cycle))
         raw.setdefault("postprocess", {})["cycle"] = float(cycle)
     job = job_from_dict(raw, source)
     setup = build_cycle(job)

@@ -46,7 +46,7 @@ from models.loader import robot_from_dict
 from models.robot import Robot
 
 from ocp.profile.retime import RetimedMotion, RetimeResult, retimed_trajectory
-from ocp.profile.tables import jerk_limits, verify_table
+from ocp.profile.tables import jerk_limits, table_rows_problem, verify_table
 from ocp.profile.trajectory import QuarticPieces, Trajectory
 
 log = logging.getLogger(__name__)
@@ -575,6 +575,14 @@ def _cycle_tag(cycle: float) -> str:
     return f"{cycle:.12g}"
 
 
+def check_table_rows(summary: dict, cycle: float) -> None:
+    """ConfigError when the solved table (``cycle_time_s``) re-sampled at ``cycle`` would have
+    more than MAX_TABLE_ROWS rows."""
+    why = table_rows_problem(float(summary.get("cycle_time_s") or 0.0), cycle)
+    if why:
+        raise ConfigError(f"export: --cycle = {cycle}, the table: {why}")
+
+
 def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
     """Write the table of a solved job at another cycle and/or format.
 
@@ -612,6 +620,7 @@ def reexport(directory, cycle: float | None = None, fmt: str = "csv") -> Path:
     why = cycle_problem(robot, float(cycle))  # the stored robot has the job's scaled limits
     if why:
         raise ConfigError(f"export: --cycle = {cycle}, {why}")
+    check_table_rows(summary, float(cycle))
     if settings.get("timing") == "ptp":  # the point-to-point table's own end joints
         start_q = np.asarray(settings["ptp_start_q"], float)
         target_q = np.asarray(settings["ptp_target_q"], float)

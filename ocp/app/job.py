@@ -24,6 +24,8 @@ from models.robot import Robot
 from models.urdf import resolve_paths
 from models.validate import Checker, inertia_problem, read_yaml, short
 
+from ocp.profile.tables import table_rows_problem
+
 LAWS = ("constant_acceleration", "accel_decel", "free", "path")
 SCHEMES = ("radau", "hermite_simpson")
 SOLVERS = ("ipopt", "fatrop")
@@ -239,6 +241,7 @@ def job_from_dict(data: dict, source: str) -> Job:
     tr = _transcription_section(chk, raw, law, moves)
     solver = _solver_section(chk, raw, is_cycle)
     post = _postprocess_section(chk, raw, robot, scales)
+    _check_dwell_rows(chk, moves, post["cycle"])
     compare = _compare_section(chk, raw, is_cycle)
     plots = raw.get("plots", True)
     if not isinstance(plots, bool):
@@ -398,6 +401,22 @@ def _compare_section(chk: Checker, raw: dict, is_cycle: bool) -> list:
             chk.fail(f"compare[{i}]", c, f"expected one of {', '.join(allowed)} for "
                      f"{'a cycle (moves)' if is_cycle else 'a job of one move'}")
     return compare
+
+
+def _check_dwell_rows(chk: Checker, moves, cycle) -> None:
+    """The dwells alone must fit a setpoint table (``table_rows_problem``): a dwell of 1e9 s
+    asked numpy for 1.8 TiB of rows after the whole solve."""
+    if not moves or cycle is None:
+        return
+    for k, mv in enumerate(moves):
+        why = table_rows_problem(mv.dwell, cycle)
+        if why:
+            chk.fail(f"moves[{k}].dwell", mv.dwell, why)
+            return
+    total = sum(mv.dwell for mv in moves)
+    why = table_rows_problem(total, cycle)
+    if why:
+        chk.fail("moves", f"dwells of {total:.6g} s in all", why)
 
 
 def _payload(chk: Checker, value, path: str = "payload") -> dict | None:

@@ -40,6 +40,7 @@ from ocp.app.stages import (  # noqa: F401  (build_problem: part of this module'
     failed,
     job_summary,
 )
+from ocp.profile.tables import table_rows_problem
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +75,9 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
         _solved_keys(job, checked, summary)
         if checked.failure:
             return fail(checked.failure[0], hint=checked.failure[1])
+        too_long = _table_too_long(job, summary)
+        if too_long:
+            return fail(too_long, hint=LONG_TABLE_HINT)
         setup, ctxs = checked.setup, checked.ctxs
 
         if job.is_cycle:
@@ -107,6 +111,19 @@ def run_job(job: Job, out: Path, *, write: bool = True, plots: bool | None = Non
             else:
                 write_job(out, ctxs[0], chosen, summary, draw, early=early)
         return summary
+
+
+LONG_TABLE_HINT = ("raise postprocess.cycle; or, if the robot's velocity and acceleration "
+                   "limits are slower than meant, check their units (rad/s, m/s, rad/s^2)")
+
+
+def _table_too_long(job: Job, summary: dict) -> str | None:
+    """Why the solved motion (the OCP's duration and the dwells) cannot be a setpoint table
+    (more than MAX_TABLE_ROWS rows), or None: checked before any row is made (a move of 9600 s
+    at 4 ms took 8.5 min, 12 GB and wrote 2.8 GB of files)."""
+    total = float(summary.get("ocp_cycle_time_s") or 0.0) + sum(m.dwell for m in job.moves)
+    why = table_rows_problem(total, job.cycle)
+    return "the motion: " + why if why else None
 
 
 def _solved_keys(job: Job, checked: Checked, summary: dict) -> None:

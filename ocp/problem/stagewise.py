@@ -40,9 +40,9 @@ import numpy as np
 
 from models.dynamics import tool_pose
 from models.errors import raise_if_interrupted
-
 from ocp.problem.min_time import MinTimeProblem
 from ocp.problem.transcription import (
+    MIN_PHASE_S,
     REGULARISATION,
     RESTO_MAX_ITER,
     Collocation,
@@ -52,6 +52,7 @@ from ocp.problem.transcription import (
     TranscribedProblem,
     motion_basis,
     parameter_layout,
+    phase_upper,
     row_bounds,
 )
 
@@ -307,10 +308,10 @@ class StagewiseProblem(TranscribedProblem):
         for k in range(N + 1):
             lo = {"y": np.concatenate([lim.position_lower, np.full(m - n, -BIG)]),
                   "yd": np.concatenate([-np.ones(n), np.full(m - n, -BIG)]),
-                  "ap": -alim_ch, "T": np.full(P, 1e-3 / t_ref)}
+                  "ap": -alim_ch, "T": np.full(P, MIN_PHASE_S / t_ref)}
             hi = {"y": np.concatenate([lim.position_upper, np.full(m - n, BIG)]),
                   "yd": np.concatenate([np.ones(n), np.full(m - n, BIG)]),
-                  "ap": alim_ch, "T": np.full(P, 1e3 / t_ref)}
+                  "ap": alim_ch, "T": np.full(P, phase_upper(t_ref) / t_ref)}
             if "g" in xs.slices:
                 size = xs.shapes["g"][0]
                 lo["g"], hi["g"] = np.full(size, -BIG), np.full(size, BIG)

@@ -54,7 +54,6 @@ import numpy as np
 
 from models.dynamics import tool_pose
 from models.errors import SolveError, raise_if_interrupted
-
 from ocp.problem.derivatives import PointCalls
 from ocp.problem.min_time import MinTimeProblem
 from ocp.profile.trajectory import QuarticPieces, Trajectory
@@ -711,8 +710,8 @@ class TranscribedProblem:
         n, m, nz, mesh, lay = self.n, self.m, self.nz, self.mesh, self.layout
         lim = problem.robot.limits
         big = 1e20
-        lb = {"T": np.full(self.n_phases, 1e-3 / t_ref)}
-        ub = {"T": np.full(self.n_phases, 1e3 / t_ref)}
+        lb = {"T": np.full(self.n_phases, MIN_PHASE_S / t_ref)}
+        ub = {"T": np.full(self.n_phases, phase_upper(t_ref) / t_ref)}
         zl, zu = np.full(nz, -big), np.full(nz, big)
         xl = np.tile(np.concatenate([lim.position_lower, zl, -np.ones(n), zl]), (mesh.n_nodes, 1))
         xu = np.tile(np.concatenate([lim.position_upper, zu, np.ones(n), zu]), (mesh.n_nodes, 1))
@@ -1012,6 +1011,18 @@ def radau_law_nodes(mesh: Mesh, rest_end: bool, target_joints: bool):
 
 
 REGULARISATION = 1e-6
+#: A phase's duration lies in [MIN_PHASE_S, phase_upper(t_ref)] (numerical safeguards, not
+#: limits of the job): at most MAX_PHASE_S or 10 x the guess's duration t_ref, so that a slow
+#: arm's long move is solved (the table's length is capped instead: MAX_TABLE_ROWS), where a
+#: fixed 1000 s made it "Infeasible_Problem_Detected" with a hint about torques.
+MIN_PHASE_S = 1e-3
+MAX_PHASE_S = 1e3
+
+
+def phase_upper(t_ref: float) -> float:
+    return max(MAX_PHASE_S, 10.0 * float(t_ref))
+
+
 #: IPOPT's ``max_resto_iter``: a solve that has spent this many successive iterations in the
 #: restoration phase stops (status Maximum_Iterations_Exceeded) instead of running on to
 #: ``max_iter``, so that ``solve_problem``'s next attempt starts. A solve that converges takes

@@ -38,6 +38,21 @@ import numpy as np
 from models.errors import ConfigError
 from models.robot import Robot
 
+#: The most rows a setpoint table may have: an hour at a 4 ms cycle (~150 MB of CSV). A longer
+#: motion or dwell is refused before its rows are made (README: Input limits).
+MAX_TABLE_ROWS = 1_000_000
+
+
+def table_rows_problem(duration: float, cycle: float) -> str | None:
+    """Why ``duration`` [s] at ``cycle`` [s] is too long a setpoint table (more than
+    MAX_TABLE_ROWS rows), or None."""
+    rows = duration / cycle
+    if rows <= MAX_TABLE_ROWS:
+        return None
+    return (f"{duration:.6g} s at postprocess.cycle {cycle:g} s is {rows:.3g} rows of the "
+            f"setpoint table, more than {MAX_TABLE_ROWS:,} (README: Input limits): raise "
+            "postprocess.cycle or shorten it")
+
 from ocp.profile.trajectory import Trajectory
 
 ENDPOINT_TOL_M = 1e-4       # start/target at the gripper [m] (0.1 mm)

@@ -365,3 +365,53 @@ def test_law_timed_table_that_strays_keeps_the_law_slowed(tmp_path):
     _, tab = read_setpoints_csv(tmp_path / "setpoints.csv")
     assert distance_to_segment(job, tab.position) <= job.path_tolerance
     assert tab.time[-1] >= summary["ocp_cycle_time_s"] * repair["time_scale"] - 1e-9
+
+
+def test_a_dwell_longer_than_a_table_is_bad_input(tmp_path):
+    """(fuzzing) a dwell of 1e9 s solved the whole cycle, then asked numpy for 1.8 TiB of rows
+    at rest: now refused at load, naming the move, before anything is solved or written."""
+    data = read_job_dict(ROOT / "configs/ur5_cycle.yaml")
+    data["moves"][-1]["dwell"] = 1.0e9
+    res = run_cli("solve", str(write_job(tmp_path, data)), "--out", str(tmp_path / "out"))
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    k = len(data["moves"]) - 1
+    assert len(lines) == 1 and f"moves[{k}].dwell = 1000000000.0" in lines[0], lines
+    rows = f"{1e9 / data['postprocess']['cycle']:.3g} rows"
+    assert rows in lines[0] and "1,000,000" in lines[0], lines
+    assert not (tmp_path / "out").exists()
+    # the dwells add up: each within the cap, all together beyond it
+    for mv in data["moves"]:
+        if not mv.get("via"):
+            mv["dwell"] = 3000.0
+    with pytest.raises(ConfigError, match=r"moves = 'dwells of \d+ s in all'.*rows"):
+        job_from_dict(data, "job.yaml")
+
+
+def test_a_motion_longer_than_a_table_fails_before_its_rows(tmp_path, monkeypatch):
+    """A motion whose table would pass MAX_TABLE_ROWS rows ends after the solve, before any
+    row is made: status failed, a reason and hint that say so, only summary.json written. (The
+    cap lowered to 100 rows for the paper job's 1.08 s at 4 ms, 271 rows: a motion of over an
+    hour takes minutes to solve and to refuse.)"""
+    import ocp.profile.tables as tables
+
+    monkeypatch.setattr(tables, "MAX_TABLE_ROWS", 100)
+    out = tmp_path / "out"
+    summary = run_job(job_from_dict(coarse(ROOT / "configs/paper_6dof.yaml", plots=False),
+                                    "job.yaml"), out)
+    assert summary["status"] == "failed" and "rows of the setpoint table" in summary["reason"]
+    assert f"{summary['ocp_cycle_time_s'] / 0.004:.3g} rows" in summary["reason"]
+    assert "more than 100 " in summary["reason"] and "postprocess.cycle" in summary["hint"]
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
+    # at the cap itself the table is made
+    monkeypatch.setattr(tables, "MAX_TABLE_ROWS", 1000)
+    assert run_job(job_from_dict(coarse(ROOT / "configs/paper_6dof.yaml", plots=False),
+                                 "job.yaml"), out)["status"] == "solved"
+
+
+def test_export_refuses_a_table_of_too_many_rows():
+    from ocp.app.export import check_table_rows
+
+    check_table_rows({"cycle_time_s": 9.0}, 1e-5)  # 9e5 rows: within the cap
+    with pytest.raises(ConfigError, match=r"export: --cycle = 1e-05, the table: 11 s .*1\.1e\+06"):
+        check_table_rows({"cycle_time_s": 11.0}, 1e-5)

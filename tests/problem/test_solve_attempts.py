@@ -132,3 +132,24 @@ def test_a_start_from_another_mesh_comes_first_and_out_of_time_ends_the_solve():
                         start=coarse)
     assert [a["start"] for a in res.stats["attempts"]] == ["refine"]
     assert not res.success and res.status == "Maximum_CpuTime_Exceeded"
+
+
+def test_a_move_longer_than_a_thousand_seconds_is_solved():
+    """A phase's duration was bounded by 1000 s: a slow arm's long move came out
+    "Infeasible_Problem_Detected" with a hint about torques. Velocity-limited (the velocity
+    limits scaled down, the accelerations not), T scales as 1 / velocity_scale: 25 x the
+    80 s at 1e-2, ~2000 s, at 4e-4."""
+    from ocp.app.job import job_from_dict, read_job_dict
+
+    times = {}
+    for scale in (1e-2, 4e-4):
+        data = read_job_dict(JOB)
+        data["limits"] = {"velocity_scale": scale}
+        job = job_from_dict(data, "slow.yaml")
+        problem, hint = build_problem(job)
+        res = solve_problem(problem, Collocation(20, job.scheme, job.degree),
+                            dict(job.solver, codegen="off"), hint)
+        assert res.success, (scale, res.status)
+        times[scale] = res.cycle_time
+    assert times[4e-4] > 1000.0
+    assert times[4e-4] == pytest.approx(25.0 * times[1e-2], rel=1e-3)
