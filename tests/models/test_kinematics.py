@@ -128,3 +128,22 @@ def test_beyond_is_the_reach_scaled_comparison(distance):
 
     robot = load_robot(ROOT / "configs" / "robots" / "paper_6dof.yaml")
     assert beyond(distance, 1e-6, robot) == (distance > 1e-6 * max(1.0, robot.reach()))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_follow_path_on_random_robots(seed):
+    """Both walks on random robots of every joint type, with origins and continuous ranges
+    where the generator gives them: the numpy loop's joints (held: to rounding)."""
+    from models import robot_from_dict
+    from tests.models.test_pinocchio import random_robot_dict
+
+    robot = robot_from_dict(random_robot_dict(seed + 20, origins=bool(seed % 2)), "random")
+    lo, hi = robot.sampling_bounds()
+    rng = np.random.default_rng(seed)
+    qa, qb = (lo + (hi - lo) * (0.3 + 0.4 * rng.random(robot.n_dof)) for _ in range(2))
+    pa, pb = robot.tool_position(qa), robot.tool_position(qb)
+    pts = pa + np.outer(np.linspace(0, 1, 21), pb - pa)
+    for hold in (False, True):
+        got = follow_path(robot, qa, pts, iterations=8, hold_at_limits=hold)
+        ref = _reference_walk(robot, qa, pts, 8, hold)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=0 if not hold else 1e-9)
