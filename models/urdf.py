@@ -32,7 +32,7 @@ import numpy as np
 from .dynamics import pose_matrix
 from .errors import ConfigError
 from .robot import combine_bodies, transform_body
-from .validate import Checker, inertia_problem, read_yaml
+from .validate import MAX_MAGNITUDE, Checker, inertia_problem, read_yaml
 
 MOVABLE = ("revolute", "continuous", "prismatic")
 KNOWN_TYPES = (*MOVABLE, "fixed", "floating", "planar")
@@ -109,6 +109,10 @@ class _Reader:
             vals = []
         if len(vals) != n or not all(math.isfinite(v) for v in vals):
             self.fail(where, attr, text, f"expected {n} finite number{'s' if n > 1 else ''}")
+            return default
+        if any(abs(v) > MAX_MAGNITUDE for v in vals):  # the robot files' cap (README)
+            self.fail(where, attr, text, f"expected magnitudes of at most {MAX_MAGNITUDE:g} "
+                      "(SI units)")
             return default
         return vals
 
@@ -212,9 +216,11 @@ def _parse_link(rd: _Reader, el) -> UrdfLink | None:
     if in_el is None:
         rd.fail(f"{where} <inertial>", None, None, "has no <inertia .../>")
     else:
+        known = len(rd.problems)
         for k, key in enumerate(("ixx", "iyy", "izz", "ixy", "ixz", "iyz")):
             six[k] = rd.floats(in_el, key, 1, f"{where} <inertial><inertia>", default=[0.0])[0]
-        why = inertia_problem(six)
+        # (a moment already refused stands in as 0: no tensor to judge)
+        why = inertia_problem(six) if len(rd.problems) == known else None
         if why:
             attrs = " ".join(f"{k}={in_el.get(k)}" for k in ("ixx", "iyy", "izz", "ixy", "ixz",
                                                              "iyz"))

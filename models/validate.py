@@ -164,7 +164,8 @@ def inertia_problem(inertia, tol: float = 1e-9) -> str | None:
 
     ixx, iyy, izz, ixy, ixz, iyz = (float(v) for v in inertia)
     tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    eig = np.linalg.eigvalsh(tensor)
+    with np.errstate(all="ignore"):  # (huge entries: the message says so, no warning lines)
+        eig = np.linalg.eigvalsh(tensor)
     scale = max(1.0, float(np.max(np.abs(eig))))
     if eig.min() < -tol * scale:
         return ("inertia tensor is not positive semi-definite "

@@ -422,7 +422,22 @@ def entry() -> None:
     """The ``cycleopt`` console script and ``python -m ocp``: ``main()``, then ``quick_exit``.
     (``main`` itself returns, so that tests and other programs can call it in process.)"""
     one_blas_thread()
-    quick_exit(main())
+    try:
+        code = main()
+    except BrokenPipeError:  # the reader went away (``cycleopt model ARM.urdf | head``):
+        code = _quiet_broken_pipe()
+    quick_exit(code)
+
+
+def _quiet_broken_pipe() -> int:
+    """Exit status 141 (128 + SIGPIPE, what a shell reports for a command its pipe closed) and
+    no traceback: stdout pointed at /dev/null, so that the interpreter's own last flush of the
+    closed pipe fails silently too (the Python documentation's recipe for SIGPIPE)."""
+    import os
+
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return 141
 
 
 def one_blas_thread(environ=None) -> None:
@@ -456,9 +471,12 @@ def quick_exit(code: int) -> None:
 
         atexit._run_exitfuncs()  # (and clears them: the fallback does not run them twice)
         logging.shutdown()
-        sys.stdout.flush()
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:  # the reader went away before the buffered output was written
+            code = _quiet_broken_pipe()
         sys.stderr.flush()
-    except BaseException:  # noqa: BLE001 - e.g. a closed pipe: let the normal exit report it
+    except BaseException:  # noqa: BLE001 - a failing handler or stream: the normal exit reports
         raise SystemExit(code) from None
     os._exit(code)
 

@@ -158,3 +158,16 @@ def test_the_command_runs_one_blas_thread():
     env = {"PATH": "/bin"}
     one_blas_thread(env)
     assert env["OPENBLAS_NUM_THREADS"] == env["OMP_NUM_THREADS"] == "1"
+
+
+def test_a_closed_pipe_ends_the_command_quietly():
+    """``cycleopt model ARM | head -1``: the reader has closed the pipe (here before the first
+    line, so that no buffering lets a write through); the command exits 141 (128 + SIGPIPE)
+    without a traceback (it printed BrokenPipeError's)."""
+    robot = ROOT / "configs" / "robots" / "panda.yaml"
+    proc = subprocess.Popen([sys.executable, "-m", "ocp", "model", str(robot)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141, err
+    assert err == ""

@@ -496,6 +496,14 @@ BAD_URDFS = {
                                         'ixx="0.01" iyy="0.01" izz="0.5"'),
                          (r"<link name='l2'> <inertial><inertia>, ixx=0.01 iyy=0.01 "
                           r"izz=0.5.*triangle inequality")),
+    # (fuzzing) ixy=1e308: numpy's overflow warning and a second, wrong message about the
+    # tensor came with the first; the robot files' 1e15 cap holds for a URDF's numbers too
+    "huge-inertia": (lambda t: _bad(t, 'ixx="0.01" iyy="0.01" izz="0.01" ixy="0"',
+                                    'ixx="0.01" iyy="0.01" izz="0.01" ixy="1e308"'),
+                     (r"<link name='l2'> <inertial><inertia> ixy = '1e308', expected "
+                      r"magnitudes of at most 1e\+15 \(SI units\)$")),
+    "huge-origin": (lambda t: _bad(t, '<origin xyz="0 0 0.3"', '<origin xyz="0 0 3e15"'),
+                    r"<origin> xyz = '0 0 3e15', expected magnitudes of at most 1e\+15"),
     "negative-effort": (lambda t: _bad(t, 'effort="20"', 'effort="-20"'),
                         r"<joint name='j2'> <limit> effort = -20\.0, expected >= 0 \(0: no effort "
                         r"limit\) in the URDF or joints\.j2\.limits\.effort"),
