@@ -32,6 +32,10 @@ from ocp.profile.tables import effort_limits
 WITHIN = 0.01          # a limit binds when its ratio is >= 1 - WITHIN
 PATH_JOINT = "gripper"  # the "joint" of the law's path tolerance
 QUANTITIES = ("effort", "velocity", "acceleration", "jerk", "position", "path")
+#: The most binding intervals ``limiting`` lists (the longest; ``limiting_omitted`` counts the
+#: rest): a 9600 s table's jerk bound on alternating rows made 1.38 million, a 200 MB
+#: summary.json. A 16 s example table has 21.
+MAX_INTERVALS = 1000
 
 
 @dataclass
@@ -127,7 +131,8 @@ def binding_limits(series: list[RatioSeries], *, within: float = WITHIN,
     {joint: {quantity: share of that segment}}, "closest": [{joint, quantity, ratio}]}``, the
     ``CLOSEST`` largest ratios reached in the segment (what comes nearest to binding where
     nothing binds within ``within``: a jerk-limited OCP keeps 3 % from the jerk limit).
-    Intervals are sorted by start time.
+    Intervals are sorted by start time; beyond MAX_INTERVALS only the longest are listed and
+    ``"limiting_omitted"`` counts the others (the shares count every one).
     """
     if not series:
         return {"limiting": [], "limiting_share": {}, "limiting_closest": []}
@@ -160,9 +165,14 @@ def binding_limits(series: list[RatioSeries], *, within: float = WITHIN,
                 v = _covered(s, mask, a, b) / (b - a)
                 if v > 0:
                     seg_share[i].setdefault(s.joint, {})[s.quantity] = v
+    omitted = max(0, len(intervals) - MAX_INTERVALS)
+    if omitted:  # the longest, in time order; the shares stay those of every interval
+        intervals = sorted(intervals, key=lambda r: r["from_s"] - r["to_s"])[:MAX_INTERVALS]
     intervals.sort(key=lambda r: (r["from_s"], r["joint"], r["quantity"]))
     out = {"limiting": intervals, "limiting_share": share,
            "limiting_closest": _closest(table_peaks)}
+    if omitted:
+        out["limiting_omitted"] = omitted
     if segs is not None:
         out["segment_share"] = [{"start_s": a, "end_s": b, "share": sh,
                                  "closest": _closest(peaks)}

@@ -194,3 +194,31 @@ def test_the_whole_table_lists_its_closest_limits_too():
     assert first["ratio"] == pytest.approx(0.95, rel=1e-12)
     assert describe(res["limiting_share"], closest=res["limiting_closest"]).startswith(
         "no limit binds within 1 %; closest: x velocity at 95.0 %")
+
+
+def test_a_flood_of_binding_intervals_lists_the_longest():
+    """(A 9600 s table made 1.38 million intervals, a 200 MB summary.) Beyond MAX_INTERVALS
+    ``limiting`` lists only the longest, in time order, ``limiting_omitted`` counts the rest,
+    and the shares count every row: here 3000 single-row intervals (every other row binds,
+    1 % of the table) plus 1000 three-row ones, on a table of 12 000 rows of 1 ms."""
+    from ocp.profile.limiting import MAX_INTERVALS, RatioSeries
+
+    n = 12000
+    t = np.arange(n) * 1e-3
+    ratio = np.zeros(n)
+    ratio[0:6000:2] = 1.0                              # 3000 intervals of one row
+    for k in range(1000):                              # 1000 of three rows, from row 6000 on
+        ratio[6000 + 6 * k:6000 + 6 * k + 3] = 1.0
+    start, end = t - 0.5e-3, t + 0.5e-3
+    start[0], end[-1] = t[0], t[-1]
+    res = binding_limits([RatioSeries("q1", "jerk", ratio, start, end)])
+    assert MAX_INTERVALS == 1000
+    assert res["limiting_omitted"] == 3000
+    kept = res["limiting"]
+    assert len(kept) == 1000 and all(r["to_s"] - r["from_s"] > 2.5e-3 for r in kept)
+    assert [r["from_s"] for r in kept] == sorted(r["from_s"] for r in kept)
+    binding_time = 1.0e-3 * (3000 - 0.5) + 3.0e-3 * 1000  # (row 0 spans half a cycle)
+    assert res["limiting_share"]["q1"]["jerk"] == pytest.approx(binding_time / t[-1], rel=1e-9)
+    # under the cap: every interval, no count
+    few = binding_limits([RatioSeries("q1", "jerk", ratio[:200], start[:200], end[:200])])
+    assert len(few["limiting"]) == 100 and "limiting_omitted" not in few
