@@ -304,11 +304,9 @@ def near_singular(problem: MinTimeProblem, res: OcpResult, samples: int = 10) ->
 
     t = dense_times(res, samples)
     q = np.asarray(res.trajectory.sample(t)[0], float)
-    ratios = []
-    for qi in q:
-        sv = np.linalg.svd(np.reshape(robot.tool_jacobian(qi), (3, robot.n_dof)),
-                           compute_uv=False)
-        ratios.append(sv[-1] / sv[0] if sv[0] > 0 else 0.0)
+    jac = np.reshape(robot.tool_jacobian(q), (len(q), 3, robot.n_dof))  # (one mapped call)
+    sv = np.linalg.svd(jac, compute_uv=False)
+    ratios = np.where(sv[:, 0] > 0, sv[:, -1] / np.where(sv[:, 0] > 0, sv[:, 0], 1.0), 0.0)
     i = int(np.argmin(ratios))
     if ratios[i] >= SINGULAR_RATIO:
         return None

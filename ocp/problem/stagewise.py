@@ -40,6 +40,7 @@ import numpy as np
 
 from models.dynamics import tool_pose
 from models.errors import raise_if_interrupted
+
 from ocp.problem.min_time import MinTimeProblem
 from ocp.problem.transcription import (
     MIN_PHASE_S,

@@ -54,6 +54,7 @@ import numpy as np
 
 from models.dynamics import tool_pose
 from models.errors import SolveError, raise_if_interrupted
+
 from ocp.problem.derivatives import PointCalls
 from ocp.problem.min_time import MinTimeProblem
 from ocp.profile.trajectory import QuarticPieces, Trajectory

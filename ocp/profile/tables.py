@@ -38,6 +38,8 @@ import numpy as np
 from models.errors import ConfigError
 from models.robot import Robot
 
+from ocp.profile.trajectory import Trajectory
+
 #: The most rows a setpoint table may have: an hour at a 4 ms cycle (~150 MB of CSV). A longer
 #: motion or dwell is refused before its rows are made (README: Input limits).
 MAX_TABLE_ROWS = 1_000_000
@@ -53,7 +55,6 @@ def table_rows_problem(duration: float, cycle: float) -> str | None:
             f"setpoint table, more than {MAX_TABLE_ROWS:,} (README: Input limits): raise "
             "postprocess.cycle or shorten it")
 
-from ocp.profile.trajectory import Trajectory
 
 ENDPOINT_TOL_M = 1e-4       # start/target at the gripper [m] (0.1 mm)
 JOINT_TOL = 1e-8            # start/target joint-wise [rad or m]

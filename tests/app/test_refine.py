@@ -192,8 +192,8 @@ def test_a_path_failure_near_a_singular_configuration_says_so():
     gets the mesh hint."""
     from ocp.app.stages import SINGULAR_RATIO, near_singular, path_hint
 
-    def jac(eps_of):
-        return lambda q: np.diag([1.0, 1.0, eps_of(float(q[0]))]).ravel()
+    def jac(eps_of):  # (N, n) -> (N, 3, n), as Robot.tool_jacobian takes a batch
+        return lambda q: np.stack([np.diag([1.0, 1.0, eps_of(float(qi[0]))]) for qi in q])
 
     traj = SimpleNamespace(sample=lambda t: (np.stack([t, t, t], axis=1), None, None))
     res = SimpleNamespace(trajectory=traj, cycle_time=1.0, node_times=np.linspace(0, 1, 11))
