@@ -38,8 +38,10 @@ import logging
 import math
 import os
 import re
+import struct
 import sys
 import threading
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,7 +62,7 @@ MAX_NODE_MARKERS = 400  # above this many OCP nodes, draw the dashed line only
 #: The plot workers' niceness: they import matplotlib while the job solves and draw while it
 #: writes report.html; the job itself gets the processor first (on 2 cores, three processes).
 WORKER_NICE = 10
-#: matplotlib settings every figure is drawn with (``_write_png``): glyphs unhinted, 13 % of
+#: matplotlib settings every figure is drawn with (``_render_png``): glyphs unhinted, 13 % of
 #: a job figure's drawing time (FreeType's autohinter on every text, every draw) for text
 #: that looks the same at 110 dpi (results/bench/process.md, session 11)
 DRAW_RC = {"text.hinting": "none"}
@@ -153,7 +155,7 @@ def _save(fig, path: Path) -> Path:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     marks = _apply_marks(fig)
     try:
-        _write_png(fig, tmp)
+        tmp.write_bytes(_render_png(fig))
         os.replace(tmp, path)
     finally:
         for artist in marks:
@@ -165,19 +167,48 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def _write_png(fig, path: Path) -> None:
-    """Draw ``fig`` at ``DPI`` and write it as an RGB PNG: what ``savefig(dpi=DPI)`` writes
-    (the same draw, no tight bounding box), without the alpha channel it would encode (a
-    quarter of the bytes to compress, ~10 ms a job figure). zlib level 1: a third of the
-    encoding time of the default 6, files ~20 % larger."""
+def _render_png(fig) -> bytes:
+    """Draw ``fig`` at ``DPI``, as an RGB PNG: what ``savefig(dpi=DPI)`` writes (the same
+    draw, no tight bounding box), without the alpha channel it would encode (a quarter of the
+    bytes to compress)."""
     import matplotlib
-    from PIL import Image
 
     with _DRAW_LOCK, matplotlib.rc_context(DRAW_RC):
         fig.set_dpi(DPI)
         fig.canvas.draw()
     rgba = np.asarray(fig.canvas.buffer_rgba())
-    Image.fromarray(rgba).convert("RGB").save(path, format="png", compress_level=1)
+    return png_bytes(rgba[..., :3], DPI)
+
+
+#: zlib level of the PNGs: 1 is a third of the encoding time of the default 6, files ~10 %
+#: larger (plots are mostly flat white, which any level compresses)
+PNG_LEVEL = 1
+
+
+def png_bytes(rgb: np.ndarray, dpi: float | None = None) -> bytes:
+    """An 8-bit RGB PNG of ``rgb`` (height, width, 3), rows unfiltered. Pillow's encoder tries
+    the five row filters on every row and keeps the best: 2-3x the encoding time (20-30 ms a
+    job figure, a tenth of drawing it) for files ~8 % smaller (results/bench/process.md,
+    session 15)."""
+    rgb = np.asarray(rgb)
+    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"png_bytes takes (height, width, 3) uint8, not {rgb.dtype} "
+                         f"{rgb.shape}")
+    h, w, _ = rgb.shape
+    rows = np.empty((h, 3 * w + 1), np.uint8)
+    rows[:, 0] = 0  # filter type None
+    rows[:, 1:].reshape(h, w, 3)[...] = rgb
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return (struct.pack(">I", len(body)) + kind + body
+                + struct.pack(">I", zlib.crc32(kind + body)))
+
+    out = [b"\x89PNG\r\n\x1a\n", chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))]
+    if dpi:
+        per_m = round(dpi / 0.0254)
+        out.append(chunk(b"pHYs", struct.pack(">IIB", per_m, per_m, 1)))
+    out += [chunk(b"IDAT", zlib.compress(rows, PNG_LEVEL)), chunk(b"IEND", b"")]
+    return b"".join(out)
 
 
 def _panel_title(ax, text: str) -> None:
@@ -720,8 +751,6 @@ def _warm_up() -> None:
     """Import matplotlib and draw two throw-away figures (2-D and 3-D, text, a legend): the
     first figure of a process pays font loading and caches, ~0.05-0.1 s taken off the job's
     figures, which are drawn after the table is known (issue 13)."""
-    import io
-
     _mpl()
     import mpl_toolkits.mplot3d  # noqa: F401
 
@@ -731,10 +760,10 @@ def _warm_up() -> None:
     ax.set_xlabel("t [s]")
     fig.legend(fontsize=7)
     fig.suptitle("warm-up", fontsize=9)
-    _write_png(fig, io.BytesIO())
+    _render_png(fig)
     fig = _new_figure((3, 2), layout=None)
     fig.add_subplot(1, 1, 1, projection="3d").plot([0.0, 1.0], [0.0, 1.0], [0.0, 1.0])
-    _write_png(fig, io.BytesIO())
+    _render_png(fig)
 
 
 class _Process:

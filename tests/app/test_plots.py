@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import io
+
 import numpy as np
 import pytest
+from PIL import Image
 
 from models import load_robot
-from ocp.app.plots import write_bar_chart, write_job_plots, write_study_plots
+from ocp.app.plots import png_bytes, write_bar_chart, write_job_plots, write_study_plots
 from ocp.profile.trajectory import Trajectory
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -41,6 +44,26 @@ def assert_png(path):
     data = path.read_bytes()
     assert data[:8] == PNG_MAGIC, path
     assert MIN_BYTES < len(data) < 3_000_000, (path, len(data))
+    with Image.open(path) as im:  # Pillow's decoder, CRCs included, reads every row
+        im.load()
+        assert im.mode in ("RGB", "RGBA") and min(im.size) > 100, (path, im.mode, im.size)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (2, 3), (37, 211), (400, 1210)])
+def test_png_bytes_decode_to_the_same_pixels(shape):
+    rng = np.random.default_rng(sum(shape))
+    rgb = rng.integers(0, 256, (*shape, 3), dtype=np.uint8)
+    rgb[: shape[0] // 2] = 255  # a flat part as in a figure, and noise that barely compresses
+    with Image.open(io.BytesIO(png_bytes(rgb, dpi=110))) as im:
+        assert im.mode == "RGB" and im.size == (shape[1], shape[0])
+        np.testing.assert_array_equal(np.asarray(im), rgb)
+        assert im.info["dpi"] == pytest.approx((110, 110), abs=0.01)
+
+
+def test_png_bytes_refuses_other_arrays():
+    for bad in (np.zeros((4, 4, 4), np.uint8), np.zeros((4, 4, 3)), np.zeros((4, 12), np.uint8)):
+        with pytest.raises(ValueError, match="height, width, 3"):
+            png_bytes(bad)
 
 
 def assert_no_open_figures(directory):
