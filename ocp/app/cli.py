@@ -97,9 +97,9 @@ def _plot_workers_for(job, early: bool) -> None:
     from ocp.app import plots
 
     if job.plots and early:
-        plots.prepare_plot_workers(job.robot.n_dof)
+        plots.prepare_plot_workers(job.robot.n_dof, job.robot.is_revolute)
     elif job.plots:
-        plots.prestart_plot_workers(n_dof=job.robot.n_dof)
+        plots.prestart_plot_workers(n_dof=job.robot.n_dof, revolute=job.robot.is_revolute)
     else:
         plots.stop_plot_workers()
 

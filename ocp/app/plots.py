@@ -387,9 +387,8 @@ def _positions_figure(robot, final, ocp, title, path):
     groups = [(idx, unit, name) for idx, unit, name in
               ((rev, "rad", "rotation angles (revolute joints)"),
                (pri, "m", "extension (prismatic joints)")) if idx.size]
-    fig = _new_figure((11.5, 1.2 + 3.4 * len(groups)), layout=None)
-    _fixed_margins(fig, right_in=1.9)
-    axs = np.atleast_1d(fig.subplots(len(groups), 1, sharex=True, squeeze=False)).ravel()
+    fig, axs = _ready_or_new(("joint_positions", len(groups)),
+                             lambda: _positions_axes(len(groups)))
     style = _ocp_style(ocp.time.size) if ocp is not None else {}
     for ax, (idx, unit, name) in zip(axs, groups):
         for i in idx:
@@ -409,10 +408,26 @@ def _positions_figure(robot, final, ocp, title, path):
     return _save(fig, path)
 
 
-def _gripper_xyz_figure(p_final, final, p_ocp, ocp, title, path):
+def _positions_axes(n_panels: int):
+    fig = _new_figure((11.5, 1.2 + 3.4 * n_panels), layout=None)
+    _fixed_margins(fig, right_in=1.9)
+    return fig, np.atleast_1d(fig.subplots(n_panels, 1, sharex=True, squeeze=False)).ravel()
+
+
+def _position_panels(revolute) -> int:
+    """How many panels the positions figure has: revolute joints, prismatic joints."""
+    revolute = np.asarray(revolute, bool)
+    return int(revolute.any()) + int((~revolute).any())
+
+
+def _xyz_axes():
     fig = _new_figure((10.0, 8.0), layout=None)
     _fixed_margins(fig)
-    axs = fig.subplots(3, 1, sharex=True)
+    return fig, fig.subplots(3, 1, sharex=True)
+
+
+def _gripper_xyz_figure(p_final, final, p_ocp, ocp, title, path):
+    fig, axs = _ready_or_new(("gripper_xyz",), _xyz_axes)
     style = _ocp_style(ocp.time.size) if ocp is not None else {}
     for k, (ax, name) in enumerate(zip(axs, "xyz")):
         ax.plot(final.time, p_final[:, k], "-", color=_color(k), lw=1.6, label=FINAL_LABEL)
@@ -427,12 +442,16 @@ def _gripper_xyz_figure(p_final, final, p_ocp, ocp, title, path):
     return _save(fig, path)
 
 
-def _gripper_path_figure(p_final, final, p_ocp, ocp, law_points, title, path):
+def _path_axes():
     import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3-D projection)
 
     fig = _new_figure((8.5, 7.5), layout=None)
     fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.9)
-    ax = fig.add_subplot(projection="3d")
+    return fig, fig.add_subplot(projection="3d")
+
+
+def _gripper_path_figure(p_final, final, p_ocp, ocp, law_points, title, path):
+    fig, ax = _ready_or_new(("gripper_path_3d",), _path_axes)
     ax.plot(p_final[:, 0], p_final[:, 1], p_final[:, 2], "-", color="C0", lw=1.8,
             label=FINAL_LABEL)
     pts = [p_final]
@@ -619,19 +638,31 @@ def write_job_plots(out_dir: Path, robot, ocp_traj: Trajectory | None, final_tra
 #: (``_prepare``) before the job's data arrives. None in any other process: a fresh grid per
 #: ``draw_job_plots`` call, so that threads never share a Figure.
 _GRIDS: dict | None = None
+#: In a plot worker process: the other figures made (``_prepare``) before the job's data
+#: arrives, by key, each taken (``_ready_or_new``) by the one figure it was made for.
+_READY: dict | None = None
 #: The job figures with one subplot per joint (they share one Figure, ``_joint_figure``).
 PER_JOINT_FIGURES = ("joint_velocities", "joint_accelerations", "joint_jerks", "efforts")
 
 
-def _worker_main(conns, groups, n_dof, parent_pid=None, inherited=()) -> None:
+def _ready_or_new(key: tuple, build):
+    """The (figure, axes) made in advance for ``key`` in this plot worker, else ``build()``."""
+    if _READY is not None and key in _READY:
+        return _READY.pop(key)
+    return build()
+
+
+def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
     """A plot worker process for one or more groups of figures, one connection each. It imports
     matplotlib at once (while the job still solves) and then, with fork, forks one process per
     further group: they share that import (0.4-0.5 s of CPU each, issue 13). Each process
     draws what its connection sends: ``(out_dir, data, names)`` -> ``("ok", [paths])`` or
     ``("error", text)``; ``None`` or a closed connection ends it.
 
-    ``inherited``: the job's own ends of these connections, which a forked process holds
-    copies of; closed first, so that the job's end, whenever it comes, closes them for good."""
+    ``shape``: the robot's ``{"prepare": n_dof, "revolute": [...]}`` if known now (else a
+    later message brings it). ``inherited``: the job's own ends of these connections, which a
+    forked process holds copies of; closed first, so that the job's end, whenever it comes,
+    closes them for good."""
     import signal
 
     # a terminal's Ctrl-C reaches the whole process group: the job answers it (one line,
@@ -662,7 +693,7 @@ def _worker_main(conns, groups, n_dof, parent_pid=None, inherited=()) -> None:
             code = 1
             try:
                 _die_with(leader)
-                _serve(conn, group, n_dof)
+                _serve(conn, group, shape)
                 code = 0
             finally:
                 os._exit(code)
@@ -671,7 +702,7 @@ def _worker_main(conns, groups, n_dof, parent_pid=None, inherited=()) -> None:
     if forked:
         _end_forks_with_this_process(forked)
     for conn, group in pending:
-        _serve(conn, group, n_dof)
+        _serve(conn, group, shape)
     for pid in forked:
         try:
             os.waitpid(pid, 0)
@@ -712,21 +743,22 @@ def _end_forks_with_this_process(pids) -> None:
     signal.signal(signal.SIGTERM, end)
 
 
-def _serve(conn, group, n_dof) -> None:
-    """Prepare ``group``'s figures (for ``n_dof`` joints, given now or in a later
-    ``{"prepare": n_dof}`` message), then draw the one request ``conn`` sends."""
-    global _GRIDS
-    _GRIDS = {}
+def _serve(conn, group, shape) -> None:
+    """Prepare ``group``'s figures (for the robot ``shape``, given now or in a later
+    ``{"prepare": n_dof, "revolute": [...]}`` message), then draw the one request ``conn``
+    sends."""
+    global _GRIDS, _READY
+    _GRIDS, _READY = {}, {}
     while True:
-        if n_dof and any(name in PER_JOINT_FIGURES for name in group) and not _GRIDS:
-            _prepare_joint_grid(int(n_dof))
+        if shape and shape.get("prepare"):
+            _prepare(group, int(shape["prepare"]), shape.get("revolute"))
         try:
             msg = conn.recv()
         except (EOFError, OSError):
             return
         if not isinstance(msg, dict):
             break
-        n_dof = msg.get("prepare")
+        shape = msg
     if msg is None:
         return
     out_dir, data, names = msg
@@ -738,13 +770,38 @@ def _serve(conn, group, n_dof) -> None:
         conn.close()
 
 
-def _prepare_joint_grid(n: int) -> None:
-    """The per-joint Figure of ``n`` joints, made before the job's data arrives (its axes,
-    0.04 s). Not drawn: a throw-away draw that made its tick artists in advance took 0.19 s
-    of CPU to save 0.05 s of the first figure's drawing; on two cores, with the job solving
-    on one, no processor is idle to pay it off the critical path (results/bench/process.md,
-    session 11)."""
-    _joint_figure(n, _GRIDS)
+def _prepare(group, n: int, revolute=None) -> None:
+    """``group``'s figures for a robot of ``n`` joints (``revolute``: which are, if known),
+    made before the job's data arrives: their axes and tick artists, ~0.05 s a figure that the
+    worker spends while the job computes its table instead of after (results/bench/process.md,
+    session 15). Not drawn: a throw-away draw took 0.19 s of CPU to save 0.05 s of the first
+    figure's drawing (session 11)."""
+    if any(name in PER_JOINT_FIGURES for name in group) and n not in _GRIDS:
+        _pretick(_joint_figure(n, _GRIDS)[0])
+    builders = {"gripper_xyz": (("gripper_xyz",), _xyz_axes),
+                "gripper_path_3d": (("gripper_path_3d",), _path_axes)}
+    if revolute is not None and len(revolute) == n:
+        panels = _position_panels(revolute)
+        builders["joint_positions"] = (("joint_positions", panels),
+                                       lambda: _positions_axes(panels))
+    for name in group:
+        key, build = builders.get(name, (None, None))
+        if key is not None and key not in _READY:
+            _READY[key] = build()
+            _pretick(_READY[key][0])
+
+
+#: tick artists made in advance per axis: what a job figure's axis usually draws (matplotlib
+#: makes more at the draw if it needs them)
+PRETICKS = {"x": 9, "y": 7, "z": 7}
+
+
+def _pretick(fig) -> None:
+    for ax in fig.axes:
+        for name, count in PRETICKS.items():
+            axis = getattr(ax, f"{name}axis", None)
+            if axis is not None:
+                axis.get_major_ticks(count)
 
 
 def _warm_up() -> None:
@@ -799,7 +856,15 @@ class _Worker:
         self.process.release(wait)
 
 
-def _start_workers(ctx, groups, n_dof=None) -> list[_Worker]:
+def _shape(n_dof, revolute) -> dict | None:
+    """The robot as the plot workers need it to make its figures in advance."""
+    if not n_dof:
+        return None
+    return {"prepare": int(n_dof),
+            "revolute": None if revolute is None else [bool(r) for r in revolute]}
+
+
+def _start_workers(ctx, groups, shape=None) -> list[_Worker]:
     """Plot workers for ``groups``: one process that forks the others (fork start method), else
     one process per group."""
     shared = ctx.get_start_method() == "fork" and hasattr(os, "fork")
@@ -810,7 +875,7 @@ def _start_workers(ctx, groups, n_dof=None) -> list[_Worker]:
         # a forked process would hold copies of this process's ends (and of the idle workers'):
         # it closes them (a spawned one gets only what it is given)
         inherited = [p for p, _ in pairs] + [w.conn for w in _IDLE] if shared else []
-        proc = ctx.Process(target=_worker_main, args=([c for _, c in pairs], batch, n_dof,
+        proc = ctx.Process(target=_worker_main, args=([c for _, c in pairs], batch, shape,
                                                       os.getpid(), inherited),
                            daemon=True, name="cycleopt-plots")
         proc.start()
@@ -832,28 +897,32 @@ def _context():
     return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
 
 
-def prestart_plot_workers(count: int = len(JOB_FIGURE_GROUPS), n_dof: int | None = None) -> None:
+def prestart_plot_workers(count: int = len(JOB_FIGURE_GROUPS), n_dof: int | None = None,
+                          revolute=None) -> None:
     """Start plot workers for the first ``count`` figure groups now, so that they import
-    matplotlib (and, given the robot's ``n_dof``, make its per-joint Figure) while this process
-    solves; ``start_job_plots`` uses them. Harmless if never used (``stop_plot_workers``, also
-    at exit)."""
+    matplotlib (and, given the robot's ``n_dof`` and which joints are ``revolute``, make its
+    figures' axes) while this process solves; ``start_job_plots`` uses them. Harmless if never
+    used (``stop_plot_workers``, also at exit)."""
     import atexit
 
     if not _IDLE:
         atexit.register(stop_plot_workers)
     try:
         if not _IDLE:
-            _IDLE.extend(_start_workers(_context(), JOB_FIGURE_GROUPS[:count], n_dof))
+            _IDLE.extend(_start_workers(_context(), JOB_FIGURE_GROUPS[:count],
+                                        _shape(n_dof, revolute)))
     except OSError as exc:  # no processes to spare: start_job_plots draws in process
         log.info("plot workers not started: %s", exc)
 
 
-def prepare_plot_workers(n_dof: int) -> None:
-    """Tell the idle plot workers the robot's number of joints: they make its per-joint
-    Figure while this process solves (``prestart_plot_workers`` before the job was loaded)."""
-    for worker in _IDLE:
+def prepare_plot_workers(n_dof: int, revolute=None) -> None:
+    """Tell the idle plot workers the robot's number of joints (and which are ``revolute``):
+    they make its figures' axes while this process solves (``prestart_plot_workers`` before
+    the job was loaded)."""
+    shape = _shape(n_dof, revolute)
+    for worker in _IDLE if shape else ():
         try:
-            worker.conn.send({"prepare": int(n_dof)})
+            worker.conn.send(shape)
         except (OSError, ValueError):  # a dead worker: JobPlots finds out and draws here
             pass
 

@@ -166,14 +166,15 @@ def test_start_job_plots_writes_every_figure_in_workers(robot, tmp_path, count, 
     """The worker processes write the same files as drawing in process, and the pixels of a
     figure are the same (both draw from the same data with the same code): with one
     prestarted worker and one started on demand, and with both prestarted in one process that
-    forks the second, each with its per-joint Figure made before the data arrives."""
+    forks the second, each with its figures' axes made before the data arrives."""
     import multiprocessing
 
     from ocp.app.plots import prestart_plot_workers, start_job_plots, stop_plot_workers
 
     final = quintic(robot, 2.0, np.arange(501) * 0.004, with_effort=True)
     ocp = quintic(robot, 1.9, np.linspace(0.0, 1.9, 31), with_effort=False)
-    prestart_plot_workers(count, n_dof=robot.n_dof if prepared else None)
+    prestart_plot_workers(count, n_dof=robot.n_dof if prepared else None,
+                          revolute=robot.is_revolute if prepared else None)
     try:
         handle = start_job_plots(tmp_path / "bg", robot, ocp, final, effort_scale=0.8, title="bg")
         written = handle.wait()
@@ -188,6 +189,34 @@ def test_start_job_plots_writes_every_figure_in_workers(robot, tmp_path, count, 
     assert handle.wait() == written  # a second wait returns the same, without new work
     assert not [p for p in (tmp_path / "bg").rglob(".*")], "temporary files left"
     assert not [c for c in multiprocessing.active_children() if c.name == "cycleopt-plots"]
+
+
+def test_figures_made_in_advance_are_taken_and_draw_the_same(robot, tmp_path, monkeypatch):
+    """A plot worker makes its figures' axes and ticks before the data arrives (``_prepare``):
+    each job figure takes the one made for it (none is left over, none is made again) and the
+    PNG is byte for byte the one of a figure made at the draw."""
+    from ocp.app import plots
+
+    final = quintic(robot, 2.0, np.arange(501) * 0.004, with_effort=True)
+    ocp = quintic(robot, 1.9, np.linspace(0.0, 1.9, 31), with_effort=False)
+    fresh = write_job_plots(tmp_path / "fresh", robot, ocp, final, title="ahead")
+    kinds = {bool(r) for r in robot.is_revolute}
+    assert kinds == {True, False}  # the paper arm: the positions figure has both panels
+    monkeypatch.setattr(plots, "_GRIDS", {})
+    monkeypatch.setattr(plots, "_READY", {})
+    for group in plots.JOB_FIGURE_GROUPS:
+        plots._prepare(group, robot.n_dof, robot.is_revolute)
+    assert set(plots._READY) == {("joint_positions", 2), ("gripper_xyz",), ("gripper_path_3d",)}
+    made = {key: id(fig) for key, (fig, _) in plots._READY.items()}
+    taken = []
+    real_save = plots._save
+    monkeypatch.setattr(plots, "_save", lambda fig, path: taken.append(id(fig))
+                        or real_save(fig, path))
+    ahead = write_job_plots(tmp_path / "ahead", robot, ocp, final, title="ahead")
+    assert plots._READY == {}
+    assert set(made.values()) <= set(taken)
+    for a, b in zip(fresh, ahead):
+        assert a.name == b.name and a.read_bytes() == b.read_bytes(), a.name
 
 
 def test_start_job_plots_reports_a_failed_figure(robot, tmp_path):
