@@ -352,6 +352,11 @@ def default_tip(urdf: Urdf, base: str) -> str:
         link = down[0].child
         if moves(down[0]):
             tip = link
+    if tip is None and down:  # (a humanoid's arms, a mobile base's wheels: no single chain)
+        raise ConfigError(f"{urdf.path}: the movable joints below link {base!r} branch at link "
+                          f"{link!r} (into {', '.join(j.name for j in down)}) before any movable "
+                          "joint, expected one chain: name tip_link (and base_link) in a robot "
+                          "file to choose one")
     if tip is None:
         raise ConfigError(f"{urdf.path}: no movable joint below link {base!r}")
     return tip

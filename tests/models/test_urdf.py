@@ -657,3 +657,45 @@ def test_closed_loop_of_joints_is_one_line_exit_2(tmp_path, old, new, loop, tip)
         lines = res.stderr.strip().splitlines()
         assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
         assert str(path) in lines[0] and f"loop of joints ({loop})" in lines[0], lines[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# shapes of real-world URDFs (minimal reproductions of files from public robot descriptions)
+# ---------------------------------------------------------------------------------------------
+def _two_arm_urdf(fixed_mount: bool) -> str:
+    """A torso with two one-joint arms (a humanoid's, a hexapod's legs, a mobile base's
+    wheels); ``fixed_mount``: the torso hangs from the root by a fixed joint (the branch is
+    then one link down)."""
+    arm = ('<link name="{s}_link"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" '
+           'izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+           '<joint name="{s}_joint" type="revolute"><parent link="torso"/><child link="{s}_link"/>'
+           '<origin xyz="0 {y} 0.5"/><axis xyz="0 1 0"/>'
+           '<limit effort="10" velocity="2" lower="-1" upper="1"/></joint>')
+    mount = ('<link name="base_link"/><joint name="mount" type="fixed"><parent link="base_link"/>'
+             '<child link="torso"/><origin xyz="0 0 1"/></joint>') if fixed_mount else ""
+    return ('<?xml version="1.0"?>\n<robot name="twoarms"><link name="torso"/>' + mount +
+            arm.format(s="left", y=0.2) + arm.format(s="right", y=-0.2) + "</robot>\n")
+
+
+@pytest.mark.parametrize("fixed_mount, root, branch", [(False, "torso", "torso"),
+                                                       (True, "base_link", "torso")])
+def test_branching_at_the_root_names_the_branch(tmp_path, fixed_mount, root, branch):
+    """Two chains and no tip_link: the movable joints are there, the chain is ambiguous (the
+    message said 'no movable joint below' the root for a hexapod, a dual-arm torso, a wheeled
+    base). With tip_link the arm is Pinocchio's."""
+    path = tmp_path / "twoarms.urdf"
+    path.write_text(_two_arm_urdf(fixed_mount))
+    res = run_cli("model", path)
+    assert res.returncode == 2, res.stdout + res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert "no movable joint" not in lines[0]
+    assert re.search(rf"{re.escape(str(path))}: .*below link '{root}' branch at link "
+                     rf"'{branch}' \(into left_joint, right_joint\).*name tip_link", lines[0])
+    (tmp_path / "left.yaml").write_text(yaml.safe_dump({"urdf": "twoarms.urdf",
+                                                        "tip_link": "left_link"}))
+    robot = load_robot(tmp_path / "left.yaml")
+    assert robot.joint_names == ["left_joint"]
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, "left_link"), seed=3, n=20),
+                  "one arm of two")
+
