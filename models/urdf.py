@@ -41,7 +41,14 @@ ROBOT_KEYS = ("name", "urdf", "base_link", "tip_link", "joint_limits", "joints",
 OVERRIDE_KEYS = ("limits", "armature")
 OVERRIDE_LIMIT_KEYS = ("position", "velocity", "acceleration", "jerk", "effort",
                        "effort_at_max_velocity")
-XACRO_NS = "ros.org/wiki/xacro"
+XACRO_NS = ("ros.org/wiki/xacro", "wiki.ros.org/xacro")  # ROS 1 docs and ROS 2 packages use both
+
+
+def _is_xacro_tag(tag) -> bool:
+    """An element in a xacro namespace (``{http://wiki.ros.org/xacro}include``); comments and
+    processing instructions have no string tag."""
+    return isinstance(tag, str) and tag.startswith("{") and any(ns in tag.split("}")[0]
+                                                                for ns in XACRO_NS)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -119,7 +126,7 @@ class _Reader:
 
 def _check_not_xacro(root, src: str) -> None:
     for elem in root.iter():
-        if XACRO_NS in elem.tag or any("${" in v or "$(" in v for v in elem.attrib.values()):
+        if _is_xacro_tag(elem.tag) or any("${" in v or "$(" in v for v in elem.attrib.values()):
             raise ConfigError(f"{src}: {elem.tag.split('}')[-1]} uses xacro, expected a plain "
                               "URDF: run xacro first (xacro FILE.urdf.xacro > FILE.urdf)")
 
@@ -363,6 +370,8 @@ def default_tip(urdf: Urdf, base: str) -> str:
 
 
 def root_link(urdf: Urdf) -> str:
+    if not urdf.links:
+        raise ConfigError(f"{urdf.path}: <robot> has no <link>, expected a robot description")
     roots = [n for n in urdf.links if urdf.parent_joint(n) is None]
     if len(roots) != 1:
         raise ConfigError(f"{urdf.path}: {len(roots)} root links ({', '.join(roots)}), expected "

@@ -519,6 +519,14 @@ BAD_URDFS = {
                                      '<robot name="two" xmlns:xacro="http://www.ros.org/wiki/xacro">'
                                      '<xacro:property name="l" value="0.3"/>'),
                       r"uses xacro.*run xacro first"),
+    # (real files) ROS 2 packages declare xacro as http://wiki.ros.org/xacro; a top-level file
+    # of includes and macro calls has no ${...}: it was read as a URDF without links
+    "xacro-wiki-namespace": (lambda t: _bad(t, '<robot name="two">',
+                                            '<robot name="two" xmlns:xacro="http://wiki.ros.org/xacro">'
+                                            '<xacro:include filename="arm.xacro"/><xacro:arm prefix=""/>'),
+                             r"include uses xacro.*run xacro first"),
+    "no-links": (lambda t: _bad(t, GOOD, '<?xml version="1.0"?>\n<robot name="two">\n</robot>\n'),
+                 r"bad\.urdf: <robot> has no <link>, expected a robot description$"),
 }
 
 
@@ -698,4 +706,13 @@ def test_branching_at_the_root_names_the_branch(tmp_path, fixed_mount, root, bra
     assert robot.joint_names == ["left_joint"]
     assert_agrees(compare(robot, pinocchio_reference(path, robot, "left_link"), seed=3, n=20),
                   "one arm of two")
+
+
+def test_plain_urdf_that_declares_the_xacro_namespace_loads(tmp_path):
+    """Files xacro wrote keep the xmlns:xacro declaration (ABB, FANUC, KUKA support
+    packages): without xacro elements they are plain URDFs, in either namespace spelling."""
+    for ns in ("http://ros.org/wiki/xacro", "http://wiki.ros.org/xacro"):
+        path = _bad(tmp_path, '<robot name="two">', f'<robot name="two" xmlns:xacro="{ns}">')
+        robot = load_robot(path)
+        assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=5, n=10), ns)
 
