@@ -40,10 +40,16 @@ def _unit(v):
     return v / np.linalg.norm(v)
 
 
+def _link_frames(robot) -> list[np.ndarray]:
+    """World pose at q = 0 of each link frame. (``call`` with a list: a casadi Function of one
+    output, a one-joint arm's, returns that output bare, not a tuple of one.)"""
+    return [np.array(f) for f in robot.functions["frames"].call([np.zeros(robot.n_dof)])]
+
+
 def _axis_frames(robot) -> list[np.ndarray]:
     """World pose at q = 0 of each joint's z-frame (its axis is the frame's z through its
     origin): the frame after joint j's origin, before A_j."""
-    frames = [np.array(f) for f in robot.functions["frames"](np.zeros(robot.n_dof))]
+    frames = _link_frames(robot)
     out, prev = [], np.eye(4)
     for j in range(robot.n_dof):
         o = robot.origin[j]
@@ -109,7 +115,7 @@ def dh_dict(robot, base: dict) -> dict | None:
             np.any(robot.alpha) or np.any(robot.beta) or np.any(robot.a) or np.any(robot.b):
         return None
     axes = _axis_frames(robot)
-    frames = [np.array(f) for f in robot.functions["frames"](np.zeros(robot.n_dof))]
+    frames = _link_frames(robot)
     tip = robot.forward_kinematics(np.zeros(robot.n_dof))
     dh = _dh_frames(axes, tip)
     joints = []

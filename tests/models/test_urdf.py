@@ -716,3 +716,22 @@ def test_plain_urdf_that_declares_the_xacro_namespace_loads(tmp_path):
         robot = load_robot(path)
         assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=5, n=10), ns)
 
+
+def test_convert_a_one_joint_chain(tmp_path):
+    """A one-joint chain (the default tip of a dual arm branching after its first joint, a
+    wheel): convert wrote no file (a traceback: the frames of one joint came back bare)."""
+    text = GOOD.replace('<limit effort="20" velocity="2" lower="-3" upper="3"/></joint>',
+                        '<limit effort="20" velocity="2" lower="-3" upper="3"/></joint>'
+                        '<link name="l3"/>'
+                        '<joint name="j3" type="revolute"><parent link="l1"/><child link="l3"/>'
+                        '<axis xyz="1 0 0"/><limit effort="5" velocity="2" lower="-1" upper="1"/>'
+                        '</joint>')
+    path = tmp_path / "one.urdf"
+    path.write_text(text)
+    res = run_cli("convert", path, "-o", tmp_path / "one.yaml")
+    assert res.returncode == 0 and "Traceback" not in res.stderr, res.stderr
+    robot = load_robot(tmp_path / "one.yaml")
+    assert robot.n_dof == 1
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, "l1"), seed=6, n=20),
+                  "converted one-joint chain")
+
