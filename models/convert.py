@@ -193,7 +193,9 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         if math.isinf(v):
             return ".inf" if v > 0 else "-.inf"
-        return repr(_num(v))
+        text = repr(_num(v))
+        # YAML 1.1 (PyYAML) reads 1e-06 as a string: its floats need a dot in the mantissa
+        return text.replace("e", ".0e") if "e" in text and "." not in text else text
     return repr(v) if isinstance(v, str) and not v.replace("_", "").isalnum() else str(v)
 
 

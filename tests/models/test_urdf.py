@@ -735,3 +735,22 @@ def test_convert_a_one_joint_chain(tmp_path):
     assert_agrees(compare(robot, pinocchio_reference(path, robot, "l1"), seed=6, n=20),
                   "converted one-joint chain")
 
+
+def test_converted_small_inertias_read_back_as_numbers(tmp_path):
+    """URDF inertias such as ixy="-4e-06" (CAD exports): convert wrote them as Python's repr,
+    1e-06, which YAML 1.1 reads as a string; loading the converted file failed."""
+    from models.convert import _fmt as _fmt_number
+
+    for v in (1e-06, -4e-06, 2.5e-07, 1e20, -3e-10, 0.001):
+        assert yaml.safe_load(_fmt_number(v)) == v
+    text = GOOD.replace('ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"',
+                        'ixx="1e-06" iyy="2e-06" izz="2e-06" ixy="0" ixz="0" iyz="-1e-07"')
+    path = tmp_path / "small.urdf"
+    path.write_text(text)
+    out, _ = convert(path)
+    assert re.search(r"[\[ ]-?[1-9]\.0e-0[67]\b", out), out  # the case that was a string
+    conv = tmp_path / "small.yaml"
+    conv.write_text(out)
+    robot = load_robot(conv)
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=7, n=20),
+                  "converted small inertias")
