@@ -519,6 +519,14 @@ BAD_URDFS = {
                                      '<robot name="two" xmlns:xacro="http://www.ros.org/wiki/xacro">'
                                      '<xacro:property name="l" value="0.3"/>'),
                       r"uses xacro.*run xacro first"),
+    # (real files) ROS 2 packages declare xacro as http://wiki.ros.org/xacro; a top-level file
+    # of includes and macro calls has no ${...}: it was read as a URDF without links
+    "xacro-wiki-namespace": (lambda t: _bad(t, '<robot name="two">',
+                                            '<robot name="two" xmlns:xacro="http://wiki.ros.org/xacro">'
+                                            '<xacro:include filename="arm.xacro"/><xacro:arm prefix=""/>'),
+                             r"include uses xacro.*run xacro first"),
+    "no-links": (lambda t: _bad(t, GOOD, '<?xml version="1.0"?>\n<robot name="two">\n</robot>\n'),
+                 r"bad\.urdf: <robot> has no <link>, expected a robot description$"),
 }
 
 
@@ -657,3 +665,92 @@ def test_closed_loop_of_joints_is_one_line_exit_2(tmp_path, old, new, loop, tip)
         lines = res.stderr.strip().splitlines()
         assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
         assert str(path) in lines[0] and f"loop of joints ({loop})" in lines[0], lines[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# shapes of real-world URDFs (minimal reproductions of files from public robot descriptions)
+# ---------------------------------------------------------------------------------------------
+def _two_arm_urdf(fixed_mount: bool) -> str:
+    """A torso with two one-joint arms (a humanoid's, a hexapod's legs, a mobile base's
+    wheels); ``fixed_mount``: the torso hangs from the root by a fixed joint (the branch is
+    then one link down)."""
+    arm = ('<link name="{s}_link"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" '
+           'izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+           '<joint name="{s}_joint" type="revolute"><parent link="torso"/><child link="{s}_link"/>'
+           '<origin xyz="0 {y} 0.5"/><axis xyz="0 1 0"/>'
+           '<limit effort="10" velocity="2" lower="-1" upper="1"/></joint>')
+    mount = ('<link name="base_link"/><joint name="mount" type="fixed"><parent link="base_link"/>'
+             '<child link="torso"/><origin xyz="0 0 1"/></joint>') if fixed_mount else ""
+    return ('<?xml version="1.0"?>\n<robot name="twoarms"><link name="torso"/>' + mount +
+            arm.format(s="left", y=0.2) + arm.format(s="right", y=-0.2) + "</robot>\n")
+
+
+@pytest.mark.parametrize("fixed_mount, root, branch", [(False, "torso", "torso"),
+                                                       (True, "base_link", "torso")])
+def test_branching_at_the_root_names_the_branch(tmp_path, fixed_mount, root, branch):
+    """Two chains and no tip_link: the movable joints are there, the chain is ambiguous (the
+    message said 'no movable joint below' the root for a hexapod, a dual-arm torso, a wheeled
+    base). With tip_link the arm is Pinocchio's."""
+    path = tmp_path / "twoarms.urdf"
+    path.write_text(_two_arm_urdf(fixed_mount))
+    res = run_cli("model", path)
+    assert res.returncode == 2, res.stdout + res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert "no movable joint" not in lines[0]
+    assert re.search(rf"{re.escape(str(path))}: .*below link '{root}' branch at link "
+                     rf"'{branch}' \(into left_joint, right_joint\).*name tip_link", lines[0])
+    (tmp_path / "left.yaml").write_text(yaml.safe_dump({"urdf": "twoarms.urdf",
+                                                        "tip_link": "left_link"}))
+    robot = load_robot(tmp_path / "left.yaml")
+    assert robot.joint_names == ["left_joint"]
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, "left_link"), seed=3, n=20),
+                  "one arm of two")
+
+
+def test_plain_urdf_that_declares_the_xacro_namespace_loads(tmp_path):
+    """Files xacro wrote keep the xmlns:xacro declaration (ABB, FANUC, KUKA support
+    packages): without xacro elements they are plain URDFs, in either namespace spelling."""
+    for ns in ("http://ros.org/wiki/xacro", "http://wiki.ros.org/xacro"):
+        path = _bad(tmp_path, '<robot name="two">', f'<robot name="two" xmlns:xacro="{ns}">')
+        robot = load_robot(path)
+        assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=5, n=10), ns)
+
+
+def test_convert_a_one_joint_chain(tmp_path):
+    """A one-joint chain (the default tip of a dual arm branching after its first joint, a
+    wheel): convert wrote no file (a traceback: the frames of one joint came back bare)."""
+    text = GOOD.replace('<limit effort="20" velocity="2" lower="-3" upper="3"/></joint>',
+                        '<limit effort="20" velocity="2" lower="-3" upper="3"/></joint>'
+                        '<link name="l3"/>'
+                        '<joint name="j3" type="revolute"><parent link="l1"/><child link="l3"/>'
+                        '<axis xyz="1 0 0"/><limit effort="5" velocity="2" lower="-1" upper="1"/>'
+                        '</joint>')
+    path = tmp_path / "one.urdf"
+    path.write_text(text)
+    res = run_cli("convert", path, "-o", tmp_path / "one.yaml")
+    assert res.returncode == 0 and "Traceback" not in res.stderr, res.stderr
+    robot = load_robot(tmp_path / "one.yaml")
+    assert robot.n_dof == 1
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, "l1"), seed=6, n=20),
+                  "converted one-joint chain")
+
+
+def test_converted_small_inertias_read_back_as_numbers(tmp_path):
+    """URDF inertias such as ixy="-4e-06" (CAD exports): convert wrote them as Python's repr,
+    1e-06, which YAML 1.1 reads as a string; loading the converted file failed."""
+    from models.convert import _fmt as _fmt_number
+
+    for v in (1e-06, -4e-06, 2.5e-07, 1e20, -3e-10, 0.001):
+        assert yaml.safe_load(_fmt_number(v)) == v
+    text = GOOD.replace('ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"',
+                        'ixx="1e-06" iyy="2e-06" izz="2e-06" ixy="0" ixz="0" iyz="-1e-07"')
+    path = tmp_path / "small.urdf"
+    path.write_text(text)
+    out, _ = convert(path)
+    assert re.search(r"[\[ ]-?[1-9]\.0e-0[67]\b", out), out  # the case that was a string
+    conv = tmp_path / "small.yaml"
+    conv.write_text(out)
+    robot = load_robot(conv)
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=7, n=20),
+                  "converted small inertias")
