@@ -340,24 +340,38 @@ class Chain:
     massless: list[str]  # moving URDF links without <inertial>
 
 
+def _moves(joint) -> bool:  # floating and planar joints count: on the chain they are an error
+    return joint.type != "fixed"
+
+
+def movable_branches(urdf: Urdf, link: str) -> list[UrdfJoint]:
+    """The joints below ``link`` that move or lead to one that does."""
+    def movable_below(name):
+        return any(_moves(j) or movable_below(j.child) for j in urdf.children(name))
+
+    return [j for j in urdf.children(link) if _moves(j) or movable_below(j.child)]
+
+
+def _moving_below(urdf: Urdf, link: str) -> list[UrdfJoint]:
+    """The first movable joints below ``link``, past fixed joints (none: the chain ends)."""
+    down = movable_branches(urdf, link)
+    while len(down) == 1 and not _moves(down[0]):
+        down = movable_branches(urdf, down[0].child)
+    return [j for j in down if _moves(j)] or down
+
+
 def default_tip(urdf: Urdf, base: str) -> str:
     """The end of the only movable chain below ``base``: walk down while exactly one child
     subtree holds a movable joint; the child link of the last movable joint passed."""
-    def moves(j):  # floating and planar joints count: on the chain they are an error
-        return j.type != "fixed"
-
-    def movable_below(link):
-        return any(moves(j) or movable_below(j.child) for j in urdf.children(link))
-
     if base not in urdf.links:
         raise ConfigError(f"{urdf.path}: base_link {base!r} names no <link> of this URDF")
     link, tip = base, None
     while True:
-        down = [j for j in urdf.children(link) if moves(j) or movable_below(j.child)]
+        down = movable_branches(urdf, link)
         if len(down) != 1:
             break
         link = down[0].child
-        if moves(down[0]):
+        if _moves(down[0]):
             tip = link
     if tip is None and down:  # (a humanoid's arms, a mobile base's wheels: no single chain)
         raise ConfigError(f"{urdf.path}: the movable joints below link {base!r} branch at link "
@@ -552,6 +566,11 @@ def urdf_robot(data: dict, src: str, base_dir=None) -> tuple[dict, list[str], Ch
         notes.insert(0, f"links without <inertial> are massless: {', '.join(chain.massless)} "
                      "(where inertias are missing or placeholders, cycle times are not "
                      "torque-limited)")
+    below = _moving_below(urdf, chain.tip_link) if tip is None else []
+    if below:  # the default tip stopped where the chain branches (a gripper's fingers, arms)
+        notes.insert(0, f"no tip_link: the chain ends at link {chain.tip_link!r}, below which "
+                     f"the movable joints branch ({', '.join(j.name for j in below)}: held at "
+                     "zero); name tip_link in a robot file to take one branch")
     out = {"name": data.get("name", urdf.name), "joints": joints,
            "gravity": data.get("gravity", [0.0, 0.0, -9.81]),
            "tool": _tool_dict(chain.tip, tool)}

@@ -754,3 +754,37 @@ def test_converted_small_inertias_read_back_as_numbers(tmp_path):
     robot = load_robot(conv)
     assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=7, n=20),
                   "converted small inertias")
+
+
+def _with_gripper(text: str) -> str:
+    """GOOD with a hand on l2 (a fixed joint) and two prismatic fingers on the hand."""
+    finger = ('<link name="{s}"/><joint name="{s}_joint" type="prismatic"><parent link="hand"/>'
+              '<child link="{s}"/><axis xyz="0 {y} 0"/>'
+              '<limit effort="5" velocity="0.1" lower="0" upper="0.04"/></joint>')
+    hand = ('<link name="hand"/><joint name="hand_mount" type="fixed"><parent link="l2"/>'
+            '<child link="hand"/><origin xyz="0 0 0.1"/></joint>')
+    return text.replace("</robot>", hand + finger.format(s="finger_l", y=1)
+                        + finger.format(s="finger_r", y=-1) + "</robot>")
+
+
+def test_default_tip_at_a_branch_is_noted(tmp_path):
+    """No tip_link and a chain that branches below its last joint (a gripper's fingers, the
+    arms of a torso): the chain stops there, as before, and the note says where and names the
+    joints it holds at zero (it was silent: a dual-arm file became a one-joint robot)."""
+    path = tmp_path / "gripper.urdf"
+    path.write_text(_with_gripper(GOOD))
+    robot = load_robot(path)
+    assert robot.joint_names == ["j1", "j2"]
+    notes = [n for n in robot.notes if n.startswith("no tip_link")]
+    assert len(notes) == 1, robot.notes
+    assert "link 'l2'" in notes[0] and "(finger_l_joint, finger_r_joint: held at zero)" in notes[0]
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=8, n=10),
+                  "arm with its fingers held")
+    res = run_cli("model", path)
+    assert res.returncode == 0 and "no tip_link: the chain ends at link 'l2'" in res.stdout
+    (tmp_path / "arm.yaml").write_text(yaml.safe_dump({"urdf": "gripper.urdf",
+                                                       "tip_link": "hand"}))
+    assert not [n for n in load_robot(tmp_path / "arm.yaml").notes if "tip_link" in n]
+    plain = tmp_path / "plain.urdf"  # a chain that simply ends: nothing to note
+    plain.write_text(GOOD)
+    assert not [n for n in load_robot(plain).notes if "tip_link" in n]
