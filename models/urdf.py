@@ -61,6 +61,9 @@ class UrdfLink:
     com: np.ndarray = field(default_factory=lambda: np.zeros(3))
     inertia: np.ndarray = field(default_factory=lambda: np.zeros(6))  # about the COM, link axes
     has_inertial: bool = False
+    #: what is physically wrong with its inertial (a negative mass, an impossible tensor): an
+    #: error where the chain uses the link, nothing where it does not (another arm's hand)
+    problems: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -100,9 +103,12 @@ class _Reader:
         self.src = src
         self.problems: list[str] = []
 
-    def fail(self, where: str, attr: str | None, value, expected: str) -> None:
+    def line(self, where: str, attr: str | None, value, expected: str) -> str:
         what = f" {attr} = {value!r}" if attr else ""
-        self.problems.append(f"{self.src}: {where}{what}, {expected}")
+        return f"{self.src}: {where}{what}, {expected}"
+
+    def fail(self, where: str, attr: str | None, value, expected: str) -> None:
+        self.problems.append(self.line(where, attr, value, expected))
 
     def floats(self, elem, attr: str, n: int, where: str, default=None):
         text = elem.get(attr) if elem is not None else None
@@ -214,7 +220,8 @@ def _parse_link(rd: _Reader, el) -> UrdfLink | None:
         rd.fail(f"{where} <inertial>", None, None, "has no <mass value=...>")
         mass = 0.0
     elif mass < 0:
-        rd.fail(f"{where} <inertial><mass>", "value", mass_el.get("value"), "must be >= 0")
+        lk.problems.append(rd.line(f"{where} <inertial><mass>", "value", mass_el.get("value"),
+                                   "must be >= 0"))
     org = inertial.find("origin")
     xyz = rd.floats(org, "xyz", 3, f"{where} <inertial><origin>", default=[0.0] * 3)
     rpy = rd.floats(org, "rpy", 3, f"{where} <inertial><origin>", default=[0.0] * 3)
@@ -231,7 +238,8 @@ def _parse_link(rd: _Reader, el) -> UrdfLink | None:
         if why:
             attrs = " ".join(f"{k}={in_el.get(k)}" for k in ("ixx", "iyy", "izz", "ixy", "ixz",
                                                              "iyz"))
-            rd.fail(f"{where} <inertial><inertia>", None, None, f"{attrs}: {why}")
+            lk.problems.append(rd.line(f"{where} <inertial><inertia>", None, None,
+                                       f"{attrs}: {why}"))
     # inertia about the COM in the inertial frame -> link frame (the body's own COM stays)
     _, com, inertia = transform_body(mass, [0.0, 0.0, 0.0], six, pose_matrix(xyz, rpy))
     lk.mass, lk.com, lk.inertia, lk.has_inertial = max(mass, 0.0), com, inertia, True
@@ -410,19 +418,21 @@ def chain_path(urdf: Urdf, base: str, tip: str) -> list[UrdfJoint]:
 
 
 def _lump(urdf: Urdf, link: str, pose: np.ndarray, skip: str | None, out: ChainJoint | None,
-          massless: list[str]) -> None:
+          massless: list[str], bad: list[str]) -> None:
     """Add ``link`` and every subtree hanging from it (but the joint ``skip``), at q = 0, to
-    ``out`` (None: the fixed base, whose bodies do not matter). ``pose``: our frame <- link."""
+    ``out`` (None: the fixed base, whose bodies do not matter); ``bad`` collects the inertial
+    problems of the links added. ``pose``: our frame <- link."""
     lk = urdf.links[link]
     if out is not None:
         out.links.append(link)
+        bad.extend(lk.problems)
         if lk.has_inertial:
             out.bodies.append(transform_body(lk.mass, lk.com, lk.inertia, pose))
         else:
             massless.append(link)
     for jt in urdf.children(link):
         if jt.name != skip:  # off the chain: held at q = 0, so only its origin
-            _lump(urdf, jt.child, pose @ jt.origin, None, out, massless)
+            _lump(urdf, jt.child, pose @ jt.origin, None, out, massless, bad)
 
 
 def build_chain(urdf: Urdf, base: str, tip: str, mount: np.ndarray | None = None) -> Chain:
@@ -445,9 +455,9 @@ def build_chain(urdf: Urdf, base: str, tip: str, mount: np.ndarray | None = None
     if problems:
         raise ConfigError(problems, urdf.path)
     pose = np.eye(4) if mount is None else np.asarray(mount, float)  # our frame <- link
-    current, joints, massless = None, [], []
+    current, joints, massless, bad = None, [], [], []
     for jt in path:
-        _lump(urdf, jt.parent, pose, jt.name, current, massless)
+        _lump(urdf, jt.parent, pose, jt.name, current, massless, bad)
         if jt.type == "fixed":  # merged: the child link is part of the same body
             pose = pose @ jt.origin
             continue
@@ -459,7 +469,9 @@ def build_chain(urdf: Urdf, base: str, tip: str, mount: np.ndarray | None = None
     if not joints:
         raise ConfigError(f"{urdf.path}: no movable joint between base_link {base!r} and "
                           f"tip_link {tip!r}")
-    _lump(urdf, tip, pose, None, current, massless)
+    _lump(urdf, tip, pose, None, current, massless, bad)
+    if bad:
+        raise ConfigError(bad, urdf.path)
     return Chain(urdf, base, tip, joints, pose, massless)
 
 

@@ -788,3 +788,40 @@ def test_default_tip_at_a_branch_is_noted(tmp_path):
     plain = tmp_path / "plain.urdf"  # a chain that simply ends: nothing to note
     plain.write_text(GOOD)
     assert not [n for n in load_robot(plain).notes if "tip_link" in n]
+
+
+BAD_TENSOR = '<inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.5" ixy="0" ixz="0" iyz="0"/></inertial>'
+
+
+@pytest.mark.parametrize("where", ["beside the base", "on the other arm"])
+def test_impossible_inertia_of_a_link_the_chain_does_not_use(tmp_path, where):
+    """A link whose inertia breaks the triangle inequality (CAD exports have them) blocked
+    every chain of the file: the other arm's, a part bolted to the fixed base. Such a link
+    does not move with the chain, so the chain loads (Pinocchio's, which ignores the link);
+    in a lumped finger it is still an error (below)."""
+    if where == "beside the base":
+        text = GOOD.replace('<link name="other"/>', f'<link name="other">{BAD_TENSOR}</link>')
+        path, tip, robot_file = tmp_path / "base.urdf", "l2", None
+    else:
+        text = _two_arm_urdf(fixed_mount=True).replace(
+            '<link name="right_link"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" '
+            'izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>',
+            f'<link name="right_link">{BAD_TENSOR}</link>')
+        assert BAD_TENSOR in text
+        path, tip = tmp_path / "twoarms.urdf", "left_link"
+        robot_file = {"urdf": path.name, "tip_link": tip}
+    path.write_text(text)
+    if robot_file:
+        (tmp_path / "arm.yaml").write_text(yaml.safe_dump(robot_file))
+    robot = load_robot(tmp_path / "arm.yaml" if robot_file else path)
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, tip), seed=9, n=10), where)
+
+
+def test_impossible_inertia_of_a_lumped_finger_is_an_error(tmp_path):
+    text = _with_gripper(GOOD).replace('<link name="finger_l"/>',
+                                       f'<link name="finger_l">{BAD_TENSOR}</link>')
+    path = tmp_path / "finger.urdf"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=r"<link name='finger_l'> <inertial><inertia>, ixx=0.01 "
+                                          r"iyy=0.01 izz=0.5.*triangle inequality"):
+        load_robot(path)
