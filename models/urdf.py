@@ -368,6 +368,16 @@ def _moving_below(urdf: Urdf, link: str) -> list[UrdfJoint]:
     return [j for j in down if _moves(j)] or down
 
 
+def _arm_branches(urdf: Urdf, down: list[UrdfJoint]) -> list[UrdfJoint]:
+    """``down`` without the branches that hold only floating or planar joints (a tracked
+    object, a camera on a free joint beside the arm), if that leaves one: those are no arm."""
+    def arm_below(name):
+        return any(j.type in MOVABLE or arm_below(j.child) for j in urdf.children(name))
+
+    arm = [j for j in down if j.type in MOVABLE or arm_below(j.child)]
+    return arm if len(down) > 1 and len(arm) == 1 else down
+
+
 def default_tip(urdf: Urdf, base: str) -> str:
     """The end of the only movable chain below ``base``: walk down while exactly one child
     subtree holds a movable joint; the child link of the last movable joint passed."""
@@ -375,7 +385,7 @@ def default_tip(urdf: Urdf, base: str) -> str:
         raise ConfigError(f"{urdf.path}: base_link {base!r} names no <link> of this URDF")
     link, tip = base, None
     while True:
-        down = movable_branches(urdf, link)
+        down = _arm_branches(urdf, movable_branches(urdf, link))
         if len(down) != 1:
             break
         link = down[0].child

@@ -825,3 +825,29 @@ def test_impossible_inertia_of_a_lumped_finger_is_an_error(tmp_path):
     with pytest.raises(ConfigError, match=r"<link name='finger_l'> <inertial><inertia>, ixx=0.01 "
                                           r"iyy=0.01 izz=0.5.*triangle inequality"):
         load_robot(path)
+
+
+@pytest.mark.parametrize("kind", ["floating", "planar"])
+def test_free_body_beside_the_arm_is_no_branch_of_it(tmp_path, kind):
+    """A camera or a tracked object on a floating (planar) joint beside the arm (urdfdom's
+    full robot): with no tip_link the root was a branch point and the file needed one; the
+    arm is the only chain of arm joints, so it is the default (Pinocchio, the free joint
+    locked)."""
+    free = (f'<link name="thing"><inertial><mass value="0.5"/><inertia ixx="0.01" iyy="0.01" '
+            f'izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+            f'<link name="thing_mount"/>'
+            f'<joint name="thing_mount_joint" type="fixed"><parent link="base"/>'
+            f'<child link="thing_mount"/><origin xyz="1 0 0"/></joint>'
+            f'<joint name="thing_joint" type="{kind}"><parent link="thing_mount"/>'
+            f'<child link="thing"/></joint>')
+    path = tmp_path / "free.urdf"
+    path.write_text(GOOD.replace("</robot>", free + "</robot>"))
+    robot = load_robot(path)
+    assert robot.joint_names == ["j1", "j2"]
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, "l2"), seed=10, n=10), kind)
+    two = tmp_path / "two.urdf"  # a second arm beside it is still a branch: tip_link needed
+    two.write_text(GOOD.replace("</robot>", free.replace(f'type="{kind}"', 'type="revolute"')
+                                .replace('</joint>', '<limit effort="1" velocity="1" lower="-1" '
+                                         'upper="1"/></joint>') + "</robot>"))
+    with pytest.raises(ConfigError, match=r"branch at link 'base'.*name tip_link"):
+        load_robot(two)
