@@ -180,8 +180,8 @@ def _render_png(fig) -> bytes:
     return png_bytes(rgba[..., :3], DPI)
 
 
-#: zlib level of the PNGs: 1 is a third of the encoding time of the default 6, files ~10 %
-#: larger (plots are mostly flat white, which any level compresses)
+#: zlib level of the PNGs: 1 is 40 % of the encoding time of the default 6 (10 ms against 26
+#: ms for the efforts figure), files 16 % larger
 PNG_LEVEL = 1
 
 
