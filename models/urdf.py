@@ -137,6 +137,29 @@ def _check_not_xacro(root, src: str) -> None:
                               "URDF: run xacro first (xacro FILE.urdf.xacro > FILE.urdf)")
 
 
+def _read_xml(p: Path, src: str):
+    """The parsed XML of a URDF file, or one line saying why not."""
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{src}: cannot read URDF ({exc.__class__.__name__}: {exc})") from exc
+    try:  # (bytes: the parser decodes them as the XML declaration says, UTF-8 by default)
+        root = ET.fromstring(data)
+    except ET.ParseError as exc:
+        if "unbound prefix" in str(exc) and b"xacro" in data:
+            raise ConfigError(f"{src}: uses xacro, expected a plain URDF: run xacro first") \
+                from exc
+        hint = ""
+        if "encoding" not in data[:200].decode("ascii", "replace"):
+            try:
+                data.decode("utf-8")
+            except UnicodeDecodeError:  # (a Latin-1 export without its declaration)
+                hint = ": the file is not UTF-8, declare its encoding (<?xml version=\"1.0\" " \
+                       "encoding=\"ISO-8859-1\"?>)"
+        raise ConfigError(f"{src}: not well-formed XML ({exc}){hint}") from exc
+    return root
+
+
 def parse_urdf(path) -> Urdf:
     """Read a URDF file; ``ConfigError`` for anything that is not a usable plain URDF."""
     p = Path(path)
@@ -147,17 +170,7 @@ def parse_urdf(path) -> Urdf:
                           f"(xacro {p.name} > {stem}.urdf)")
     if not p.is_file():
         raise ConfigError(f"{src}: URDF file not found")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{src}: cannot read URDF ({exc.__class__.__name__}: {exc})") from exc
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        if "unbound prefix" in str(exc) and "xacro" in text:
-            raise ConfigError(f"{src}: uses xacro, expected a plain URDF: run xacro first") \
-                from exc
-        raise ConfigError(f"{src}: not well-formed XML ({exc})") from exc
+    root = _read_xml(p, src)
     _check_not_xacro(root, src)
     if root.tag != "robot":
         raise ConfigError(f"{src}: root element <{root.tag}>, expected <robot>")

@@ -851,3 +851,34 @@ def test_free_body_beside_the_arm_is_no_branch_of_it(tmp_path, kind):
                                          'upper="1"/></joint>') + "</robot>"))
     with pytest.raises(ConfigError, match=r"branch at link 'base'.*name tip_link"):
         load_robot(two)
+
+
+@pytest.mark.parametrize("encoding", ["ISO-8859-1", "UTF-8-BOM", "UTF-16"])
+def test_urdf_in_the_encoding_its_declaration_names(tmp_path, encoding):
+    """XML says which encoding a file is in: a Latin-1 file with accented comments (a European
+    maker's export) failed with 'cannot read URDF (UnicodeDecodeError ...)'. The model is
+    Pinocchio's of the same robot written in UTF-8."""
+    plain = tmp_path / "plain.urdf"
+    plain.write_text(GOOD)
+    body = GOOD.replace('<?xml version="1.0"?>\n', "").replace(
+        "<robot", "<!-- Gelenk für Achse 1, Länge in Metern -->\n<robot", 1)
+    path = tmp_path / "encoded.urdf"
+    if encoding == "UTF-8-BOM":
+        path.write_bytes(b"\xef\xbb\xbf" + ('<?xml version="1.0"?>\n' + body).encode())
+    else:
+        path.write_bytes((f'<?xml version="1.0" encoding="{encoding}"?>\n' + body)
+                         .encode(encoding.lower()))
+    assert "für".encode() not in path.read_bytes()[3:] or encoding == "UTF-8-BOM"
+    robot = load_robot(path)
+    assert_agrees(compare(robot, pinocchio_reference(plain, robot, "l2"), seed=11, n=10),
+                  encoding)
+
+
+def test_latin1_urdf_without_its_declaration_says_so(tmp_path):
+    path = tmp_path / "latin1.urdf"
+    path.write_bytes(GOOD.replace("<robot", "<!-- Länge -->\n<robot", 1).encode("latin-1"))
+    res = run_cli("model", path)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert lines[0].startswith(f"error: {path}: not well-formed XML")
+    assert "not UTF-8, declare its encoding" in lines[0]
