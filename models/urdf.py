@@ -261,6 +261,9 @@ def _parse_link(rd: _Reader, el) -> UrdfLink | None:
 
 def _parse_joint(rd: _Reader, el, links) -> UrdfJoint | None:
     name = el.get("name")
+    if not name:
+        rd.fail("<joint>", "name", name, "expected a joint name")
+        return None
     where = _where("joint", name)
     kind = el.get("type")
     if kind not in KNOWN_TYPES:

@@ -525,6 +525,10 @@ BAD_URDFS = {
                                             '<robot name="two" xmlns:xacro="http://wiki.ros.org/xacro">'
                                             '<xacro:include filename="arm.xacro"/><xacro:arm prefix=""/>'),
                              r"include uses xacro.*run xacro first"),
+    # (fuzzing real files) a joint without a name was taken, named None: a traceback later
+    "joint-without-name": (lambda t: _bad(t, '<joint name="j2" type="revolute">',
+                                          '<joint type="revolute">'),
+                           r"bad\.urdf: <joint> name = None, expected a joint name$"),
     "no-links": (lambda t: _bad(t, GOOD, '<?xml version="1.0"?>\n<robot name="two">\n</robot>\n'),
                  r"bad\.urdf: <robot> has no <link>, expected a robot description$"),
 }
