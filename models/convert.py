@@ -19,11 +19,13 @@ no length exceeds ``MAX_DH_LENGTH`` (nearly parallel skew axes); else the origin
 
 from __future__ import annotations
 
+import json
 import math
 import textwrap
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from .dynamics import pose_matrix
 from .errors import ConfigError
@@ -196,7 +198,10 @@ def _fmt(v) -> str:
         text = repr(_num(v))
         # YAML 1.1 (PyYAML) reads 1e-06 as a string: its floats need a dot in the mantissa
         return text.replace("e", ".0e") if "e" in text and "." not in text else text
-    return repr(v) if isinstance(v, str) and not v.replace("_", "").isalnum() else str(v)
+    if isinstance(v, str):  # bare only where YAML reads the same string back (not 0, yes, 0x10)
+        bare = v.replace("_", "").isalnum() and yaml.safe_load(v) == v
+        return v if bare else json.dumps(v)
+    return str(v)
 
 
 def _deg(v: float) -> str:

@@ -886,3 +886,32 @@ def test_latin1_urdf_without_its_declaration_says_so(tmp_path):
     assert res.returncode == 2 and len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
     assert lines[0].startswith(f"error: {path}: not well-formed XML")
     assert "not UTF-8, declare its encoding" in lines[0]
+
+
+def test_converted_names_read_back_as_the_same_strings(tmp_path):
+    """Joint names that YAML reads as numbers or booleans (0, 0x10, yes, null; a robot named
+    on): convert wrote them bare and the converted file did not load (0x10 came back as 16);
+    they are quoted now, and the names are the URDF's."""
+    names = {"j1": "0", "j2": "0x10"}
+    text = GOOD.replace('<robot name="two">', '<robot name="on">')
+    for old, new in names.items():
+        text = text.replace(f'name="{old}"', f'name="{new}"')
+    text = text.replace('<link name="other"/>', '<link name="other"/><link name="tip">'
+                        '<inertial><mass value="0.5"/><inertia ixx="0.01" iyy="0.01" izz="0.01" '
+                        'ixy="0" ixz="0" iyz="0"/></inertial></link>'
+                        '<joint name="yes" type="revolute"><parent link="l2"/><child link="tip"/>'
+                        '<axis xyz="1 0 0"/><limit effort="5" velocity="1" lower="-1" upper="1"/>'
+                        '</joint>')
+    path = tmp_path / "names.urdf"
+    path.write_text(text)
+    out, _ = convert(path)
+    conv = tmp_path / "names.yaml"
+    conv.write_text(out)
+    robot = load_robot(conv)
+    assert robot.joint_names == ["0", "0x10", "yes"] and robot.name == "on"
+    assert_agrees(compare(robot, pinocchio_reference(path, robot, "tip"), seed=12, n=10),
+                  "converted odd names")
+    from models.convert import _fmt
+
+    for v in ("0", "0x10", "yes", "null", "1e3", "a b", "it's", 'say "hi"', "plain_name", "ü"):
+        assert yaml.safe_load(f"k: {_fmt(v)}")["k"] == v
