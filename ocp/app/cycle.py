@@ -102,7 +102,7 @@ def build_cycle(job: Job) -> CycleSetup:
             q_target=q_t if fix else None, effort_scale=job.torque_scale,
             source=f"{job.source}: moves[{k}]", limit_jerk=job.ocp_jerk, start_linked=k > 0,
             start_moving=bool(before and before.via), end_moving=mv.via,
-            end_tolerance=mv.tolerance)
+            end_tolerance=mv.solved_tolerance)
         prob.check_feasible()
         problems.append(prob)
         methods.append(Collocation(mv.intervals or job.intervals, job.scheme, job.degree))

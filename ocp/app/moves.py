@@ -30,6 +30,11 @@ from models.validate import Checker
 
 MOVE_KEYS = ("name", "target", "via", "tolerance", "law", "dwell", "payload", "intervals")
 MOVE_LAWS = ("free", "path", "accel_decel", "constant_acceleration")
+#: a via tolerance below this is solved as an exact via (tolerance 0): a ball of nearly no
+#: radius is a degenerate constraint (its gradient vanishes at the via), on which IPOPT
+#: wandered to the CPU budget (2e-14 m, found by fuzzing); a micrometre is below any arm's
+#: repeatability
+MIN_VIA_TOLERANCE = 1e-6
 
 
 @dataclass
@@ -46,6 +51,11 @@ class Move:
     payload: dict | None = None
     intervals: int | None = None
     raw: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def solved_tolerance(self) -> float:
+        """The via's tolerance as the OCP has it: 0 (an exact via) below MIN_VIA_TOLERANCE."""
+        return self.tolerance if self.tolerance >= MIN_VIA_TOLERANCE else 0.0
 
     @property
     def to_start(self) -> bool:
@@ -164,7 +174,7 @@ def _check_sequence(chk: Checker, moves: list[Move]) -> None:
         if prev is not None and prev.via and m.law == "accel_decel":
             chk.fail(f"{p}.law.type", m.law, f"accel_decel starts at rest, but "
                      f"moves[{i - 1}] is a via: make it a stop or use free or path")
-        if prev is not None and prev.via and prev.tolerance > 0 and m.law == "path":
+        if prev is not None and prev.via and prev.solved_tolerance > 0 and m.law == "path":
             chk.fail(f"{p}.law.type", m.law, f"a straight line cannot start at "
                      f"moves[{i - 1}]'s via, passed within a tolerance: set its tolerance 0 "
                      "or use law free")

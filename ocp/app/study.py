@@ -705,7 +705,7 @@ def _case_doc(base: dict, axes, combo, op, folder: Path, robot_files: dict) -> d
 def _group(job) -> str:
     """The problem structure of a case (what one cached NLP serves)."""
     if job.is_cycle:  # a cycle: its moves' laws, kinds and meshes
-        return repr((job.robot.geometry, tuple((m.law, m.via, m.tolerance > 0, m.intervals,
+        return repr((job.robot.geometry, tuple((m.law, m.via, m.solved_tolerance > 0, m.intervals,
                                                 m.target is None or m.target.joints is not None)
                                                for m in job.moves), job.intervals, job.scheme,
                      tuple(sorted(job.solver.items()))))

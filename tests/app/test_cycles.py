@@ -590,3 +590,26 @@ def test_a_cycle_that_did_not_converge_says_whether_its_moves_solved_alone():
         first, {"start": "moves alone", "status": "not finished: Maximum_CpuTime_Exceeded",
                 "iterations": 0}])
     assert "every move solved" not in out_of_time and "raise solver.max_cpu_time" in out_of_time
+
+
+@pytest.mark.parametrize("tolerance, solved", [(2e-14, 0.0), (9.9e-7, 0.0), (1e-6, 1e-6),
+                                               (0.02, 0.02)])
+def test_a_via_tolerance_under_a_micrometre_is_an_exact_via(root, tolerance, solved):
+    """(fuzzing) A via tolerance of 2e-14 m: a ball of nearly no radius, a degenerate
+    constraint (its gradient vanishes at the via) on which IPOPT ran to the 300 s CPU budget.
+    Under 1 um (README: below any arm's repeatability) the OCP has an exact via, the NLP of
+    tolerance 0 (a study groups them so); the job keeps the user's number for its checks."""
+    from ocp.app.cycle import build_cycle
+    from ocp.app.job import read_job_dict
+    from ocp.app.study import _group
+
+    def job_with(tol):
+        data = read_job_dict(root / "configs" / "paper_6dof_cycle.yaml")
+        k = next(i for i, m in enumerate(data["moves"]) if m.get("tolerance"))
+        data["moves"][k]["tolerance"] = tol
+        return job_from_dict(data, "via"), k
+
+    job, k = job_with(tolerance)
+    assert job.moves[k].tolerance == tolerance
+    assert build_cycle(job).problems[k].end_tolerance == solved
+    assert (_group(job) == _group(job_with(0.0)[0])) == (solved == 0.0)
