@@ -368,29 +368,30 @@ def _moves(joint) -> bool:  # floating and planar joints count: on the chain the
     return joint.type != "fixed"
 
 
-def movable_branches(urdf: Urdf, link: str) -> list[UrdfJoint]:
-    """The joints below ``link`` that move or lead to one that does."""
-    def movable_below(name):
-        return any(_moves(j) or movable_below(j.child) for j in urdf.children(name))
+def _branches(urdf: Urdf, link: str, counts=_moves) -> list[UrdfJoint]:
+    """The joints below ``link`` that ``counts`` or that lead to one it counts."""
+    def below(name):
+        return any(counts(j) or below(j.child) for j in urdf.children(name))
 
-    return [j for j in urdf.children(link) if _moves(j) or movable_below(j.child)]
+    return [j for j in urdf.children(link) if counts(j) or below(j.child)]
 
 
 def _moving_below(urdf: Urdf, link: str) -> list[UrdfJoint]:
     """The first movable joints below ``link``, past fixed joints (none: the chain ends)."""
-    down = movable_branches(urdf, link)
+    down = _branches(urdf, link)
     while len(down) == 1 and not _moves(down[0]):
-        down = movable_branches(urdf, down[0].child)
+        down = _branches(urdf, down[0].child)
     return [j for j in down if _moves(j)] or down
+
+
+def _arm_joint(joint) -> bool:
+    return joint.type in MOVABLE
 
 
 def _arm_branches(urdf: Urdf, down: list[UrdfJoint]) -> list[UrdfJoint]:
     """``down`` without the branches that hold only floating or planar joints (a tracked
     object, a camera on a free joint beside the arm), if that leaves one: those are no arm."""
-    def arm_below(name):
-        return any(j.type in MOVABLE or arm_below(j.child) for j in urdf.children(name))
-
-    arm = [j for j in down if j.type in MOVABLE or arm_below(j.child)]
+    arm = [j for j in down if _arm_joint(j) or _branches(urdf, j.child, _arm_joint)]
     return arm if len(down) > 1 and len(arm) == 1 else down
 
 
@@ -401,7 +402,7 @@ def default_tip(urdf: Urdf, base: str) -> str:
         raise ConfigError(f"{urdf.path}: base_link {base!r} names no <link> of this URDF")
     link, tip = base, None
     while True:
-        down = _arm_branches(urdf, movable_branches(urdf, link))
+        down = _arm_branches(urdf, _branches(urdf, link))
         if len(down) != 1:
             break
         link = down[0].child
