@@ -522,9 +522,13 @@ class TranscribedProblem:
             self._add(ca.vertcat(*[ca.vec(t) for t in terms]), "eq", ca.vertcat(*scales))
         if self.end_tolerance:  # |p(T) - target|^2 <= tol^2, scaled
             gap = law.p - b_s
-            tol_fn = ca.Function("tol", [law.q, b_s, lr], [ca.sumsqr(gap) / lr**2 - 1.0])
+            # in units of max(tol, 1 mm)^2: a sub-millimetre ball's own units made the row's
+            # gradient ~2 J / tol at its edge (bit for bit the same form from 1 mm up)
+            unit = ca.fmax(lr, TOL_UNIT)
+            tol_fn = ca.Function("tol", [law.q, b_s, lr],
+                                 [ca.sumsqr(gap) / unit**2 - lr**2 / unit**2])
             self._add(self.calls(tol_fn, 1, Y[0:n, -1], c.pT, c.pv["tol"][0])[0], "le0",
-                      1 / c.pv["tol"][0] ** 2)
+                      1 / ca.fmax(c.pv["tol"][0], TOL_UNIT) ** 2)
 
     def _initial_velocity(self, c, law) -> None:
         """constant_acceleration from a moving start: the tool's velocity at t = 0 is v0."""
@@ -1012,6 +1016,9 @@ def radau_law_nodes(mesh: Mesh, rest_end: bool, target_joints: bool):
 
 
 REGULARISATION = 1e-6
+#: a via tolerance's row is in units of max(tolerance, TOL_UNIT)^2 [m^2]: a sub-millimetre
+#: ball in its own units had a gradient ~2 J / tolerance at its edge, on which IPOPT crawled
+TOL_UNIT = 1e-3
 #: A phase's duration lies in [MIN_PHASE_S, phase_upper(t_ref)] (numerical safeguards, not
 #: limits of the job): at most MAX_PHASE_S or 10 x the guess's duration t_ref, so that a slow
 #: arm's long move is solved (the table's length is capped instead: MAX_TABLE_ROWS), where a

@@ -613,3 +613,23 @@ def test_a_via_tolerance_under_a_micrometre_is_an_exact_via(root, tolerance, sol
     assert job.moves[k].tolerance == tolerance
     assert build_cycle(job).problems[k].end_tolerance == solved
     assert (_group(job) == _group(job_with(0.0)[0])) == (solved == 0.0)
+
+
+@pytest.mark.slow
+def test_a_sub_millimetre_via_tolerance_solves(root, tmp_path):
+    """(fuzzing) The UR5 cycle with its via's tolerance 0.1 mm instead of 20 mm: IPOPT took 393
+    iterations and 85 s (0, 1 um, 1 mm and 20 mm: 200-220 iterations, ~6-8 s): the row
+    |p - via|^2 / tol^2 <= 1 had a gradient ~2 J / tol at the ball's edge. In units of
+    max(tol, 1 mm)^2: 264 iterations, 10 s (2-core AMD EPYC), the via passed as the job checks
+    it. The bound sits between the two counts."""
+    from ocp.app.job import read_job_dict
+
+    data = read_job_dict(root / "configs" / "ur5_cycle.yaml")
+    k = next(i for i, m in enumerate(data["moves"]) if m.get("tolerance"))
+    data["moves"][k]["tolerance"] = 1e-4
+    data["solver"] = {**data.get("solver", {}), "max_cpu_time": 120.0}
+    data["plots"] = False
+    summary = run_job(job_from_dict(data, "submm"), tmp_path, write=False, plots=False)
+    assert summary["status"] == "solved", (summary.get("status"), summary.get("reason"))
+    assert summary["moves"][k]["tolerance_m"] == 1e-4
+    assert summary["iterations"] < 330, summary["iterations"]
