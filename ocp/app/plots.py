@@ -75,26 +75,28 @@ _DRAW_LOCK = threading.Lock()
 # matplotlib plumbing
 # ------------------------------------------------------------------------------------------------
 def _mpl():
-    """Import matplotlib with the Agg backend; returns (Figure, FigureCanvasAgg)."""
+    """Import matplotlib with the Agg backend; returns (Figure, canvas class): the Agg canvas
+    that draws plain text a string at a time (``ocp.app.agg_text``)."""
     import matplotlib
 
     if "matplotlib.pyplot" not in sys.modules:
         # Switching the backend after pyplot is imported would close the caller's figures;
         # the Figure / FigureCanvasAgg pair below renders without any backend anyway.
         matplotlib.use("Agg")
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    return Figure, FigureCanvasAgg
+    from ocp.app.agg_text import text_canvas_class
+
+    return Figure, text_canvas_class()
 
 
 def _new_figure(figsize, layout: str | None = "constrained") -> Any:
     """A Figure on an Agg canvas. The job figures pass ``layout=None`` and place their axes
     with fixed margins (``_fixed_margins``): constrained layout measured every text twice and
     was 40 % of their drawing time."""
-    Figure, FigureCanvasAgg = _mpl()
+    Figure, Canvas = _mpl()
     fig = Figure(figsize=figsize, layout=layout)
-    FigureCanvasAgg(fig)
+    Canvas(fig)
     return fig
 
 

@@ -1,0 +1,136 @@
+"""An Agg canvas whose text is drawn one string at a time, and each string's bitmap once.
+
+matplotlib 3.11 draws a text glyph by glyph: a shaping call (``FT2Font._layout``) and then, in
+Python, one transform, one FreeType render and one blit per glyph. For the job figures' ~50
+short texts each (tick labels, panel titles, legends) that was a third of their drawing time.
+``TextCanvas`` draws a string as matplotlib before 3.11 did, and as its own text metrics
+(``get_text_width_height_descent``) still measure it: one FreeType call lays out and renders the
+whole string into one bitmap, blitted once (rotated by Agg when the text is). The bitmap is
+kept (``_BITMAPS``), so a string drawn again in the same font, size and resolution, such as the
+time axis' tick labels in every panel and figure, is only blitted. The seven figures of the
+paper job: 0.98 -> 0.77 s of CPU (results/bench/process.md, session 16); the pixels differ from
+matplotlib's own by sub-pixel glyph placement (tests/test_agg_text.py bounds it).
+
+matplotlib before 3.11 draws text this way already: there ``text_canvas_class`` is its own
+``FigureCanvasAgg``. Only what the string path draws the same takes it: no mathtext, no font features or language
+(raqm's shaping), characters of scripts drawn left to right without shaping (Latin, Greek,
+Cyrillic, punctuation, symbols). Anything else, or a matplotlib without the calls this needs,
+goes to matplotlib's own ``draw_text``.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+
+#: the string bitmaps kept by this process, at most ``MAX_BITMAPS`` (then started afresh)
+_BITMAPS: dict = {}
+MAX_BITMAPS = 4096
+_LOCK = threading.Lock()
+#: set when the string path failed once (a matplotlib whose internals differ): then off for good
+_BROKEN: list = []
+
+
+def plain_text(s: str) -> bool:
+    """True if ``s`` needs no shaping: every character is of a script drawn glyph after glyph
+    left to right (below U+0590: Latin, Greek, Cyrillic, combining marks excluded), or general
+    punctuation, super- and subscripts, letterlike symbols, arrows, mathematical operators and
+    technical symbols (U+2000-U+2BFF)."""
+    for ch in s:
+        o = ord(ch)
+        if 0x0300 <= o < 0x0370 or 0x0483 <= o < 0x048A:  # combining marks: shaped
+            return False
+        if not (o < 0x0590 or 0x2000 <= o < 0x2C00):
+            return False
+    return True
+
+
+def _classes():
+    """(TextRenderer, TextCanvas), made on first use (matplotlib is imported lazily)."""
+    from matplotlib.backends import backend_agg
+
+    class TextRenderer(backend_agg.RendererAgg):
+        """RendererAgg drawing plain text a string at a time (module docstring)."""
+
+        def draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
+            if ismath or _BROKEN or not plain_text(s) or _shaped(mtext):
+                return super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
+            try:
+                bitmap, xo, yo, descent = self._bitmap(s, prop, bool(gc.get_antialiased()))
+                # the bitmap's offset from the pen (along the text, and down with the
+                # descent) turns with the text; Agg turns the bitmap about its lower left
+                sin, cos = math.sin(math.radians(angle)), math.cos(math.radians(angle))
+                down = yo + descent + 1.0  # (+1: the bitmap's margin row)
+                self._renderer.draw_text_image(bitmap, round(x + xo * cos + down * sin),
+                                               round(y - xo * sin + down * cos), angle, gc)
+            except (AttributeError, TypeError, ValueError, RuntimeError):
+                _BROKEN.append(True)  # this matplotlib differs: its own path from now on
+                return super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
+            return None
+
+        def _bitmap(self, s, prop, antialiased):
+            flags = backend_agg.get_hinting_flag()
+            key = (s, _font_key(prop), self.dpi, antialiased, flags)
+            with _LOCK:
+                hit = _BITMAPS.get(key)
+            if hit is not None:
+                return hit
+            font = self._prepare_font(prop)
+            font.set_text(s, 0, flags=flags)
+            font.draw_glyphs_to_bitmap(antialiased=antialiased)
+            xo, yo = font.get_bitmap_offset()
+            hit = (np.array(font.get_image(), np.uint8), xo / 64.0, yo / 64.0,
+                   font.get_descent() / 64.0)
+            with _LOCK:
+                if len(_BITMAPS) >= MAX_BITMAPS:
+                    _BITMAPS.clear()
+                _BITMAPS[key] = hit
+            return hit
+
+    class TextCanvas(backend_agg.FigureCanvasAgg):
+        """FigureCanvasAgg drawing with ``TextRenderer``."""
+
+        def get_renderer(self, *args, **kwargs):
+            w, h = self.get_width_height(physical=True)
+            key = w, h, self.figure.dpi
+            if getattr(self, "_lastKey", None) != key or not isinstance(
+                    getattr(self, "renderer", None), TextRenderer):
+                self.renderer = TextRenderer(w, h, self.figure.dpi)
+                self._lastKey = key
+            return self.renderer
+
+    return TextRenderer, TextCanvas
+
+
+def _font_key(prop) -> tuple:
+    """What picks the font and its size (FontProperties' own hash could collide)."""
+    return (tuple(prop.get_family()), prop.get_style(), prop.get_variant(), prop.get_weight(),
+            prop.get_stretch(), prop.get_size_in_points(), prop.get_file(),
+            prop.get_math_fontfamily())
+
+
+def _shaped(mtext) -> bool:
+    """True if the Text asks for raqm's shaping (font features, a language)."""
+    if mtext is None:
+        return False
+    features = getattr(mtext, "get_fontfeatures", lambda: None)()
+    language = getattr(mtext, "get_language", lambda: None)()
+    return bool(features) or bool(language)
+
+
+_MADE: list = []
+
+
+def text_canvas_class():
+    """The ``TextCanvas`` class (a FigureCanvasAgg): ``TextCanvas(figure)`` attaches it. Before
+    matplotlib 3.11 (no glyph-by-glyph drawing) matplotlib's own FigureCanvasAgg, which draws
+    text a string at a time already."""
+    from matplotlib.backends import backend_agg
+
+    if not hasattr(backend_agg.RendererAgg, "_draw_text_glyphs_and_boxes"):
+        return backend_agg.FigureCanvasAgg
+    if not _MADE:
+        _MADE.append(_classes())
+    return _MADE[0][1]
