@@ -5,17 +5,21 @@ Python, one transform, one FreeType render and one blit per glyph. For the job f
 short texts each (tick labels, panel titles, legends) that was a third of their drawing time.
 ``TextCanvas`` draws a string as matplotlib before 3.11 did, and as its own text metrics
 (``get_text_width_height_descent``) still measure it: one FreeType call lays out and renders the
-whole string into one bitmap, blitted once (rotated by Agg when the text is). The bitmap is
-kept (``_BITMAPS``), so a string drawn again in the same font, size and resolution, such as the
-time axis' tick labels in every panel and figure, is only blitted. The seven figures of the
-paper job: 0.98 -> 0.77 s of CPU (results/bench/process.md, session 16); the pixels differ from
-matplotlib's own by sub-pixel glyph placement (tests/test_agg_text.py bounds it).
+whole string into one bitmap, blitted once (rotated by Agg when the text is). The measurement
+and the bitmap come from that one call and are kept (``_BITMAPS``): a string measured for the
+layout is not laid out again to be drawn, and one drawn again in the same font, size and
+resolution (the time axis' tick labels in every panel and figure) is only blitted. A font's
+ascent, descent and line gap, which ``matplotlib.text`` reads from its tables for every text at
+every layout unless the renderer gives them, are read once (``_get_font_height_metrics``).
+The seven figures of the paper job, in one process: 0.98 -> 0.54 s of CPU (results/bench/
+process.md, session 16). Every text's box is matplotlib's to the last bit; the pixels differ
+from matplotlib's own by sub-pixel glyph placement (tests/app/test_agg_text.py bounds both).
 
 matplotlib before 3.11 draws text this way already: there ``text_canvas_class`` is its own
-``FigureCanvasAgg``. Only what the string path draws the same takes it: no mathtext, no font features or language
-(raqm's shaping), characters of scripts drawn left to right without shaping (Latin, Greek,
-Cyrillic, punctuation, symbols). Anything else, or a matplotlib without the calls this needs,
-goes to matplotlib's own ``draw_text``.
+``FigureCanvasAgg``. Only what the string path draws the same takes it: no mathtext, no font
+features or language (raqm's shaping), characters of scripts drawn left to right without
+shaping (Latin, Greek, Cyrillic, punctuation, symbols). Anything else, or a matplotlib without
+the calls this needs, goes to matplotlib's own ``draw_text``.
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ import numpy as np
 _BITMAPS: dict = {}
 MAX_BITMAPS = 4096
 _LOCK = threading.Lock()
+#: (ascent, descent, line gap) per font, size and resolution (``_font_heights``)
+_HEIGHTS: dict = {}
 #: set when the string path failed once (a matplotlib whose internals differ): then off for good
 _BROKEN: list = []
 
@@ -70,7 +76,30 @@ def _classes():
                 return super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
             return None
 
+        def get_text_width_height_descent(self, s, prop, ismath):
+            if ismath or _BROKEN or not plain_text(s):
+                return super().get_text_width_height_descent(s, prop, ismath)
+            try:  # measured as matplotlib measures it; the bitmap made with it, for the draw
+                return self._string(s, prop, _antialiased_default())[4]
+            except (AttributeError, TypeError, ValueError, RuntimeError):
+                _BROKEN.append(True)
+                return super().get_text_width_height_descent(s, prop, ismath)
+
+        def _get_font_height_metrics(self, prop):
+            # matplotlib.text asks a renderer with this method for a font's ascent, descent
+            # and line gap (else reads them from the font's tables for every text, every
+            # layout): the same numbers, read once per font, size and resolution
+            key = (_font_key(prop), self.dpi)
+            hit = _HEIGHTS.get(key)
+            if hit is None:
+                hit = _HEIGHTS[key] = _font_heights(prop, self.dpi)
+            return hit
+
         def _bitmap(self, s, prop, antialiased):
+            return self._string(s, prop, antialiased)[:4]
+
+        def _string(self, s, prop, antialiased):
+            """(bitmap, x offset, y offset, descent, (width, height, descent)) of ``s``."""
             flags = backend_agg.get_hinting_flag()
             key = (s, _font_key(prop), self.dpi, antialiased, flags)
             with _LOCK:
@@ -79,10 +108,12 @@ def _classes():
                 return hit
             font = self._prepare_font(prop)
             font.set_text(s, 0, flags=flags)
+            w, h = font.get_width_height()
+            d = font.get_descent()
             font.draw_glyphs_to_bitmap(antialiased=antialiased)
             xo, yo = font.get_bitmap_offset()
-            hit = (np.array(font.get_image(), np.uint8), xo / 64.0, yo / 64.0,
-                   font.get_descent() / 64.0)
+            hit = (np.array(font.get_image(), np.uint8), xo / 64.0, yo / 64.0, d / 64.0,
+                   (w / 64.0, h / 64.0, d / 64.0))
             with _LOCK:
                 if len(_BITMAPS) >= MAX_BITMAPS:
                     _BITMAPS.clear()
@@ -102,6 +133,30 @@ def _classes():
             return self.renderer
 
     return TextRenderer, TextCanvas
+
+
+def _antialiased_default() -> bool:
+    import matplotlib
+
+    return bool(matplotlib.rcParams["text.antialiased"])
+
+
+def _font_heights(prop, dpi: float) -> tuple:
+    """(ascent, descent, line gap) [px] of ``prop``'s font at ``dpi``, read from its OS/2 or
+    hhea table as ``matplotlib.text.Text._get_layout`` reads them; (None, None, None) if it has
+    neither (matplotlib measures then)."""
+    from matplotlib.font_manager import fontManager, get_font
+
+    font = get_font(fontManager._find_fonts_by_props(prop))
+    for table_name, gap_key, ascent_key, descent_key in (
+            ("OS/2", "sTypoLineGap", "sTypoAscender", "sTypoDescender"),
+            ("hhea", "lineGap", "ascent", "descent")):
+        table = font.get_sfnt_table(table_name)
+        if table is None:
+            continue
+        scale = prop.get_size_in_points() * dpi / 72 / font.get_sfnt_table("head")["unitsPerEm"]
+        return table[ascent_key] * scale, -table[descent_key] * scale, table[gap_key] * scale
+    return None, None, None
 
 
 def _font_key(prop) -> tuple:

@@ -199,7 +199,9 @@ def png_bytes(rgb: np.ndarray, dpi: float | None = None) -> bytes:
     h, w, _ = rgb.shape
     rows = np.empty((h, 3 * w + 1), np.uint8)
     rows[:, 0] = 0  # filter type None
-    rows[:, 1:].reshape(h, w, 3)[...] = rgb
+    pixels = rows[:, 1:].reshape(h, w, 3)
+    for k in range(3):  # a channel at a time: 1 ms, not numpy's 6 ms for 3-byte items
+        pixels[..., k] = rgb[..., k]
 
     def chunk(kind: bytes, body: bytes) -> bytes:
         return (struct.pack(">I", len(body)) + kind + body

@@ -101,3 +101,21 @@ def test_a_matplotlib_without_the_string_calls_draws_its_own(monkeypatch):
     ours = _ink(agg_text.text_canvas_class(), "0.25 s", 9, 0)
     assert agg_text._BROKEN  # off from now on in this process
     assert np.array_equal(ours, _ink(FigureCanvasAgg, "0.25 s", 9, 0))
+
+
+@pytest.mark.parametrize("text", ["0.25", "paper-move: joint efforts\nexecutable T = 1.084 s",
+                                  "q1 (revolute, limit ±3.2)", r"$\alpha$ [rad]", "مرحبا"])
+@pytest.mark.parametrize("size,rotation", [(7, 0), (10, 90), (12, 30)])
+def test_texts_are_measured_as_matplotlib_measures_them(text, size, rotation):
+    """The text canvas measures strings and fonts itself (once each): every text's box, which
+    places tick labels, titles and legends, must be matplotlib's to the last bit."""
+    boxes = []
+    for canvas_cls in (agg_text.text_canvas_class(), FigureCanvasAgg):
+        agg_text._BITMAPS.clear()
+        agg_text._HEIGHTS.clear()
+        fig = Figure(figsize=(3, 2), dpi=110)
+        canvas = canvas_cls(fig)
+        t = fig.text(0.3, 0.4, text, fontsize=size, rotation=rotation)
+        with matplotlib.rc_context(DRAW_RC):
+            boxes.append(t.get_window_extent(canvas.get_renderer()).extents)
+    assert np.array_equal(boxes[0], boxes[1]), boxes
