@@ -658,8 +658,10 @@ def _ready_or_new(key: tuple, build):
 
 def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
     """A plot worker process for one or more groups of figures, one connection each. It imports
-    matplotlib at once (while the job still solves) and then, with fork, forks one process per
-    further group: they share that import (0.4-0.5 s of CPU each, issue 13). Each process
+    matplotlib at once (while the job still solves), makes every group's figures (with more
+    than one group: ``_prepare_all``, as soon as it knows the robot's shape) and then, with
+    fork, forks one process per further group: they share that import (0.4-0.5 s of CPU each,
+    issue 13) and those figures. Each process
     draws what its connection sends: ``(out_dir, data, names)`` -> ``("ok", [paths])`` or
     ``("error", text)``; ``None`` or a closed connection ends it.
 
@@ -684,6 +686,10 @@ def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
     except ImportError:
         return
     pending = list(zip(conns, groups))
+    firsts = {}
+    if len(pending) > 1:
+        shape, firsts = _shape_for_all(conns, shape)
+        _prepare_all(groups, shape)
     forked = []
     leader = os.getpid()
     while len(pending) > 1:
@@ -697,7 +703,7 @@ def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
             code = 1
             try:
                 _die_with(leader)
-                _serve(conn, group, shape)
+                _serve(conn, group, shape, firsts.get(id(conn), _UNREAD))
                 code = 0
             finally:
                 os._exit(code)
@@ -706,12 +712,47 @@ def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
     if forked:
         _end_forks_with_this_process(forked)
     for conn, group in pending:
-        _serve(conn, group, shape)
+        _serve(conn, group, shape, firsts.get(id(conn), _UNREAD))
     for pid in forked:
         try:
             os.waitpid(pid, 0)
         except ChildProcessError:
             pass
+
+
+#: no message read yet from a connection (``_serve``)
+_UNREAD = object()
+
+
+def _shape_for_all(conns, shape) -> tuple[dict | None, dict]:
+    """The robot's shape, for a leader that prepares every group's figures before it forks:
+    ``shape`` if given, else the first message of each connection, if that is the shape
+    (``prepare_plot_workers`` sends it to each). Returns (shape, {id(conn): a first message
+    that was something else, left for ``_serve``})."""
+    firsts = {}
+    if shape:
+        return shape, firsts
+    for conn in conns:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            msg = None
+        if isinstance(msg, dict) and msg.get("prepare"):
+            shape = shape or msg
+        else:
+            firsts[id(conn)] = msg
+    return shape, firsts
+
+
+def _prepare_all(groups, shape) -> None:
+    """Every group's figures, made in this process before it forks: the per-joint grid that two
+    groups use is made once (0.17 s of CPU), not once in each of their processes, while the job
+    still computes its table (results/bench/process.md, session 16)."""
+    global _GRIDS, _READY
+    _GRIDS, _READY = {}, {}
+    if shape and shape.get("prepare"):
+        for group in groups:
+            _prepare(group, int(shape["prepare"]), shape.get("revolute"))
 
 
 def _die_with(parent_pid) -> None:
@@ -747,22 +788,26 @@ def _end_forks_with_this_process(pids) -> None:
     signal.signal(signal.SIGTERM, end)
 
 
-def _serve(conn, group, shape) -> None:
+def _serve(conn, group, shape, first=_UNREAD) -> None:
     """Prepare ``group``'s figures (for the robot ``shape``, given now or in a later
     ``{"prepare": n_dof, "revolute": [...]}`` message), then draw the one request ``conn``
-    sends."""
+    sends. ``first``: a message read already (``_shape_for_all``); the figures are made
+    already if ``_prepare_all`` ran in this process (or the one it was forked from)."""
     global _GRIDS, _READY
-    _GRIDS, _READY = {}, {}
+    if _GRIDS is None:
+        _GRIDS, _READY = {}, {}
+    msg = first
     while True:
         if shape and shape.get("prepare"):
             _prepare(group, int(shape["prepare"]), shape.get("revolute"))
-        try:
-            msg = conn.recv()
-        except (EOFError, OSError):
-            return
+        if msg is _UNREAD:
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):
+                return
         if not isinstance(msg, dict):
             break
-        shape = msg
+        shape, msg = msg, _UNREAD
     if msg is None:
         return
     out_dir, data, names = msg
