@@ -682,7 +682,7 @@ def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
     except (AttributeError, OSError):  # (no nice on this platform)
         pass
     try:
-        _warm_up()
+        _import_matplotlib()
     except ImportError:
         return
     pending = list(zip(conns, groups))
@@ -853,23 +853,14 @@ def _pretick(fig) -> None:
                 axis.get_major_ticks(count)
 
 
-def _warm_up() -> None:
-    """Import matplotlib and draw two throw-away figures (2-D and 3-D, text, a legend): the
-    first figure of a process pays font loading and caches, ~0.05-0.1 s taken off the job's
-    figures, which are drawn after the table is known (issue 13)."""
+def _import_matplotlib() -> None:
+    """What a plot worker imports before anything else: matplotlib, its Agg canvas and the 3-D
+    axes. No throw-away figure is drawn any more: it took first-draw costs (~0.1 s of CPU) off
+    the job's figures, but on the workers' start, which the job's figures wait for now; a
+    paired run of the whole command without it: -7 % wall (results/bench/process.md,
+    session 16)."""
     _mpl()
     import mpl_toolkits.mplot3d  # noqa: F401
-
-    fig = _new_figure((3, 2), layout=None)
-    ax = fig.add_subplot(1, 1, 1)
-    ax.plot([0.0, 1.0], [0.0, 1.0], label="warm-up")
-    ax.set_xlabel("t [s]")
-    fig.legend(fontsize=7)
-    fig.suptitle("warm-up", fontsize=9)
-    _render_png(fig)
-    fig = _new_figure((3, 2), layout=None)
-    fig.add_subplot(1, 1, 1, projection="3d").plot([0.0, 1.0], [0.0, 1.0], [0.0, 1.0])
-    _render_png(fig)
 
 
 class _Process:
