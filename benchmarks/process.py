@@ -48,16 +48,14 @@ def _child(job: str, out: str, result: str) -> int:
     import ocp.app.cli as cli  # the CLI's imports: what `cycleopt` pays before any work
     cli.one_blas_thread()  # what the console script does before main()
     t_imports = time.time()
-    import ocp.app.export as export
-    import ocp.app.pipeline as pipeline
-    import ocp.app.plots as plots
-    import ocp.app.refine as refine
-    import ocp.app.report as report
-
     spent: dict[str, float] = {}
 
     def timed(mod, name, key):
-        fn = getattr(mod, name)
+        owner = mod
+        for part in name.split(".")[:-1]:
+            owner = getattr(owner, part)
+        attr = name.split(".")[-1]
+        fn = getattr(owner, attr)
 
         def wrapper(*a, **k):
             t0 = time.perf_counter()
@@ -65,18 +63,18 @@ def _child(job: str, out: str, result: str) -> int:
                 return fn(*a, **k)
             finally:
                 spent[key] = spent.get(key, 0.0) + time.perf_counter() - t0
-        setattr(mod, name, wrapper)
+        setattr(owner, attr, wrapper)
 
-    timed(pipeline, "run_job", "run_job")
-    timed(pipeline, "build_cycle", "build_problem")
-    timed(refine, "solve_moves", "solve_problem")  # the pipeline solves through refine's
-    timed(refine, "check_moves", "ocp_check")  # solve_and_check (the mesh-refinement stage)
-    timed(export, "write_outputs", "writing")
-    timed(plots, "start_job_plots", "plots_start")
-    timed(plots.JobPlots, "wait", "plots_wait")
-    timed(report, "write_job_report", "report")
-    import ocp.app.job as jobmod
-    timed(jobmod, "load_job", "load_job")
+    # the stage functions are wrapped as their modules are imported, by the CLI itself: the
+    # command imports in its own order (its plot workers start before the job's modules load)
+    wraps = {"ocp.app.pipeline": [("run_job", "run_job"), ("build_cycle", "build_problem")],
+             # the pipeline solves through refine's solve_and_check (mesh refinement)
+             "ocp.app.refine": [("solve_moves", "solve_problem"), ("check_moves", "ocp_check")],
+             "ocp.app.export": [("write_outputs", "writing")],
+             "ocp.app.plots": [("start_job_plots", "plots_start"), ("JobPlots.wait", "plots_wait")],
+             "ocp.app.report": [("write_job_report", "report")],
+             "ocp.app.job": [("load_job", "load_job")]}
+    _wrap_on_import(wraps, timed)
     rc = cli.main(["solve", job, "--out", out])
     t_end = time.time()
     children = os.times()
@@ -89,6 +87,32 @@ def _child(job: str, out: str, result: str) -> int:
         "main_cpu_s": children.user + children.system}))
     cli.quick_exit(rc)  # what the console script does after main()
     return rc
+
+
+def _wrap_on_import(wraps: dict, timed) -> None:
+    """Call ``timed(module, name, key)`` for ``wraps[module]`` when the module is imported."""
+    import importlib.abc
+    import importlib.machinery
+
+    class Finder(importlib.abc.MetaPathFinder):
+        def find_spec(self, fullname, path, target=None):
+            if fullname not in wraps:
+                return None
+            spec = importlib.machinery.PathFinder.find_spec(fullname, path)
+            if spec is None or spec.loader is None:
+                return spec
+            exec_module = spec.loader.exec_module
+
+            def exec_and_wrap(module):
+                exec_module(module)
+                for name, key in wraps[fullname]:
+                    timed(module, name, key)
+            spec.loader.exec_module = exec_and_wrap
+            return spec
+
+    for name in wraps:
+        assert name not in sys.modules, f"{name} imported before the timers"
+    sys.meta_path.insert(0, Finder())
 
 
 def _run_once(job: Path, cache: Path, out: Path) -> dict:
