@@ -689,7 +689,11 @@ def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
     firsts = {}
     if len(pending) > 1:
         shape, firsts = _shape_for_all(conns, shape)
-        _prepare_all(groups, shape)
+        for conn in [c for c in conns if id(c) in firsts and firsts[id(c)] is None]:
+            conn.close()  # ended before it was used (the job failed, or drew no figures)
+        pending = [(c, g) for c, g in pending if not (id(c) in firsts and firsts[id(c)] is None)]
+        if pending:
+            _prepare_all([g for _, g in pending], shape)
     forked = []
     leader = os.getpid()
     while len(pending) > 1:

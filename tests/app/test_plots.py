@@ -219,6 +219,80 @@ def test_figures_made_in_advance_are_taken_and_draw_the_same(robot, tmp_path, mo
         assert a.name == b.name and a.read_bytes() == b.read_bytes(), a.name
 
 
+def _log_calls(monkeypatch, module, name, log):
+    """Wrap ``module.name`` to append this process's pid to the file ``log`` at each call (the
+    plot workers are forked: the wrapper goes with them)."""
+    import os
+
+    real = getattr(module, name)
+
+    def logged(*args, **kwargs):
+        with open(log, "a") as fh:
+            fh.write(f"{os.getpid()}\n")
+        return real(*args, **kwargs)
+    monkeypatch.setattr(module, name, logged)
+
+
+def _pids(log):
+    return log.read_text().split() if log.exists() else []
+
+
+fork_only = pytest.mark.skipif(
+    "fork" not in __import__("multiprocessing").get_all_start_methods(),
+    reason="the leading worker forks the others only with the fork start method")
+
+
+@fork_only
+@pytest.mark.parametrize("shape_later", [False, True])
+def test_the_leading_worker_makes_every_figure_before_it_forks(robot, tmp_path, monkeypatch,
+                                                               shape_later):
+    """With fork, the leading plot worker makes every group's figures before it forks the
+    others: four figures in all (the per-joint grid two groups draw on, made once), all in one
+    process, whether the robot's shape came with the start or in a later message."""
+    from ocp.app import plots
+
+    log = tmp_path / "figures.log"
+    _log_calls(monkeypatch, plots, "_new_figure", log)
+    final = quintic(robot, 2.0, np.arange(501) * 0.004, with_effort=True)
+    ocp = quintic(robot, 1.9, np.linspace(0.0, 1.9, 31), with_effort=False)
+    if shape_later:
+        plots.prestart_plot_workers()
+        plots.prepare_plot_workers(robot.n_dof, robot.is_revolute)
+    else:
+        plots.prestart_plot_workers(n_dof=robot.n_dof, revolute=robot.is_revolute)
+    try:
+        written = plots.start_job_plots(tmp_path / "bg", robot, ocp, final, title="x").wait()
+    finally:
+        plots.stop_plot_workers()
+    assert sorted(p.name for p in written) == sorted(JOB_FILES)
+    pids = _pids(log)
+    assert len(pids) == 4 and len(set(pids)) == 1, pids
+
+
+@fork_only
+def test_workers_ended_before_any_data_fork_nothing(tmp_path, monkeypatch):
+    """Plot workers stopped before the job sends anything (a job that fails early) end
+    without forking processes that would only see the stop."""
+    import multiprocessing
+    import time
+
+    from ocp.app import plots
+
+    log = tmp_path / "served.log"
+    _log_calls(monkeypatch, plots, "_serve", log)
+    plots.prestart_plot_workers()
+    procs = {id(w.process): w.process.proc for w in plots._IDLE}
+    time.sleep(0.1)
+    for worker in list(plots._IDLE):  # the stop message, and time to act on it
+        worker.conn.send(None)
+    for proc in procs.values():
+        proc.join(timeout=30)
+    plots.stop_plot_workers()
+    assert all(p.exitcode is not None for p in procs.values())
+    assert _pids(log) == []
+    assert not [c for c in multiprocessing.active_children() if c.name == "cycleopt-plots"]
+
+
 def test_start_job_plots_reports_a_failed_figure(robot, tmp_path):
     """A figure that cannot be written fails ``wait()`` with its name (no silent success)."""
     from ocp.app.plots import start_job_plots
