@@ -659,11 +659,11 @@ def _ready_or_new(key: tuple, build):
 def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
     """A plot worker process for one or more groups of figures, one connection each. It imports
     matplotlib at once (while the job still solves), makes every group's figures (with more
-    than one group: ``_prepare_all``, as soon as it knows the robot's shape) and then, with
-    fork, forks one process per further group: they share that import (0.4-0.5 s of CPU each,
-    issue 13) and those figures. Each process
-    draws what its connection sends: ``(out_dir, data, names)`` -> ``("ok", [paths])`` or
-    ``("error", text)``; ``None`` or a closed connection ends it.
+    than one group: ``_lead``, as soon as it knows the robot's shape) and then, with fork,
+    forks one process per further group: they share that import (0.4-0.5 s of CPU each, issue
+    13) and those figures. Each process draws what its connection sends: ``(out_dir, data,
+    names)`` -> ``("ok", [paths])`` or ``("error", text)``; ``None`` or a closed connection
+    ends it.
 
     ``shape``: the robot's ``{"prepare": n_dof, "revolute": [...]}`` if known now (else a
     later message brings it). ``inherited``: the job's own ends of these connections, which a
@@ -685,15 +685,7 @@ def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
         _import_matplotlib()
     except ImportError:
         return
-    pending = list(zip(conns, groups))
-    firsts = {}
-    if len(pending) > 1:
-        shape, firsts = _shape_for_all(conns, shape)
-        for conn in [c for c in conns if id(c) in firsts and firsts[id(c)] is None]:
-            conn.close()  # ended before it was used (the job failed, or drew no figures)
-        pending = [(c, g) for c, g in pending if not (id(c) in firsts and firsts[id(c)] is None)]
-        if pending:
-            _prepare_all([g for _, g in pending], shape)
+    pending, shape, firsts, prepared = _lead(conns, groups, shape)
     forked = []
     leader = os.getpid()
     while len(pending) > 1:
@@ -707,7 +699,7 @@ def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
             code = 1
             try:
                 _die_with(leader)
-                _serve(conn, group, shape, firsts.get(id(conn), _UNREAD))
+                _serve(conn, group, shape, firsts.get(id(conn), _UNREAD), prepared)
                 code = 0
             finally:
                 os._exit(code)
@@ -716,7 +708,7 @@ def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
     if forked:
         _end_forks_with_this_process(forked)
     for conn, group in pending:
-        _serve(conn, group, shape, firsts.get(id(conn), _UNREAD))
+        _serve(conn, group, shape, firsts.get(id(conn), _UNREAD), prepared)
     for pid in forked:
         try:
             os.waitpid(pid, 0)
@@ -726,6 +718,25 @@ def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
 
 #: no message read yet from a connection (``_serve``)
 _UNREAD = object()
+
+
+def _lead(conns, groups, shape):
+    """What a worker of several groups does before it forks: learn the robot's shape, drop the
+    connections stopped already (the job failed, or draws no figures) and make every remaining
+    group's figures. Returns ([(conn, group) to serve], shape, {id(conn): a message read},
+    prepared?)."""
+    pending = list(zip(conns, groups))
+    if len(pending) < 2:
+        return pending, shape, {}, False
+    shape, firsts = _shape_for_all(conns, shape)
+    stopped = {id(c) for c in conns if id(c) in firsts and firsts[id(c)] is None}
+    for conn in conns:
+        if id(conn) in stopped:
+            conn.close()
+    pending = [(c, g) for c, g in pending if id(c) not in stopped]
+    if pending:
+        _prepare_all([g for _, g in pending], shape)
+    return pending, shape, firsts, bool(pending)
 
 
 def _shape_for_all(conns, shape) -> tuple[dict | None, dict]:
@@ -792,13 +803,14 @@ def _end_forks_with_this_process(pids) -> None:
     signal.signal(signal.SIGTERM, end)
 
 
-def _serve(conn, group, shape, first=_UNREAD) -> None:
+def _serve(conn, group, shape, first=_UNREAD, prepared: bool = False) -> None:
     """Prepare ``group``'s figures (for the robot ``shape``, given now or in a later
     ``{"prepare": n_dof, "revolute": [...]}`` message), then draw the one request ``conn``
-    sends. ``first``: a message read already (``_shape_for_all``); the figures are made
-    already if ``_prepare_all`` ran in this process (or the one it was forked from)."""
+    sends. ``first``: a message read already (``_shape_for_all``); ``prepared``: the figures
+    were made by ``_prepare_all`` in this process or the one it was forked from (else this
+    process starts with none, whatever the process it was forked from held)."""
     global _GRIDS, _READY
-    if _GRIDS is None:
+    if not prepared:
         _GRIDS, _READY = {}, {}
     msg = first
     while True:
