@@ -24,6 +24,7 @@ the calls this needs, goes to matplotlib's own ``draw_text``.
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 
@@ -37,6 +38,14 @@ _LOCK = threading.Lock()
 _HEIGHTS: dict = {}
 #: set when the string path failed once (a matplotlib whose internals differ): then off for good
 _BROKEN: list = []
+log = logging.getLogger(__name__)
+
+
+def _give_up(exc: Exception) -> None:
+    if not _BROKEN:
+        log.info("text drawn by matplotlib's own path from now on: %s: %s",
+                 type(exc).__name__, exc)
+    _BROKEN.append(True)
 
 
 def plain_text(s: str) -> bool:
@@ -71,8 +80,8 @@ def _classes():
                 down = yo + descent + 1.0  # (+1: the bitmap's margin row)
                 self._renderer.draw_text_image(bitmap, round(x + xo * cos + down * sin),
                                                round(y - xo * sin + down * cos), angle, gc)
-            except (AttributeError, TypeError, ValueError, RuntimeError):
-                _BROKEN.append(True)  # this matplotlib differs: its own path from now on
+            except (AttributeError, TypeError, ValueError, RuntimeError) as exc:
+                _give_up(exc)  # this matplotlib differs: its own path from now on
                 return super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
             return None
 
@@ -81,8 +90,8 @@ def _classes():
                 return super().get_text_width_height_descent(s, prop, ismath)
             try:  # measured as matplotlib measures it; the bitmap made with it, for the draw
                 return self._string(s, prop, _antialiased_default())[4]
-            except (AttributeError, TypeError, ValueError, RuntimeError):
-                _BROKEN.append(True)
+            except (AttributeError, TypeError, ValueError, RuntimeError) as exc:
+                _give_up(exc)
                 return super().get_text_width_height_descent(s, prop, ismath)
 
         def _get_font_height_metrics(self, prop):
