@@ -741,21 +741,26 @@ def _lead(conns, groups, shape):
 
 def _shape_for_all(conns, shape) -> tuple[dict | None, dict]:
     """The robot's shape, for a leader that prepares every group's figures before it forks:
-    ``shape`` if given, else the first message of each connection, if that is the shape
-    (``prepare_plot_workers`` sends it to each). Returns (shape, {id(conn): a first message
-    that was something else, left for ``_serve``})."""
+    ``shape`` if given, else the first message of the connections as they come, until one is
+    the shape (``prepare_plot_workers`` sends it to each), a job's data arrives (nothing to
+    prepare then: the figures are drawn now) or every connection has spoken. Returns (shape,
+    {id(conn): a first message that was not a shape, left for ``_serve``}); a connection not
+    read is read by its ``_serve``."""
+    from multiprocessing.connection import wait
+
     firsts = {}
-    if shape:
-        return shape, firsts
-    for conn in conns:
-        try:
-            msg = conn.recv()
-        except (EOFError, OSError):
-            msg = None
-        if isinstance(msg, dict) and msg.get("prepare"):
-            shape = shape or msg
-        else:
-            firsts[id(conn)] = msg
+    unread = list(conns)
+    while shape is None and unread and not any(isinstance(m, tuple) for m in firsts.values()):
+        for conn in wait(unread):
+            unread.remove(conn)
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):
+                msg = None
+            if isinstance(msg, dict) and msg.get("prepare"):
+                shape = shape or msg
+            else:
+                firsts[id(conn)] = msg
     return shape, firsts
 
 

@@ -269,6 +269,42 @@ def test_the_leading_worker_makes_every_figure_before_it_forks(robot, tmp_path, 
     assert len(pids) == 4 and len(set(pids)) == 1, pids
 
 
+SUBSET_SCRIPT = """
+import sys
+import numpy as np
+from models import load_robot
+from ocp.app import plots
+from ocp.profile.trajectory import Trajectory
+robot = load_robot(sys.argv[1])
+t = np.linspace(0.0, 2.0, 201)
+q = np.outer(np.sin(t), np.full(robot.n_dof, 0.1))
+traj = Trajectory(t, q, np.gradient(q, t, axis=0), np.zeros_like(q),
+                  np.zeros_like(q))
+groups = plots.JOB_FIGURE_GROUPS[:2]
+plots.prestart_plot_workers()
+written = plots.start_job_plots(sys.argv[2], robot, None, traj, groups=groups).wait()
+plots.stop_plot_workers()
+print(" ".join(sorted(p.stem for p in written)))
+"""
+
+
+@fork_only
+def test_prestarted_workers_draw_a_subset_of_groups_without_the_shape(root, tmp_path):
+    """Workers prestarted without the robot's shape, asked for two of their three groups: the
+    leader must not wait for the third connection (it would never hear from it) before it
+    forks and draws. (In a process of its own: a hang fails the test after 120 s.)"""
+    import subprocess
+    import sys
+
+    from ocp.app.plots import JOB_FIGURE_GROUPS
+
+    out = subprocess.run([sys.executable, "-c", SUBSET_SCRIPT,
+                          str(root / "configs" / "robots" / "paper_6dof.yaml"), str(tmp_path)],
+                         capture_output=True, text=True, timeout=120, cwd=root, check=True)
+    expected = sorted(n for g in JOB_FIGURE_GROUPS[:2] for n in g)
+    assert out.stdout.split() == expected, out.stderr[-2000:]
+
+
 @fork_only
 def test_workers_ended_before_any_data_fork_nothing(tmp_path, monkeypatch):
     """Plot workers stopped before the job sends anything (a job that fails early) end
