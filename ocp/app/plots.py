@@ -41,6 +41,7 @@ import re
 import struct
 import sys
 import threading
+import warnings
 import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -833,11 +834,37 @@ def _serve(conn, group, shape, first=_UNREAD, prepared: bool = False) -> None:
         return
     out_dir, data, names = msg
     try:
-        conn.send(("ok", [str(p) for p in draw_job_plots(out_dir, data, names)]))
+        with warnings.catch_warnings(record=True) as caught:  # (this process draws alone)
+            paths = [str(p) for p in draw_job_plots(out_dir, data, names)]
+        conn.send(("ok", paths, [f"{w.category.__name__}: {w.message}" for w in caught]))
     except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
     finally:
         conn.close()
+
+
+#: matplotlib's warning for a character its font cannot draw (once per glyph and figure)
+_NO_GLYPH = re.compile(r"Glyph (\d+) \(.+\) missing from font\(s\) (.+?)\.?$")
+
+
+def _report_warnings(texts) -> None:
+    """The plot workers' warnings, each said once, in this process's log: the characters
+    the font cannot draw in one line (matplotlib warns once per glyph, figure and worker)."""
+    glyphs, fonts, others = [], set(), []
+    for text in texts:
+        found = _NO_GLYPH.search(text)
+        if found:
+            glyph = f"{chr(int(found.group(1)))} (U+{int(found.group(1)):04X})"
+            if glyph not in glyphs:
+                glyphs.append(glyph)
+            fonts.add(found.group(2))
+        elif text not in others:
+            others.append(text)
+    if glyphs:
+        log.warning("the figures' font (%s) has no glyph for %s: drawn as empty boxes",
+                    ", ".join(sorted(fonts)), ", ".join(glyphs))
+    for text in others:
+        log.warning("while drawing the figures: %s", text)
 
 
 def _prepare(group, n: int, revolute=None) -> None:
@@ -1066,18 +1093,20 @@ class JobPlots:
         written = []
         for names in self._local:
             written += draw_job_plots(self._out_dir, self._data, names)
-        errors = []
+        errors, warned = [], []
         for worker, names in self._jobs:
             try:
-                status, value = worker.conn.recv()
+                status, value, *notes = worker.conn.recv()
             except (EOFError, OSError):
-                status, value = "error", "the plot worker exited"
+                status, value, notes = "error", "the plot worker exited", []
             if status == "ok":
                 written += [Path(p) for p in value]
+                warned += notes[0] if notes else []
             else:
                 errors.append(f"{', '.join(names)}: {value}")
         for worker, _ in self._jobs:
             worker.stop()
+        _report_warnings(warned)
         if errors:
             raise RuntimeError("job plots failed: " + "; ".join(errors))
         self._result = written

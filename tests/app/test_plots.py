@@ -305,6 +305,23 @@ def test_prestarted_workers_draw_a_subset_of_groups_without_the_shape(root, tmp_
     assert out.stdout.split() == expected, out.stderr[-2000:]
 
 
+def test_glyphs_the_font_lacks_are_said_once(robot, tmp_path, caplog, capfd):
+    """A title in a script the figures' font lacks: matplotlib warns once per glyph, figure and
+    worker (21 lines for 3 glyphs); the job says it in one log line, and nothing else reaches
+    the terminal."""
+    import logging
+
+    from ocp.app.plots import start_job_plots
+
+    final = quintic(robot, 2.0, np.arange(201) * 0.01, with_effort=True)
+    with caplog.at_level(logging.WARNING, logger="ocp.app.plots"):
+        written = start_job_plots(tmp_path, robot, None, final, title="セル 7").wait()
+    assert len(written) == len(JOB_FILES)
+    lines = [r.getMessage() for r in caplog.records if "glyph" in r.getMessage()]
+    assert len(lines) == 1 and "セ" in lines[0] and "ル" in lines[0], lines
+    assert "Glyph" not in capfd.readouterr().err
+
+
 @fork_only
 def test_workers_ended_before_any_data_fork_nothing(tmp_path, monkeypatch):
     """Plot workers stopped before the job sends anything (a job that fails early) end
