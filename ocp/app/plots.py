@@ -244,10 +244,19 @@ def _joint_grid(fig, n: int):
     # x labels on the bottom visible axis of every column
     for c in range(ncols):
         col = [axs[r * ncols + c] for r in range(nrows) if r * ncols + c < n]
+        for ax in col[:-1]:
+            _no_xlabel(ax)
         if col:
             _time_label(col[-1])
             col[-1].xaxis.set_tick_params(labelbottom=True)
     return axs[:n]
+
+
+def _no_xlabel(ax) -> None:
+    """An axes without an x label (above another on the same time axis): its empty label
+    fixed in place, or matplotlib measures the axis' spine and ticks at every draw to place
+    it (8 % of a per-joint figure's drawing time)."""
+    ax.xaxis.set_label_coords(0.5, 0.0)
 
 
 def _time_label(ax) -> None:
@@ -416,7 +425,10 @@ def _positions_figure(robot, final, ocp, title, path):
 def _positions_axes(n_panels: int):
     fig = _new_figure((11.5, 1.2 + 3.4 * n_panels), layout=None)
     _fixed_margins(fig, right_in=1.9)
-    return fig, np.atleast_1d(fig.subplots(n_panels, 1, sharex=True, squeeze=False)).ravel()
+    axs = np.atleast_1d(fig.subplots(n_panels, 1, sharex=True, squeeze=False)).ravel()
+    for ax in axs[:-1]:
+        _no_xlabel(ax)
+    return fig, axs
 
 
 def _position_panels(revolute) -> int:
@@ -428,7 +440,10 @@ def _position_panels(revolute) -> int:
 def _xyz_axes():
     fig = _new_figure((10.0, 8.0), layout=None)
     _fixed_margins(fig)
-    return fig, fig.subplots(3, 1, sharex=True)
+    axs = fig.subplots(3, 1, sharex=True)
+    for ax in axs[:-1]:
+        _no_xlabel(ax)
+    return fig, axs
 
 
 def _gripper_xyz_figure(p_final, final, p_ocp, ocp, title, path):
