@@ -11,9 +11,11 @@ layout is not laid out again to be drawn, and one drawn again in the same font, 
 resolution (the time axis' tick labels in every panel and figure) is only blitted. A font's
 ascent, descent and line gap, which ``matplotlib.text`` reads from its tables for every text at
 every layout unless the renderer gives them, are read once (``_get_font_height_metrics``).
-The seven figures of the paper job, in one process: 0.98 -> 0.54 s of CPU (results/bench/
-process.md, session 16). Every text's box is matplotlib's to the last bit; the pixels differ
-from matplotlib's own by sub-pixel glyph placement (tests/app/test_agg_text.py bounds both).
+The seven figures of the paper job, in one process, each drawn for the first time: 0.98 ->
+0.60-0.64 s of CPU (results/bench/process.md, session 16). Every text's box is matplotlib's to
+the last bit; the pixels differ from matplotlib's own by rounding (a whole string placed on
+the pixel grid instead of each glyph): a string's ink lands up to ~1.3 px from where
+matplotlib puts it, under 0.35 px on average (tests/app/test_agg_text.py bounds both).
 
 matplotlib before 3.11 draws text this way already: there ``text_canvas_class`` is its own
 ``FigureCanvasAgg``. Only what the string path draws the same takes it: no mathtext, no font
@@ -97,11 +99,18 @@ def _classes():
         def _get_font_height_metrics(self, prop):
             # matplotlib.text asks a renderer with this method for a font's ascent, descent
             # and line gap (else reads them from the font's tables for every text, every
-            # layout): the same numbers, read once per font, size and resolution
-            key = (_font_key(prop), self.dpi)
-            hit = _HEIGHTS.get(key)
-            if hit is None:
-                hit = _HEIGHTS[key] = _font_heights(prop, self.dpi)
+            # layout): the same numbers, read once per font, size and resolution; (None,
+            # None, None) lets matplotlib read them itself
+            if _BROKEN:
+                return None, None, None
+            try:
+                key = (_font_key(prop), self.dpi)
+                hit = _HEIGHTS.get(key)
+                if hit is None:
+                    hit = _HEIGHTS[key] = _font_heights(prop, self.dpi)
+            except (AttributeError, TypeError, ValueError, RuntimeError, KeyError) as exc:
+                _give_up(exc)
+                return None, None, None
             return hit
 
         def _bitmap(self, s, prop, antialiased):
@@ -169,10 +178,14 @@ def _font_heights(prop, dpi: float) -> tuple:
 
 
 def _font_key(prop) -> tuple:
-    """What picks the font and its size (FontProperties' own hash could collide)."""
-    return (tuple(prop.get_family()), prop.get_style(), prop.get_variant(), prop.get_weight(),
-            prop.get_stretch(), prop.get_size_in_points(), prop.get_file(),
-            prop.get_math_fontfamily())
+    """The font files ``prop`` resolves to now (the family it names resolves through the
+    rcParams of the moment: ``font.sans-serif``, a style, an ``rc_context``), its size, and
+    the kerning setting the font is made with."""
+    import matplotlib
+    from matplotlib.font_manager import fontManager
+
+    files = tuple(str(f) for f in fontManager._find_fonts_by_props(prop))
+    return (files, prop.get_size_in_points(), matplotlib.rcParams["text.kerning_factor"])
 
 
 def _shaped(mtext) -> bool:

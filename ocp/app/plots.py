@@ -678,8 +678,8 @@ def _worker_main(conns, groups, shape, parent_pid=None, inherited=()) -> None:
     than one group: ``_lead``, as soon as it knows the robot's shape) and then, with fork,
     forks one process per further group: they share that import (0.4-0.5 s of CPU each, issue
     13) and those figures. Each process draws what its connection sends: ``(out_dir, data,
-    names)`` -> ``("ok", [paths])`` or ``("error", text)``; ``None`` or a closed connection
-    ends it.
+    names)`` -> ``("ok", [paths], [warnings as text])`` or ``("error", text)``; ``None`` or a
+    closed connection ends it.
 
     ``shape``: the robot's ``{"prepare": n_dof, "revolute": [...]}`` if known now (else a
     later message brings it). ``inherited``: the job's own ends of these connections, which a
@@ -788,7 +788,10 @@ def _prepare_all(groups, shape) -> None:
     _GRIDS, _READY = {}, {}
     if shape and shape.get("prepare"):
         for group in groups:
-            _prepare(group, int(shape["prepare"]), shape.get("revolute"))
+            try:
+                _prepare(group, int(shape["prepare"]), shape.get("revolute"))
+            except Exception as exc:  # noqa: BLE001 - that group makes its figures at the draw
+                log.info("figures of %s not made in advance: %s", ", ".join(group), exc)
 
 
 def _die_with(parent_pid) -> None:
@@ -1105,10 +1108,13 @@ class JobPlots:
     def wait(self) -> list[Path]:
         if self._result is not None:
             return self._result
-        written = []
-        for names in self._local:
-            written += draw_job_plots(self._out_dir, self._data, names)
-        errors, warned = [], []
+        written, warned = [], []
+        if self._local:  # (the CLI draws alone at this point: no other thread's warning)
+            with warnings.catch_warnings(record=True) as caught:
+                for names in self._local:
+                    written += draw_job_plots(self._out_dir, self._data, names)
+            warned += [f"{w.category.__name__}: {w.message}" for w in caught]
+        errors = []
         for worker, names in self._jobs:
             try:
                 status, value, *notes = worker.conn.recv()

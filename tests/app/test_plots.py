@@ -305,14 +305,21 @@ def test_prestarted_workers_draw_a_subset_of_groups_without_the_shape(root, tmp_
     assert out.stdout.split() == expected, out.stderr[-2000:]
 
 
-def test_glyphs_the_font_lacks_are_said_once(robot, tmp_path, caplog, capfd):
+@pytest.mark.parametrize("in_process", [False, True])
+def test_glyphs_the_font_lacks_are_said_once(robot, tmp_path, caplog, capfd, monkeypatch,
+                                             in_process):
     """A title in a script the figures' font lacks: matplotlib warns once per glyph, figure and
     worker (21 lines for 3 glyphs); the job says it in one log line, and nothing else reaches
-    the terminal."""
+    the terminal: figures drawn by workers, or in process when no worker can start."""
     import logging
 
+    from ocp.app import plots
     from ocp.app.plots import start_job_plots
 
+    if in_process:
+        def no_processes(*args, **kwargs):
+            raise OSError("Resource temporarily unavailable")
+        monkeypatch.setattr(plots, "_start_workers", no_processes)
     final = quintic(robot, 2.0, np.arange(201) * 0.01, with_effort=True)
     with caplog.at_level(logging.WARNING, logger="ocp.app.plots"):
         written = start_job_plots(tmp_path, robot, None, final, title="セル 7").wait()
