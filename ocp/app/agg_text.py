@@ -71,6 +71,20 @@ def _classes():
     class TextRenderer(backend_agg.RendererAgg):
         """RendererAgg drawing plain text a string at a time (module docstring)."""
 
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.fonts = {}  # properties -> _font_key, until the canvas is asked again
+
+        def font_key(self, prop) -> tuple:
+            """``_font_key(prop)``, resolved once per font properties between two requests
+            for this renderer (``TextCanvas.get_renderer``; a draw is one, under one set of
+            rcParams): resolving the files takes ~20 us, and a figure asks ~170 times."""
+            asked = _properties(prop)
+            hit = self.fonts.get(asked)
+            if hit is None:
+                hit = self.fonts[asked] = _font_key(prop)
+            return hit
+
         def draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
             if ismath or _BROKEN or not plain_text(s) or _shaped(mtext):
                 return super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
@@ -104,7 +118,7 @@ def _classes():
             if _BROKEN:
                 return None, None, None
             try:
-                key = (_font_key(prop), self.dpi)
+                key = (self.font_key(prop), self.dpi)
                 hit = _HEIGHTS.get(key)
                 if hit is None:
                     hit = _HEIGHTS[key] = _font_heights(prop, self.dpi)
@@ -119,7 +133,7 @@ def _classes():
         def _string(self, s, prop, antialiased):
             """(bitmap, x offset, y offset, descent, (width, height, descent)) of ``s``."""
             flags = backend_agg.get_hinting_flag()
-            key = (s, _font_key(prop), self.dpi, antialiased, flags)
+            key = (s, self.font_key(prop), self.dpi, antialiased, flags)
             with _LOCK:
                 hit = _BITMAPS.get(key)
             if hit is not None:
@@ -148,6 +162,7 @@ def _classes():
                     getattr(self, "renderer", None), TextRenderer):
                 self.renderer = TextRenderer(w, h, self.figure.dpi)
                 self._lastKey = key
+            self.renderer.fonts.clear()  # (the settings may have changed since)
             return self.renderer
 
     return TextRenderer, TextCanvas
@@ -175,6 +190,13 @@ def _font_heights(prop, dpi: float) -> tuple:
         scale = prop.get_size_in_points() * dpi / 72 / font.get_sfnt_table("head")["unitsPerEm"]
         return table[ascent_key] * scale, -table[descent_key] * scale, table[gap_key] * scale
     return None, None, None
+
+
+def _properties(prop) -> tuple:
+    """What a FontProperties asks for (a mutated one asks for something else)."""
+    return (tuple(prop.get_family()), prop.get_style(), prop.get_variant(), prop.get_weight(),
+            prop.get_stretch(), prop.get_size_in_points(), prop.get_file(),
+            prop.get_math_fontfamily())
 
 
 def _font_key(prop) -> tuple:
