@@ -89,7 +89,8 @@ def _classes():
             if ismath or _BROKEN or not plain_text(s) or _shaped(mtext):
                 return super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
             try:
-                bitmap, xo, yo, descent = self._bitmap(s, prop, bool(gc.get_antialiased()))
+                bitmap, xo, yo, (_, _, descent) = self._string(s, prop,
+                                                               bool(gc.get_antialiased()))
                 # the bitmap's offset from the pen (along the text, and down with the
                 # descent) turns with the text; Agg turns the bitmap about its lower left
                 sin, cos = math.sin(math.radians(angle)), math.cos(math.radians(angle))
@@ -105,7 +106,7 @@ def _classes():
             if ismath or _BROKEN or not plain_text(s):
                 return super().get_text_width_height_descent(s, prop, ismath)
             try:  # measured as matplotlib measures it; the bitmap made with it, for the draw
-                return self._string(s, prop, _antialiased_default())[4]
+                return self._string(s, prop, _antialiased_default())[3]
             except (AttributeError, TypeError, ValueError, RuntimeError) as exc:
                 _give_up(exc)
                 return super().get_text_width_height_descent(s, prop, ismath)
@@ -127,11 +128,8 @@ def _classes():
                 return None, None, None
             return hit
 
-        def _bitmap(self, s, prop, antialiased):
-            return self._string(s, prop, antialiased)[:4]
-
         def _string(self, s, prop, antialiased):
-            """(bitmap, x offset, y offset, descent, (width, height, descent)) of ``s``."""
+            """(bitmap, x offset, y offset, (width, height, descent)) of ``s`` [px]."""
             flags = backend_agg.get_hinting_flag()
             key = (s, self.font_key(prop), self.dpi, antialiased, flags)
             with _LOCK:
@@ -144,7 +142,7 @@ def _classes():
             d = font.get_descent()
             font.draw_glyphs_to_bitmap(antialiased=antialiased)
             xo, yo = font.get_bitmap_offset()
-            hit = (np.array(font.get_image(), np.uint8), xo / 64.0, yo / 64.0, d / 64.0,
+            hit = (np.array(font.get_image(), np.uint8), xo / 64.0, yo / 64.0,
                    (w / 64.0, h / 64.0, d / 64.0))
             with _LOCK:
                 if len(_BITMAPS) >= MAX_BITMAPS:

@@ -745,11 +745,10 @@ def _lead(conns, groups, shape):
     if len(pending) < 2:
         return pending, shape, {}, False
     shape, firsts = _shape_for_all(conns, shape)
-    stopped = {id(c) for c in conns if id(c) in firsts and firsts[id(c)] is None}
-    for conn in conns:
-        if id(conn) in stopped:
+    for conn, _ in pending:
+        if firsts.get(id(conn), _UNREAD) is None:
             conn.close()
-    pending = [(c, g) for c, g in pending if id(c) not in stopped]
+    pending = [(c, g) for c, g in pending if not c.closed]
     if pending:
         _prepare_all([g for _, g in pending], shape)
     return pending, shape, firsts, bool(pending)
@@ -852,13 +851,23 @@ def _serve(conn, group, shape, first=_UNREAD, prepared: bool = False) -> None:
         return
     out_dir, data, names = msg
     try:
-        with warnings.catch_warnings(record=True) as caught:  # (this process draws alone)
-            paths = [str(p) for p in draw_job_plots(out_dir, data, names)]
-        conn.send(("ok", paths, [f"{w.category.__name__}: {w.message}" for w in caught]))
+        paths, warned = _draw_recording_warnings(out_dir, data, [names])
+        conn.send(("ok", [str(p) for p in paths], warned))
     except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
     finally:
         conn.close()
+
+
+def _draw_recording_warnings(out_dir, data, groups) -> tuple[list[Path], list[str]]:
+    """``draw_job_plots`` of each of ``groups``: (the written paths, the warnings it raised as
+    text, for ``_report_warnings``). Only where nothing else runs meanwhile: recording
+    warnings is process-wide."""
+    written = []
+    with warnings.catch_warnings(record=True) as caught:
+        for names in groups:
+            written += draw_job_plots(out_dir, data, names)
+    return written, [f"{w.category.__name__}: {w.message}" for w in caught]
 
 
 #: matplotlib's warning for a character its font cannot draw (once per glyph and figure)
@@ -1108,12 +1117,8 @@ class JobPlots:
     def wait(self) -> list[Path]:
         if self._result is not None:
             return self._result
-        written, warned = [], []
-        if self._local:  # (the CLI draws alone at this point: no other thread's warning)
-            with warnings.catch_warnings(record=True) as caught:
-                for names in self._local:
-                    written += draw_job_plots(self._out_dir, self._data, names)
-            warned += [f"{w.category.__name__}: {w.message}" for w in caught]
+        # (the CLI draws alone at this point: no other thread's warning is recorded)
+        written, warned = _draw_recording_warnings(self._out_dir, self._data, self._local)
         errors = []
         for worker, names in self._jobs:
             try:

@@ -150,7 +150,7 @@ def test_a_matplotlib_without_the_string_calls_draws_its_own(monkeypatch):
     def missing(self, *args):
         raise AttributeError("'FT2Font' object has no attribute 'draw_glyphs_to_bitmap'")
 
-    monkeypatch.setattr(renderer, "_bitmap", missing)
+    monkeypatch.setattr(renderer, "_string", missing)
     monkeypatch.setattr(agg_text, "_BROKEN", [])
     ours = _ink(agg_text.text_canvas_class(), "0.25 s", 9, 0)
     assert agg_text._BROKEN  # off from now on in this process
